@@ -1,0 +1,315 @@
+"""Forward and closed-form inverse kinematics of UR-like arms (eqs. 1-14), vectorised over poses.
+
+Conventions (checked numerically in tests/test_kinematics.py):
+
+* distal DH, Table I: ``T_{t-1,t} = Rz(q_t) Tz(d_t) Tx(a_t) Rx(alpha_t)``; frame 0 is the UR
+  controller's Base frame, frame 6 the flange (``tool0``).
+* branch indices (i, j, k) in {-1, 1}^3: ``q1 = beta1 + i*beta2 + pi/2`` (eq. 2),
+  ``q5 = j*acos(...)`` (eq. 6), ``q3 = k*acos(...)`` (eq. 10). Hence ``j = sgn(P2) = sgn(s5)`` and
+  ``k = sgn(P1) = sgn(s3)`` hold by construction, and ``i = sgn(-P3)`` (Sec. II-B) holds for every
+  reachable pose: with a2 < 0 (all UR arms) ``P3*|a2| = x1 . p15`` has the sign of ``-i``.
+  For a custom arm with a2 > 0 the shoulder rule flips; `classify` uses the IK's own rule,
+  ``i = -sgn(P3 * sgn(-a2))``, so IK and classification always agree.
+* The acos of eqs. (3), (6), (10) is evaluated in its atan2 form: q5 from the rotation
+  (``q5 = j*atan2(|(z1.x6, z1.y6)|, z1.z6)``, identical to eq. 6 because z1.p05 = d4 once q1 is
+  solved), so |q5| at an exactly singular pose is ~1e-16 instead of acos's ~1.5e-8 floor.
+* Out-of-domain arguments (unreachable poses) are clamped to the domain boundary, giving the
+  nearest reachable configuration (what MATLAB's real part of acos gives), and flagged with
+  a reason code: never a silent NaN.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Final
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .robots import Robot
+
+__all__ = [
+    "BRANCHES",
+    "branch_index",
+    "REASON_OK",
+    "REASON_SHOULDER",
+    "REASON_WRIST",
+    "REASON_ELBOW",
+    "REASON_TEXT",
+    "IKSolution",
+    "fk",
+    "ik",
+    "ik_branch",
+    "factors",
+    "det_jacobian",
+    "classify",
+    "posture_names",
+    "wrap_to_pi",
+    "tool_matrix",
+]
+
+FloatArray = NDArray[np.float64]
+
+#: The 8 branches as rows (i, j, k); row b is branch number b.
+BRANCHES: Final = np.array(
+    [(i, j, k) for i in (1, -1) for j in (1, -1) for k in (1, -1)], dtype=np.int8
+)
+
+REASON_OK: Final = 0
+REASON_SHOULDER: Final = 1  # eq. (3): sqrt(p05x^2 + p05y^2) < d4, beta2 undefined
+REASON_WRIST: Final = 2  # eq. (6): |argument of acos| > 1 (inconsistent rotation)
+REASON_ELBOW: Final = 3  # eq. (10): |argument of acos| > 1, out of the arm's reach
+REASON_TEXT: Final = {
+    REASON_OK: "ok",
+    REASON_SHOULDER: "shoulder (eq. 3): O5 closer than d4 to the base axis",
+    REASON_WRIST: "wrist (eq. 6): acos argument outside [-1, 1]",
+    REASON_ELBOW: "elbow (eq. 10): wrist centre out of the arm's reach",
+}
+
+_DOMAIN_TOL = 1e-12
+_TWO_PI = 2.0 * math.pi
+
+
+def branch_index(i: ArrayLike, j: ArrayLike, k: ArrayLike) -> NDArray[np.intp]:
+    """Row of `BRANCHES` for indices (i, j, k) (arrays broadcast)."""
+    i, j, k = (np.asarray(x) for x in (i, j, k))
+    return (4 * (i < 0) + 2 * (j < 0) + (k < 0)).astype(np.intp)
+
+
+def wrap_to_pi(q: ArrayLike) -> FloatArray:
+    """Map angles to (-pi, pi] (the paper's WrapToPi)."""
+    q = np.asarray(q, dtype=float)
+    return math.pi - np.mod(math.pi - q, _TWO_PI)
+
+
+def tool_matrix(offset: ArrayLike | None) -> FloatArray | None:
+    """A TCP offset as a 4x4 flange->TCP transform. Accepts None, a (4,4) matrix, a translation
+    (3,) or a UR pose (6,) ``[x, y, z, rx, ry, rz]`` (rotation vector)."""
+    if offset is None:
+        return None
+    a = np.asarray(offset, dtype=float)
+    if a.shape == (4, 4):
+        return a
+    T = np.eye(4)
+    if a.shape == (3,):
+        T[:3, 3] = a
+        return T
+    if a.shape == (6,):
+        from .rotations import rotvec_to_matrix
+
+        T[:3, :3] = rotvec_to_matrix(a[3:])
+        T[:3, 3] = a[:3]
+        return T
+    raise ValueError(f"tool offset must be (3,), (6,) or (4,4), got shape {a.shape}")
+
+
+def _dh(q: FloatArray, a: float, d: float, alpha: float) -> FloatArray:
+    """Distal DH transform Rz(q) Tz(d) Tx(a) Rx(alpha), shape q.shape + (4, 4)."""
+    c, s = np.cos(q), np.sin(q)
+    ca, sa = math.cos(alpha), math.sin(alpha)
+    if abs(ca) < 1e-15:
+        ca = 0.0
+    if abs(sa) < 1e-15:
+        sa = 0.0
+    T = np.zeros(q.shape + (4, 4))
+    T[..., 0, 0] = c
+    T[..., 0, 1] = -s * ca
+    T[..., 0, 2] = s * sa
+    T[..., 0, 3] = a * c
+    T[..., 1, 0] = s
+    T[..., 1, 1] = c * ca
+    T[..., 1, 2] = -c * sa
+    T[..., 1, 3] = a * s
+    T[..., 2, 1] = sa
+    T[..., 2, 2] = ca
+    T[..., 2, 3] = d
+    T[..., 3, 3] = 1.0
+    return T
+
+
+def fk(robot: Robot, q: ArrayLike, tool: ArrayLike | None = None) -> FloatArray:
+    """Forward kinematics: joints (..., 6) [rad] -> T06 (..., 4, 4), or the TCP pose
+    ``T06 @ tool`` when a tool offset is given (see `tool_matrix`)."""
+    q = np.asarray(q, dtype=float)
+    if q.shape[-1] != 6:
+        raise ValueError(f"q must have 6 joints in its last axis, got shape {q.shape}")
+    a, d, al = robot.dh_a, robot.dh_d, robot.dh_alpha
+    T = _dh(q[..., 0], a[0], d[0], al[0])
+    for t in range(1, 6):
+        T = T @ _dh(q[..., t], a[t], d[t], al[t])
+    Tt = tool_matrix(tool)
+    return T if Tt is None else T @ Tt
+
+
+@dataclass(frozen=True)
+class IKSolution:
+    """Closed-form IK of a stack of poses on a set of branches.
+
+    Shapes: ``q`` (N, B, 6) [rad] wrapped to (-pi, pi]; ``P`` (N, B, 3) = (P1, P2, P3) of eq. (14);
+    ``reason`` (N, B) int (``REASON_*``: 0 = reachable); ``indices`` (B, 3) = (i, j, k) per branch.
+    Unreachable branches hold the clamped (nearest reachable) configuration, never NaN.
+    """
+
+    q: FloatArray
+    P: FloatArray
+    reason: NDArray[np.int8]
+    indices: NDArray[np.int8]
+
+    @property
+    def valid(self) -> NDArray[np.bool_]:
+        return self.reason == REASON_OK
+
+
+def _as_poses(T: ArrayLike) -> FloatArray:
+    T = np.asarray(T, dtype=float)
+    if T.shape[-2:] != (4, 4):
+        raise ValueError(f"poses must be (..., 4, 4), got shape {T.shape}")
+    return T
+
+
+def ik_branch(
+    robot: Robot,
+    T06: ArrayLike,
+    i: ArrayLike,
+    j: ArrayLike,
+    k: ArrayLike,
+    q6: ArrayLike | None = None,
+) -> tuple[FloatArray, FloatArray, NDArray[np.int8]]:
+    """Closed-form IK (eqs. 1-12) of flange poses ``T06`` (..., 4, 4) on branches (i, j, k)
+    (arrays broadcast against ``T06.shape[:-2]``).
+
+    With ``q6`` given, q6 is not solved from eq. (8) but imposed, and q2, q3, q4 follow from the
+    closure of the planar 3R (4-bar at q5 = 0): this is Solve4Bar of Algorithm 1.
+
+    Returns ``(q, P, reason)`` of shapes (..., 6), (..., 3), (...).
+    """
+    T = _as_poses(T06)
+    i = np.asarray(i, dtype=float)
+    j = np.asarray(j, dtype=float)
+    k = np.asarray(k, dtype=float)
+    a2, a3, d1, d4, d5, d6 = robot.a2, robot.a3, robot.d1, robot.d4, robot.d5, robot.d6
+    xx, xy, xz = T[..., 0, 0], T[..., 1, 0], T[..., 2, 0]
+    yx, yy, yz = T[..., 0, 1], T[..., 1, 1], T[..., 2, 1]
+    zx, zy, zz = T[..., 0, 2], T[..., 1, 2], T[..., 2, 2]
+    px, py, pz = T[..., 0, 3], T[..., 1, 3], T[..., 2, 3]
+
+    # eq. (1): wrist point O5
+    p5x = px - d6 * zx
+    p5y = py - d6 * zy
+    # eqs. (2)-(3), beta2 = acos(d4 / r) in atan2 form
+    r2 = p5x * p5x + p5y * p5y
+    h2 = r2 - d4 * d4
+    bad_sh = h2 < -_DOMAIN_TOL * max(d4 * d4, 1e-300)
+    beta2 = np.arctan2(np.sqrt(np.maximum(h2, 0.0)), d4)
+    q1 = np.arctan2(p5y, p5x) + i * beta2 + 0.5 * math.pi
+    s1, c1 = np.sin(q1), np.cos(q1)
+
+    # eqs. (5)-(8): z1 = [s1, -c1, 0]; R16 third row = [s5 c6, -s5 s6, c5]
+    A = s1 * xx - c1 * xy
+    B = s1 * yx - c1 * yy
+    C = s1 * zx - c1 * zy
+    w6 = (px * s1 - py * c1 - d4) / d6  # eq. (6) argument, checked only
+    bad_wr = np.abs(w6) > 1.0 + 1e-9
+    q5 = j * np.arctan2(np.hypot(A, B), C)
+    s5, c5 = np.sin(q5), np.cos(q5)
+    if q6 is None:
+        q6 = np.arctan2(-j * B, j * A)  # eq. (8), sgn(s5) = j
+    else:
+        q6 = np.asarray(q6, dtype=float) + 0.0 * q5
+    s6, c6 = np.sin(q6), np.cos(q6)
+
+    # O4 = O5 - d5 z4, z4 = -(s6 x6 + c6 y6); x4 = c5 (c6 x6 - s6 y6) - s5 z6
+    o4x = p5x + d5 * (s6 * xx + c6 * yx)
+    o4y = p5y + d5 * (s6 * xy + c6 * yy)
+    o4z = pz - d6 * zz + d5 * (s6 * xz + c6 * yz)
+    x4x = c5 * (c6 * xx - s6 * yx) - s5 * zx
+    x4y = c5 * (c6 * xy - s6 * yy) - s5 * zy
+    x4z = c5 * (c6 * xz - s6 * yz) - s5 * zz
+    q234 = np.arctan2(x4z, c1 * x4x + s1 * x4y)
+
+    # eq. (9): O3 in frame 1 (x1 = [c1, s1, 0], y1 = [0, 0, 1]); planar 2R of eqs. (10)-(11)
+    u = c1 * o4x + s1 * o4y
+    v = o4z - d1
+    n2 = u * u + v * v
+    two_a2a3 = 2.0 * a2 * a3
+    one_minus_c3 = ((a2 + a3) ** 2 - n2) / two_a2a3
+    one_plus_c3 = (n2 - (a2 - a3) ** 2) / two_a2a3
+    bad_el = (one_minus_c3 < -_DOMAIN_TOL) | (one_plus_c3 < -_DOMAIN_TOL)
+    omc = np.clip(one_minus_c3, 0.0, 2.0)
+    opc = np.clip(one_plus_c3, 0.0, 2.0)
+    # eq. (10) in atan2 form: q3 = k * 2 atan2(sqrt(1 - c3), sqrt(1 + c3))
+    q3 = k * 2.0 * np.arctan2(np.sqrt(omc), np.sqrt(opc))
+    s3, c3 = np.sin(q3), np.cos(q3)
+    m = a2 + a3 * c3
+    q2 = np.arctan2(-a3 * s3 * u + m * v, m * u + a3 * s3 * v)  # eq. (11)
+    q4 = q234 - q2 - q3  # eq. (12)
+
+    q = np.stack([q1, q2, q3, q4, q5, q6], axis=-1)
+    q = wrap_to_pi(q)
+    c2 = np.cos(q[..., 1])
+    c23 = np.cos(q[..., 1] + q[..., 2])
+    P3 = (a2 * c2 + a3 * c23 + d5 * np.sin(q234)) / abs(a2)
+    P = np.stack([s3, s5, P3], axis=-1)
+    reason = np.where(bad_sh, REASON_SHOULDER,
+                      np.where(bad_wr, REASON_WRIST, np.where(bad_el, REASON_ELBOW, REASON_OK)))
+    return q, P, reason.astype(np.int8)
+
+
+def ik(robot: Robot, T06: ArrayLike, tool: ArrayLike | None = None,
+       branches: ArrayLike | None = None) -> IKSolution:
+    """All IK solutions of poses ``T06`` (4, 4) or (N, 4, 4) on ``branches`` (default: the 8 of
+    `BRANCHES`). With ``tool``, ``T06`` is the TCP pose and the flange pose is ``T @ inv(tool)``.
+    Result shapes are (N, B, ...) (N = 1 for a single pose)."""
+    T = _as_poses(T06)
+    if T.ndim == 2:
+        T = T[None]
+    Tt = tool_matrix(tool)
+    if Tt is not None:
+        T = T @ np.linalg.inv(Tt)
+    br = BRANCHES if branches is None else np.asarray(branches, dtype=np.int8).reshape(-1, 3)
+    q, P, reason = ik_branch(robot, T[:, None], br[:, 0], br[:, 1], br[:, 2])
+    return IKSolution(q=q, P=P, reason=reason, indices=br)
+
+
+def factors(robot: Robot, q: ArrayLike) -> FloatArray:
+    """Jacobian factors (P1, P2, P3) of eq. (14) for joints (..., 6); shape (..., 3)."""
+    q = np.asarray(q, dtype=float)
+    q2, q3, q4 = q[..., 1], q[..., 2], q[..., 3]
+    P1 = np.sin(q3)
+    P2 = np.sin(q[..., 4])
+    P3 = (robot.a2 * np.cos(q2) + robot.a3 * np.cos(q2 + q3) + robot.d5 * np.sin(q2 + q3 + q4)) / abs(
+        robot.a2
+    )
+    return np.stack([P1, P2, P3], axis=-1)
+
+
+def det_jacobian(robot: Robot, q: ArrayLike) -> FloatArray:
+    """det J = |a2| a2 a3 P1 P2 P3, eq. (13), for joints (..., 6)."""
+    P = factors(robot, q)
+    return abs(robot.a2) * robot.a2 * robot.a3 * P[..., 0] * P[..., 1] * P[..., 2]
+
+
+def classify(robot: Robot, q: ArrayLike, eps: ArrayLike = 0.0) -> NDArray[np.int8]:
+    """Branch indices (i, j, k) of joints (..., 6) from the signs of the factors (Sec. II-B):
+    ``i = sgn(-P3)`` (for a2 < 0), ``j = sgn(P2)``, ``k = sgn(P1)``. An index whose factor has
+    ``|Pn| <= eps_n`` is undefined and returned as 0."""
+    P = factors(robot, q)
+    eps = np.broadcast_to(np.asarray(eps, dtype=float), (3,))
+    sgn_a2 = -1.0 if robot.a2 < 0 else 1.0
+    i = -np.sign(P[..., 2]) * -sgn_a2
+    j = np.sign(P[..., 1])
+    kk = np.sign(P[..., 0])
+    out = np.stack([i, j, kk], axis=-1)
+    undefined = np.abs(P[..., [2, 1, 0]]) <= eps[[2, 1, 0]]
+    out[undefined] = 0
+    return out.astype(np.int8)
+
+
+def posture_names(i: int, j: int, k: int) -> tuple[str, str, str]:
+    """Posture words for (i, j, k) (Figs. 2-4): shoulder left (i=1)/right (i=-1), wrist
+    right (j=1)/left (j=-1), elbow up (i*k > 0)/down (i*k < 0)."""
+    sh = {1: "left", -1: "right"}.get(int(i), "undefined")
+    wr = {1: "right", -1: "left"}.get(int(j), "undefined")
+    el = "undefined" if i * k == 0 else ("up" if i * k > 0 else "down")
+    return sh, wr, el

@@ -1,0 +1,250 @@
+"""Robot models: UR-like DH parameters (Table I of the paper), joint limits and joint speeds."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import RobotError
+
+__all__ = ["Robot", "BUILTIN", "get_robot", "load_robot_file", "robot_names", "HOME_Q"]
+
+_D = math.radians
+
+#: The "home" configuration of a UR arm as shipped (all joints 0 except shoulder/wrist1 at -pi/2).
+HOME_Q = np.array([0.0, -math.pi / 2, 0.0, -math.pi / 2, 0.0, 0.0])
+
+
+@dataclass(frozen=True)
+class Robot:
+    """A UR-like 6R arm in distal DH form (Table I: a1=a4=a5=a6=0, d2=d3=0,
+    alpha = [pi/2, 0, 0, pi/2, -pi/2, 0]).
+
+    Lengths in [m]; ``q_min``/``q_max`` in [rad] (shape (6,)); ``qdot_max`` in [rad/s] (shape (6,)).
+    """
+
+    name: str
+    d1: float
+    a2: float
+    a3: float
+    d4: float
+    d5: float
+    d6: float
+    q_min: tuple[float, ...] = (-2 * math.pi,) * 6
+    q_max: tuple[float, ...] = (2 * math.pi,) * 6
+    qdot_max: tuple[float, ...] = (math.pi,) * 6
+    source: str = ""
+    notes: tuple[str, ...] = field(default=())
+
+    def __post_init__(self) -> None:
+        for key in ("d1", "a2", "a3", "d4", "d5", "d6"):
+            v = getattr(self, key)
+            if not math.isfinite(v):
+                raise RobotError(f"{key} = {v} is not a finite number", where=self.name)
+        if self.a2 * self.a3 == 0.0:
+            raise RobotError(
+                "a2·a3 = 0: the closed form needs two non-zero link lengths",
+                where=self.name,
+                fix="set a2 and a3 to the upper-arm and forearm lengths",
+            )
+        if self.d6 == 0.0:
+            raise RobotError("d6 = 0 makes q5 undefined in eq. (6)", where=self.name)
+        for key in ("q_min", "q_max", "qdot_max"):
+            v = getattr(self, key)
+            if len(v) != 6:
+                raise RobotError(f"{key} needs 6 values, got {len(v)}", where=self.name)
+        if any(not (lo < hi) for lo, hi in zip(self.q_min, self.q_max)):
+            raise RobotError("every joint needs q_min < q_max", where=self.name)
+        if any(not (s > 0 and math.isfinite(s)) for s in self.qdot_max):
+            raise RobotError("every joint speed limit must be > 0 and finite", where=self.name)
+
+    @property
+    def dh_a(self) -> np.ndarray:
+        """a_t for t = 1..6 [m], shape (6,)."""
+        return np.array([0.0, self.a2, self.a3, 0.0, 0.0, 0.0])
+
+    @property
+    def dh_d(self) -> np.ndarray:
+        """d_t for t = 1..6 [m], shape (6,)."""
+        return np.array([self.d1, 0.0, 0.0, self.d4, self.d5, self.d6])
+
+    @property
+    def dh_alpha(self) -> np.ndarray:
+        """alpha_t for t = 1..6 [rad], shape (6,)."""
+        return np.array([math.pi / 2, 0.0, 0.0, math.pi / 2, -math.pi / 2, 0.0])
+
+    @property
+    def lower(self) -> np.ndarray:
+        return np.array(self.q_min, dtype=float)
+
+    @property
+    def upper(self) -> np.ndarray:
+        return np.array(self.q_max, dtype=float)
+
+    @property
+    def speeds(self) -> np.ndarray:
+        return np.array(self.qdot_max, dtype=float)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "name": self.name,
+            "dh": {k: getattr(self, k) for k in ("d1", "a2", "a3", "d4", "d5", "d6")},
+            "q_min": list(self.q_min),
+            "q_max": list(self.q_max),
+            "qdot_max": list(self.qdot_max),
+            "source": self.source,
+            "notes": list(self.notes),
+        }
+
+
+_FULL = (-2 * math.pi, 2 * math.pi)
+# The elbow cannot physically pass about ±180° (the upper arm is in the way); UR's ROS 2
+# description limits it to ±pi, and so does urik: a trajectory that needs more is flagged.
+_LIMITS = (
+    (_FULL[0], _FULL[0], -math.pi, _FULL[0], _FULL[0], _FULL[0]),
+    (_FULL[1], _FULL[1], math.pi, _FULL[1], _FULL[1], _FULL[1]),
+)
+# UR3/UR3e wrist 3 is unlimited (infinite rotation); urik still bounds it, at ±10 turns, so
+# that every number written is finite.
+_LIMITS_UR3 = (
+    _LIMITS[0][:5] + (-20 * math.pi,),
+    _LIMITS[1][:5] + (20 * math.pi,),
+)
+
+_SPEED_UR3 = tuple(_D(v) for v in (180, 180, 180, 360, 360, 360))
+_SPEED_UR5 = tuple(_D(v) for v in (180,) * 6)
+_SPEED_UR10 = tuple(_D(v) for v in (120, 120, 180, 180, 180, 180))
+_SPEED_UR20 = tuple(_D(v) for v in (120, 120, 150, 210, 210, 210))
+# UR15/UR18: no public limits file found; 120 deg/s on every joint is the slowest published UR
+# joint speed, chosen so that eq. (17) and the jump bound are conservative, not optimistic.
+_SPEED_UR15 = tuple(_D(v) for v in (120,) * 6)
+
+_SRC_DH = (
+    "UR article 'DH parameters for calculations of kinematics and dynamics'; cross-checked "
+    "against Universal_Robots_ROS2_Description config/{m}/default_kinematics.yaml and the "
+    "ur-analytic-ik package (FK equal to 1e-12 in tests/test_crosscheck.py)"
+)
+
+
+def _r(name: str, d1: float, a2: float, a3: float, d4: float, d5: float, d6: float,
+       speed: tuple[float, ...], limits: tuple[tuple[float, ...], tuple[float, ...]] = _LIMITS,
+       src: str = _SRC_DH, notes: tuple[str, ...] = ()) -> Robot:
+    return Robot(name, d1, a2, a3, d4, d5, d6, limits[0], limits[1], speed,
+                 src.format(m=name), notes)
+
+
+# Values: ../shared/UR-FACTS.md, second source named in each `src` (see _SRC_DH).
+BUILTIN: dict[str, Robot] = {
+    r.name: r
+    for r in (
+        _r("ur3", 0.1519, -0.24365, -0.21325, 0.11235, 0.08535, 0.0819, _SPEED_UR3, _LIMITS_UR3),
+        # UR5 d1 = 0.089159 (one popular toolbox prints 0.089459: a typo).
+        _r("ur5", 0.089159, -0.425, -0.39225, 0.10915, 0.09465, 0.0823, _SPEED_UR5),
+        _r("ur10", 0.1273, -0.612, -0.5723, 0.163941, 0.1157, 0.0922, _SPEED_UR10),
+        _r("ur3e", 0.15185, -0.24355, -0.2132, 0.13105, 0.08535, 0.0921, _SPEED_UR3, _LIMITS_UR3),
+        # The paper's values (Sec. IV): a2=-0.4250, a3=-0.3922, d1=0.1625, d4=0.1333,
+        # d5=0.0997, d6=0.0996.
+        _r("ur5e", 0.1625, -0.425, -0.3922, 0.1333, 0.0997, 0.0996, _SPEED_UR5),
+        _r("ur7e", 0.1625, -0.425, -0.3922, 0.1333, 0.0997, 0.0996, _SPEED_UR5,
+           notes=("UR7e is the 2025 name of the UR5e arm: same kinematics",)),
+        _r("ur10e", 0.1807, -0.6127, -0.57155, 0.17415, 0.11985, 0.11655, _SPEED_UR10),
+        _r("ur12e", 0.1807, -0.6127, -0.57155, 0.17415, 0.11985, 0.11655, _SPEED_UR10,
+           notes=("UR12e is the 2025 name of the UR10e arm: same kinematics",)),
+        _r("ur16e", 0.1807, -0.4784, -0.36, 0.17415, 0.11985, 0.11655, _SPEED_UR10),
+        _r("ur15", 0.2186, -0.6475, -0.5164, 0.1824, 0.1361, 0.1434, _SPEED_UR15,
+           src="ur-analytic-ik package (the only public source found); FK cross-checked in tests",
+           notes=("joint speeds not published: 120 deg/s assumed on every joint",)),
+        _r("ur18", 0.2186, -0.475, -0.3389, 0.1824, 0.1361, 0.1434, _SPEED_UR15,
+           src="ur-analytic-ik package (the only public source found); FK cross-checked in tests",
+           notes=("joint speeds not published: 120 deg/s assumed on every joint",)),
+        _r("ur20", 0.2363, -0.8620, -0.7287, 0.2010, 0.1593, 0.1543, _SPEED_UR20),
+        _r("ur30", 0.2363, -0.6370, -0.5037, 0.2010, 0.1593, 0.1543, _SPEED_UR20),
+    )
+}
+
+
+def robot_names() -> list[str]:
+    return list(BUILTIN)
+
+
+def get_robot(name: str) -> Robot:
+    """A built-in robot by (case-insensitive) name, e.g. ``"ur5e"`` or ``"UR5e"``."""
+    key = name.strip().lower().replace("-", "").replace("_", "")
+    if key in BUILTIN:
+        return BUILTIN[key]
+    raise RobotError(
+        f"unknown robot '{name}'",
+        fix=f"use one of {', '.join(BUILTIN)} or --robot-file my_arm.yaml",
+    )
+
+
+_ALPHA = (math.pi / 2, 0.0, 0.0, math.pi / 2, -math.pi / 2, 0.0)
+
+
+def _check_ur_like(where: str, dh: dict[str, Any]) -> None:
+    """Reject DH tables the closed form (eqs. 1-12) does not cover, naming the parameter."""
+    zero = {"a1": 0, "a4": 0, "a5": 0, "a6": 0, "d2": 0, "d3": 0}
+    for key in zero:
+        v = dh.get(key, 0.0)
+        if abs(float(v)) > 1e-12:
+            raise RobotError(
+                f"{key} = {v} but the UR closed form needs {key} = 0 (Table I)",
+                where=f"{where}: dh.{key}",
+                fix="urik solves UR-like arms only: a1=a4=a5=a6=0, d2=d3=0",
+            )
+    alpha = dh.get("alpha")
+    if alpha is not None:
+        if len(alpha) != 6:
+            raise RobotError("alpha needs 6 values", where=f"{where}: dh.alpha")
+        for t, (v, ref) in enumerate(zip(alpha, _ALPHA), start=1):
+            if abs(float(v) - ref) > 1e-9:
+                raise RobotError(
+                    f"alpha{t} = {v} but Table I needs alpha = [pi/2, 0, 0, pi/2, -pi/2, 0]",
+                    where=f"{where}: dh.alpha[{t - 1}]",
+                    fix="give alpha in radians in the UR pattern, or omit it",
+                )
+    for key in ("a2", "a3"):
+        if float(dh[key]) == 0.0:
+            raise RobotError(f"{key} = 0: the closed form needs a2·a3 != 0",
+                             where=f"{where}: dh.{key}")
+
+
+def load_robot_file(path: str | Path) -> Robot:
+    """A custom UR-like robot from YAML, validated against ``schemas/robot.schema.json``."""
+    import yaml
+
+    from .schemas import validate
+
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8-sig")
+    except OSError as e:
+        raise RobotError(f"cannot read robot file: {e.strerror}", where=str(p)) from None
+    try:
+        doc = yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        loc = f"{p}:{mark.line + 1}" if mark else str(p)
+        raise RobotError("not valid YAML", where=loc) from None
+    validate(doc, "robot", str(p), error=RobotError)
+    dh = doc["dh"]
+    _check_ur_like(str(p), dh)
+    deg = doc.get("units", {}).get("angles", "rad") == "deg"
+    conv = math.radians if deg else float
+    lim = doc.get("limits", {})
+    q_min = tuple(conv(v) for v in lim.get("q_min", [-360.0 if deg else -2 * math.pi] * 6))
+    q_max = tuple(conv(v) for v in lim.get("q_max", [360.0 if deg else 2 * math.pi] * 6))
+    speeds = lim.get("qdot_max", [180.0 if deg else math.pi] * 6)
+    if isinstance(speeds, (int, float)):
+        speeds = [speeds] * 6
+    qdot = tuple(conv(v) for v in speeds)
+    return Robot(
+        str(doc.get("name", p.stem)),
+        float(dh["d1"]), float(dh["a2"]), float(dh["a3"]),
+        float(dh["d4"]), float(dh["d5"]), float(dh["d6"]),
+        q_min, q_max, qdot, source=str(p),
+    )

@@ -1,0 +1,110 @@
+"""Switching tolerances eps_n of eq. (17) and the per-step continuity bound."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from .errors import OptionError
+from .robots import Robot
+
+__all__ = ["Tolerances", "factor_gradient_bounds", "epsilon", "EPS_WRIST_DEFAULT", "STEP_MARGIN"]
+
+#: eps' of Sec. III-B: |P2| below it is an exact wrist singularity (4-bar step).
+EPS_WRIST_DEFAULT = 1e-9
+#: Relative margin on the per-step bound qdot_max / f_c before a step counts as a violation.
+#: It absorbs rounding only: a path planned exactly at the speed limit passes, anything faster
+#: does not.
+STEP_MARGIN = 1e-6
+
+
+def factor_gradient_bounds(robot: Robot) -> np.ndarray:
+    """max over joint space of |dPn/dq_h|, shape (3, 6) (rows P1, P2, P3; eq. 17).
+
+    P1 = s3: |dP1/dq3| <= 1. P2 = s5: |dP2/dq5| <= 1.
+    P3 = (a2 c2 + a3 c23 + d5 s234)/|a2|:
+    |dP3/dq2| <= (|a2| + |a3| + d5)/|a2|, |dP3/dq3| <= (|a3| + d5)/|a2|, |dP3/dq4| <= d5/|a2|
+    (each bound is attained: the phases of the sinusoids are independent joint angles).
+    """
+    a2, a3, d5 = abs(robot.a2), abs(robot.a3), abs(robot.d5)
+    G = np.zeros((3, 6))
+    G[0, 2] = 1.0
+    G[1, 4] = 1.0
+    G[2, 1] = (a2 + a3 + d5) / a2
+    G[2, 2] = (a3 + d5) / a2
+    G[2, 3] = d5 / a2
+    return G
+
+
+@dataclass(frozen=True)
+class Tolerances:
+    """eps = (eps1, eps2, eps3) of eq. (17), eps_wrist = eps' (Sec. III-B), and where they came
+    from (for the report)."""
+
+    eps: tuple[float, float, float]
+    eps_wrist: float
+    fc: float
+    qdot_max: tuple[float, ...]
+    source: str
+
+    def as_dict(self) -> dict:
+        return {
+            "eps": list(self.eps),
+            "eps_wrist": self.eps_wrist,
+            "fc": self.fc,
+            "qdot_max": list(self.qdot_max),
+            "source": self.source,
+        }
+
+
+def _check_fc(fc: float) -> float:
+    fc = float(fc)
+    if not np.isfinite(fc) or fc <= 0:
+        raise OptionError(f"--fc must be a positive control rate in Hz, got {fc:g}",
+                          fix="e.g. --fc 500 for e-Series, --fc 125 for CB3")
+    return fc
+
+
+def resolve_qdot_max(robot: Robot, qdot_max: ArrayLike | None) -> np.ndarray:
+    """Joint speed limits [rad/s] (6,): the robot's own, or a scalar/6-vector override."""
+    if qdot_max is None:
+        return robot.speeds
+    v = np.broadcast_to(np.asarray(qdot_max, dtype=float), (6,)).copy()
+    if not np.all(np.isfinite(v)) or np.any(v <= 0):
+        raise OptionError("--qdot-max must be positive (rad/s), one value or six",
+                          fix="e.g. --qdot-max 3.1416")
+    return v
+
+
+def epsilon(
+    robot: Robot,
+    fc: float = 500.0,
+    qdot_max: ArrayLike | None = None,
+    eps: ArrayLike | None = None,
+    eps_wrist: float | None = None,
+) -> Tolerances:
+    """eps_n = sum_h max|dPn/dq_h| * qdot_max_h / f_c (eq. 17), each joint with its own limit.
+
+    ``eps`` (3 values) and ``eps_wrist`` override the computed values."""
+    fc = _check_fc(fc)
+    qd = resolve_qdot_max(robot, qdot_max)
+    if eps is not None:
+        e = np.asarray(eps, dtype=float).reshape(-1)
+        if e.shape != (3,) or not np.all(np.isfinite(e)) or np.any(e < 0):
+            raise OptionError("--eps needs three non-negative numbers e1,e2,e3",
+                              fix="e.g. --eps 6.283e-3,6.283e-3,2.23e-2")
+        source = "given by --eps"
+        val = tuple(float(x) for x in e)
+    else:
+        val = tuple(float(x) for x in factor_gradient_bounds(robot) @ qd / fc)
+        how = ("the robot's per-joint speed limits" if qdot_max is None
+               else "--qdot-max")
+        uniq = np.unique(qd)
+        per = " (each joint with its own limit)" if len(uniq) > 1 else ""
+        source = f"eq. (17) with f_c = {fc:g} Hz and qdot_max from {how}{per}"
+    ew = EPS_WRIST_DEFAULT if eps_wrist is None else float(eps_wrist)
+    if not np.isfinite(ew) or ew < 0:
+        raise OptionError("--eps-wrist must be a small non-negative number", fix="e.g. 1e-9")
+    return Tolerances(val, ew, fc, tuple(float(x) for x in qd), source)
