@@ -1,0 +1,2 @@
+def main() -> None:
+    raise SystemExit("cli not yet written")
