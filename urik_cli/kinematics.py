@@ -245,15 +245,15 @@ def ik_branch(
     q2 = np.arctan2(-a3 * s3 * u + m * v, m * u + a3 * s3 * v)  # eq. (11)
     q4 = q234 - q2 - q3  # eq. (12)
 
-    q = np.stack([q1, q2, q3, q4, q5, q6], axis=-1)
-    q = wrap_to_pi(q)
+    q = wrap_to_pi(np.stack(np.broadcast_arrays(q1, q2, q3, q4, q5, q6), axis=-1))
     c2 = np.cos(q[..., 1])
     c23 = np.cos(q[..., 1] + q[..., 2])
     P3 = (a2 * c2 + a3 * c23 + d5 * np.sin(q234)) / abs(a2)
-    P = np.stack([s3, s5, P3], axis=-1)
+    P = np.stack(np.broadcast_arrays(s3, s5, P3), axis=-1)
     reason = np.where(bad_sh, REASON_SHOULDER,
                       np.where(bad_wr, REASON_WRIST, np.where(bad_el, REASON_ELBOW, REASON_OK)))
-    return q, P, reason.astype(np.int8)
+    reason = np.broadcast_to(reason, q.shape[:-1]).astype(np.int8)
+    return q, P, reason
 
 
 def ik(robot: Robot, T06: ArrayLike, tool: ArrayLike | None = None,

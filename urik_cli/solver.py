@@ -1,0 +1,428 @@
+"""Solver strategies over a pose path: Algorithm 1 (``switch``), fixed branch (ref. [1],
+``fixed``) and all-solutions nearest (Algorithm 2, ``nearest``).
+
+The fast path of Algorithm 1 evaluates the current branch vectorised over a chunk of poses and
+drops into a short sequential loop only inside singular windows (|Pn| < eps_n) or unreachable
+stretches, where the 8 branches of a small block of poses are precomputed at once.
+`solve_reference` is the straightforward per-pose implementation, kept as the test oracle.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .errors import OptionError
+from .kinematics import (
+    BRANCHES,
+    REASON_OK,
+    branch_index,
+    classify,
+    ik_branch,
+    tool_matrix,
+    wrap_to_pi,
+)
+from .robots import HOME_Q, Robot
+from .tolerances import Tolerances
+
+__all__ = [
+    "STRATEGIES",
+    "SELECTIONS",
+    "SolveOptions",
+    "Trajectory",
+    "flange_poses",
+    "solve",
+    "solve_reference",
+    "choose_start",
+    "unwrap_joints",
+]
+
+STRATEGIES = ("switch", "fixed", "nearest")
+SELECTIONS = ("predicted", "previous")
+_TWO_PI = 2.0 * math.pi
+_CHUNK = 8192  # poses per vectorised pass (bounds memory on long paths)
+_BLOCK = 64  # poses per all-branch block inside a singular window
+
+
+@dataclass(frozen=True)
+class SolveOptions:
+    """How to solve a path.
+
+    ``strategy``: "switch" (Algorithm 1), "fixed" (ref. [1]) or "nearest" (Algorithm 2).
+    ``select``: candidate choice inside singular windows: "predicted" (nearest the joints linearly
+    extrapolated from the last two samples; keeps the trajectory differentiable when a crossing
+    falls between samples) or "previous" (the paper's literal criterion, nearest q_prev).
+    ``history``: M >= 2 past samples the 4-bar step extrapolates q6 from (polynomial of degree M-1).
+    ``start_indices`` / ``start_q``: start posture (see `choose_start`).
+    """
+
+    tol: Tolerances
+    strategy: str = "switch"
+    select: str = "predicted"
+    history: int = 2
+    start_indices: tuple[int, int, int] | None = None
+    start_q: tuple[float, ...] | None = None
+    start_source: str = ""
+
+    def __post_init__(self) -> None:
+        if self.strategy not in STRATEGIES:
+            raise OptionError(f"unknown strategy '{self.strategy}'",
+                              fix=f"use one of {', '.join(STRATEGIES)}")
+        if self.select not in SELECTIONS:
+            raise OptionError(f"unknown selection '{self.select}'",
+                              fix=f"use one of {', '.join(SELECTIONS)}")
+        if self.history < 2:
+            raise OptionError("--history must be >= 2 (M of Sec. III-B)")
+        if self.start_indices is not None and (
+            len(self.start_indices) != 3 or any(v not in (-1, 1) for v in self.start_indices)
+        ):
+            raise OptionError(f"start indices must be three of -1/1, got {self.start_indices}",
+                              fix="e.g. --start-indices=1,-1,1")
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """A solved joint path. Shapes: ``q`` (N, 6) [rad], unwrapped (continuous across ±pi);
+    ``indices`` (N, 3) int8 (i, j, k); ``P`` (N, 3); ``reason`` (N,) int8 (0 = reached);
+    ``fourbar`` (N,) bool (4-bar step, Alg. 1 lines 10-13)."""
+
+    q: NDArray[np.float64]
+    indices: NDArray[np.int8]
+    P: NDArray[np.float64]
+    reason: NDArray[np.int8]
+    fourbar: NDArray[np.bool_]
+    strategy: str
+    select: str
+    start_indices: tuple[int, int, int]
+    start_note: str
+    solve_seconds: float
+    notes: tuple[str, ...] = field(default=())
+
+
+def flange_poses(T: ArrayLike, tool: ArrayLike | None) -> NDArray[np.float64]:
+    """TCP poses (N, 4, 4) -> flange poses T06 = T_tcp inv(T_tool)."""
+    T = np.asarray(T, dtype=float)
+    Tt = tool_matrix(tool)
+    return T if Tt is None else T @ np.linalg.inv(Tt)
+
+
+def _all_branches(robot: Robot, T06: NDArray[np.float64]):
+    return ik_branch(robot, T06[:, None], BRANCHES[:, 0], BRANCHES[:, 1], BRANCHES[:, 2])
+
+
+def choose_start(robot: Robot, T0: NDArray[np.float64], opts: SolveOptions
+                 ) -> tuple[tuple[int, int, int], str]:
+    """Start branch: ``start_indices``, else the branch of ``start_q`` (measured joints), else the
+    reachable branch nearest the robot's home configuration."""
+    if opts.start_indices is not None:
+        src = opts.start_source or "--start-indices"
+        return tuple(int(v) for v in opts.start_indices), f"start indices given ({src})"
+    q8, _, r8 = _all_branches(robot, T0[None])
+    q8, r8 = q8[0], r8[0]
+    if opts.start_q is not None:
+        ref = np.asarray(opts.start_q, dtype=float)
+        src = opts.start_source or "--start-q"
+        what = f"branch nearest the start joints ({src})"
+    else:
+        ref = HOME_Q
+        what = "no start posture given: branch nearest the home configuration " \
+               "[0, -pi/2, 0, -pi/2, 0, 0]"
+    d = np.linalg.norm(wrap_to_pi(q8 - ref), axis=1)
+    d = np.where(r8 == REASON_OK, d, np.inf + d)
+    if not np.isfinite(d).any():
+        d = np.linalg.norm(wrap_to_pi(q8 - ref), axis=1)
+    b = int(np.argmin(d))
+    idx = tuple(int(v) for v in BRANCHES[b])
+    if opts.start_q is not None:
+        cls = classify(robot, ref[None])[0]
+        if np.all(cls != 0) and tuple(int(v) for v in cls) != idx:
+            what += f" (the start joints classify as {tuple(int(v) for v in cls)}, but their pose " \
+                    "is not the path's first pose)"
+    return idx, what
+
+
+def _candidate_set(ind: tuple[int, int, int], P: NDArray[np.float64], eps: NDArray[np.float64],
+                   reachable: bool) -> list[int]:
+    """Branch rows for I x J x K of Algorithm 1 lines 15-17. Unreachable poses (clamped) are
+    handled the same way: the factor that vanishes at the clamp frees its index."""
+    i, j, k = ind
+    I_ = (1, -1) if abs(P[2]) < eps[2] else (i,)
+    J_ = (1, -1) if abs(P[1]) < eps[1] else (j,)
+    K_ = (1, -1) if abs(P[0]) < eps[0] else (k,)
+    if not reachable and len(I_) == len(J_) == len(K_) == 1:
+        I_, J_, K_ = (1, -1), (1, -1), (1, -1)
+    return [4 * (a < 0) + 2 * (b < 0) + (c < 0) for a in I_ for b in J_ for c in K_]
+
+
+def _extrapolate(hist: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Next value of the last M samples (M, ...) by the polynomial of degree M-1 through them
+    (M = 2: linear), computed on unwrapped differences."""
+    M = hist.shape[0]
+    h = hist[0] + np.concatenate([np.zeros_like(hist[:1]),
+                                  np.cumsum(wrap_to_pi(np.diff(hist, axis=0)), axis=0)])
+    # Newton forward differences: p(M) = sum_{r=0}^{M-1} Delta^r h[M-1-r] ... use binomial form
+    coef = np.array([(-1) ** (M - 1 - m) * math.comb(M, m) for m in range(M)], dtype=float)
+    # extrapolation to index M of the degree M-1 polynomial through h[0..M-1]:
+    # p(M) = sum_m (-1)^(M-1-m) C(M, m) h[m]
+    return wrap_to_pi(np.tensordot(coef, h, axes=1))
+
+
+class _Walker:
+    """Sequential state of Algorithm 1 / Algorithm 2 selection (wrapped joint space)."""
+
+    def __init__(self, robot: Robot, opts: SolveOptions, q_out: np.ndarray) -> None:
+        self.robot = robot
+        self.opts = opts
+        self.eps = np.asarray(opts.tol.eps, dtype=float)
+        self.eps_w = float(opts.tol.eps_wrist)
+        self.q_out = q_out
+        self.predicted = opts.select == "predicted"
+
+    def reference(self, n: int) -> np.ndarray | None:
+        if n == 0:
+            return None
+        prev = self.q_out[n - 1]
+        if self.predicted and n >= 2:
+            return prev + wrap_to_pi(prev - self.q_out[n - 2])
+        return prev
+
+    def pick(self, n: int, rows: list[int], q8: np.ndarray, r8: np.ndarray) -> int:
+        ref = self.reference(n)
+        if ref is None or len(rows) == 1:
+            ok = [b for b in rows if r8[b] == REASON_OK]
+            return (ok or rows)[0]
+        cand = q8[rows]
+        d = np.linalg.norm(wrap_to_pi(cand - ref), axis=1)
+        reach = r8[rows] == REASON_OK
+        if reach.any():
+            d = np.where(reach, d, np.inf)
+        return rows[int(np.argmin(d))]
+
+    def fourbar(self, n: int, T06: np.ndarray, ind: tuple[int, int, int]) -> tuple[np.ndarray, np.ndarray, int]:
+        """Alg. 1 lines 10-13: q6 extrapolated from the last M samples, q2, q3, q4 from the
+        closure of the 4-bar (both elbow solutions), the one nearest the reference kept."""
+        M = self.opts.history
+        if n < 2:
+            return None, None, -1  # no history: fall back to the regular candidates
+        m = min(M, n)
+        q6 = _extrapolate(self.q_out[n - m:n, 5])
+        i, j, _ = ind
+        ks = np.array([1.0, -1.0])
+        q, P, r = ik_branch(self.robot, T06[None], i, j, ks, q6=q6)
+        ref = self.reference(n)
+        d = np.linalg.norm(wrap_to_pi(q - ref), axis=1)
+        b = int(np.argmin(d))
+        return q[b], P[b], int(ks[b])
+
+
+def _regular_mask(P: np.ndarray, reason: np.ndarray, eps: np.ndarray) -> np.ndarray:
+    return (reason == REASON_OK) & np.all(np.abs(P) >= eps, axis=-1)
+
+
+def _solve_switch(robot: Robot, T06: np.ndarray, start: tuple[int, int, int], opts: SolveOptions,
+                  q_out, ind_out, P_out, reason_out, fb_out) -> None:
+    N = T06.shape[0]
+    eps = np.asarray(opts.tol.eps, dtype=float)
+    walker = _Walker(robot, opts, q_out)
+    cur = start
+    n = 0
+    while n < N:
+        # vectorised pass on the current branch (Alg. 1 lines 4-8)
+        m = min(n + _CHUNK, N)
+        q, P, rs = ik_branch(robot, T06[n:m], *cur)
+        reg = _regular_mask(P, rs, eps)
+        stop = m - n if reg.all() else int(np.argmin(reg))
+        q_out[n:n + stop] = q[:stop]
+        P_out[n:n + stop] = P[:stop]
+        reason_out[n:n + stop] = rs[:stop]
+        ind_out[n:n + stop] = cur
+        n += stop
+        if n == m:
+            continue
+        # sequential window (Alg. 1 lines 9-24), all branches of a block precomputed
+        while n < N:
+            e = min(n + _BLOCK, N)
+            q8, P8, r8 = _all_branches(robot, T06[n:e])
+            left = False
+            for s in range(e - n):
+                b = branch_index(*cur)
+                Pi = P8[s, b]
+                if r8[s, b] == REASON_OK and np.all(np.abs(Pi) >= eps):
+                    left = True
+                    break
+                row = n + s
+                if r8[s, b] == REASON_OK and abs(Pi[1]) < walker.eps_w:
+                    qf, Pf, kf = walker.fourbar(row, T06[row], cur)
+                    if qf is not None:
+                        q_out[row], P_out[row] = qf, Pf
+                        reason_out[row] = REASON_OK
+                        fb_out[row] = True
+                        cur = (cur[0], cur[1], kf)
+                        ind_out[row] = cur
+                        continue
+                rows = _candidate_set(cur, Pi, eps, bool(r8[s, b] == REASON_OK))
+                best = walker.pick(row, rows, q8[s], r8[s])
+                q_out[row], P_out[row], reason_out[row] = q8[s, best], P8[s, best], r8[s, best]
+                cur = tuple(int(v) for v in BRANCHES[best])
+                ind_out[row] = cur
+            n += s if left else (e - n)
+            if left:
+                break
+
+
+def _solve_fixed(robot, T06, start, q_out, ind_out, P_out, reason_out) -> None:
+    N = T06.shape[0]
+    for n in range(0, N, _CHUNK):
+        m = min(n + _CHUNK, N)
+        q, P, rs = ik_branch(robot, T06[n:m], *start)
+        q_out[n:m], P_out[n:m], reason_out[n:m] = q, P, rs
+    ind_out[:] = start
+
+
+def _solve_nearest(robot, T06, start, q_out, ind_out, P_out, reason_out) -> None:
+    """Algorithm 2: all 8 solutions at every pose; keep the (reachable) one nearest the previous.
+    The 8x8 transition table nearest[n, b_prev] is computed vectorised; the walk is a table
+    lookup per pose."""
+    N = T06.shape[0]
+    b = int(branch_index(*start))
+    prev_q8 = None
+    for n0 in range(0, N, _CHUNK):
+        m = min(n0 + _CHUNK, N)
+        q8, P8, r8 = _all_branches(robot, T06[n0:m])
+        if prev_q8 is None:
+            prevs = np.concatenate([q8[:1], q8[:-1]], axis=0)
+        else:
+            prevs = np.concatenate([prev_q8[None], q8[:-1]], axis=0)
+        # D[n, a, c] = |wrap(q8[n, c] - q8[n-1, a])|
+        D = np.linalg.norm(wrap_to_pi(q8[:, None, :, :] - prevs[:, :, None, :]), axis=-1)
+        reach = r8 == REASON_OK
+        any_reach = reach.any(axis=1)
+        D = np.where((reach | ~any_reach[:, None])[:, None, :], D, np.inf)
+        nxt = np.argmin(D, axis=2).tolist()
+        rows = np.empty(m - n0, dtype=np.intp)
+        start_row = 0
+        if n0 == 0:
+            if not reach[0, b] and any_reach[0]:
+                pass  # keep the requested start branch even if clamped; reported as unreachable
+            rows[0] = b
+            start_row = 1
+        for s in range(start_row, m - n0):
+            b = nxt[s][b]
+            rows[s] = b
+        sel = np.arange(m - n0)
+        q_out[n0:m] = q8[sel, rows]
+        P_out[n0:m] = P8[sel, rows]
+        reason_out[n0:m] = r8[sel, rows]
+        ind_out[n0:m] = BRANCHES[rows]
+        prev_q8 = q8[-1]
+
+
+def unwrap_joints(qw: NDArray[np.float64], robot: Robot,
+                  start_q: ArrayLike | None = None) -> NDArray[np.float64]:
+    """Continuous joints from wrapped ones: each step is the wrapped difference (no 2pi jumps).
+
+    The first row is placed within pi of ``start_q`` when given (the robot's measured joints),
+    else in (-pi, pi], then shifted by whole turns per joint if that brings the whole
+    trajectory inside the robot's limits. Exact: q = qw + 2 pi * turns (no drift)."""
+    qw = np.asarray(qw, dtype=float)
+    if qw.shape[0] == 0:
+        return qw.copy()
+    d = wrap_to_pi(np.diff(qw, axis=0))
+    first = qw[0].copy()
+    if start_q is not None:
+        sq = np.asarray(start_q, dtype=float)
+        first = sq + wrap_to_pi(qw[0] - sq)
+    approx = first + np.concatenate([np.zeros((1, 6)), np.cumsum(d, axis=0)])
+    turns = np.round((approx - qw) / _TWO_PI)
+    q = qw + _TWO_PI * turns
+    if start_q is None:
+        lo, hi = robot.lower, robot.upper
+        qmin, qmax = q.min(axis=0), q.max(axis=0)
+        for h in range(6):
+            if qmin[h] >= lo[h] and qmax[h] <= hi[h]:
+                continue
+            for sh in (-1, 1, -2, 2):
+                if qmin[h] + sh * _TWO_PI >= lo[h] and qmax[h] + sh * _TWO_PI <= hi[h]:
+                    q[:, h] += sh * _TWO_PI
+                    break
+    return q
+
+
+def solve(robot: Robot, T: ArrayLike, opts: SolveOptions, tool: ArrayLike | None = None
+          ) -> Trajectory:
+    """Solve TCP poses ``T`` (N, 4, 4) with the chosen strategy; see `SolveOptions`."""
+    T06 = flange_poses(T, tool)
+    N = T06.shape[0]
+    t0 = time.perf_counter()
+    start, note = choose_start(robot, T06[0], opts)
+    q_w = np.empty((N, 6))
+    ind = np.empty((N, 3), dtype=np.int8)
+    P = np.empty((N, 3))
+    reason = np.empty(N, dtype=np.int8)
+    fb = np.zeros(N, dtype=bool)
+    if opts.strategy == "switch":
+        _solve_switch(robot, T06, start, opts, q_w, ind, P, reason, fb)
+    elif opts.strategy == "fixed":
+        _solve_fixed(robot, T06, start, q_w, ind, P, reason)
+    else:
+        _solve_nearest(robot, T06, start, q_w, ind, P, reason)
+    q = unwrap_joints(q_w, robot, opts.start_q)
+    dt = time.perf_counter() - t0
+    return Trajectory(q, ind, P, reason, fb, opts.strategy, opts.select, start, note, dt)
+
+
+def solve_reference(robot: Robot, T: ArrayLike, opts: SolveOptions,
+                    tool: ArrayLike | None = None) -> Trajectory:
+    """Per-pose implementation of the same strategies, line by line as Algorithm 1/2 read.
+    Slow; the oracle `solve` is tested against."""
+    T06 = flange_poses(T, tool)
+    N = T06.shape[0]
+    t0 = time.perf_counter()
+    start, note = choose_start(robot, T06[0], opts)
+    eps = np.asarray(opts.tol.eps, dtype=float)
+    q_w = np.empty((N, 6))
+    ind = np.empty((N, 3), dtype=np.int8)
+    P = np.empty((N, 3))
+    reason = np.empty(N, dtype=np.int8)
+    fb = np.zeros(N, dtype=bool)
+    walker = _Walker(robot, opts, q_w)
+    cur = start
+    for n in range(N):
+        q8, P8, r8 = _all_branches(robot, T06[n:n + 1])
+        q8, P8, r8 = q8[0], P8[0], r8[0]
+        b = int(branch_index(*cur))
+        if opts.strategy == "fixed":
+            best = b
+        elif opts.strategy == "nearest":
+            if n == 0:
+                best = b
+            else:
+                d = np.linalg.norm(wrap_to_pi(q8 - q_w[n - 1]), axis=1)
+                if (r8 == REASON_OK).any():
+                    d = np.where(r8 == REASON_OK, d, np.inf)
+                best = int(np.argmin(d))
+        else:
+            Pi = P8[b]
+            if r8[b] == REASON_OK and np.all(np.abs(Pi) >= eps):
+                best = b
+            else:
+                best = None
+                if r8[b] == REASON_OK and abs(Pi[1]) < walker.eps_w:
+                    qf, Pf, kf = walker.fourbar(n, T06[n], cur)
+                    if qf is not None:
+                        q_w[n], P[n], reason[n], fb[n] = qf, Pf, REASON_OK, True
+                        cur = (cur[0], cur[1], kf)
+                        ind[n] = cur
+                        continue
+                rows = _candidate_set(cur, Pi, eps, bool(r8[b] == REASON_OK))
+                best = walker.pick(n, rows, q8, r8)
+        q_w[n], P[n], reason[n] = q8[best], P8[best], r8[best]
+        cur = tuple(int(v) for v in BRANCHES[best])
+        ind[n] = cur
+    q = unwrap_joints(q_w, robot, opts.start_q)
+    dt = time.perf_counter() - t0
+    return Trajectory(q, ind, P, reason, fb, opts.strategy, opts.select, start, note, dt)
