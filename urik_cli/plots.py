@@ -1,0 +1,667 @@
+"""PNG figures of a `urik solve` output folder: joints, Jacobian factors, joint speeds, TCP path.
+
+matplotlib is the optional extra ``plot``; it is imported inside the functions only. Figures are
+drawn on a bare ``matplotlib.figure.Figure`` with the Agg canvas (no pyplot, hence no global
+figure registry and no display). Same input -> same bytes: no software tag, no date.
+
+Long results are decimated before drawing (`MAX_POINTS` per line, min/max per bucket so that
+peaks and jumps stay visible, event samples always kept): a 1,000,000-row result plots in
+seconds.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .errors import InputError, OptionError, OutputError
+from .robots import BUILTIN, Robot, get_robot
+
+__all__ = [
+    "FigureInfo",
+    "PlotData",
+    "JOINTS_HEADER",
+    "MAX_POINTS",
+    "load_plot_data",
+    "singular_runs",
+    "decimate",
+    "plot_outputs",
+    "plot_compare",
+]
+
+FloatArray = NDArray[np.float64]
+
+#: Header of ``joints.csv`` as `urik solve` writes it.
+JOINTS_HEADER = "step,t,q1,q2,q3,q4,q5,q6,i,j,k,P1,P2,P3,event"
+#: At most this many points (plus kept event samples) are drawn per line.
+MAX_POINTS = 5000
+
+_FACTOR_NAMES = ("P1 (elbow)", "P2 (wrist)", "P3 (shoulder)")
+_FACTOR_COLOURS = ("tab:orange", "tab:purple", "tab:green")
+_JOINT_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
+#: Joints moved by the 4-bar linkage at an exact wrist singularity (Sec. III-B, Fig. 9).
+_FOURBAR_JOINTS = (1, 2, 3, 5)
+#: Events that are always kept by the decimation.
+_KEEP_EVENTS = ("branch_switch", "fourbar", "singular_enter", "singular_leave", "jump")
+
+
+@dataclass(frozen=True)
+class FigureInfo:
+    """What a written figure shows (for tests and reports, not pixels).
+
+    ``n_switch_markers``: branch switches drawn (one per ``branch_switch`` row);
+    ``n_fourbar_markers``: 4-bar steps marked (one per ``fourbar`` row);
+    ``n_shaded_windows``: contiguous runs of ``|Pn| < eps_n`` shaded, summed over n = 1..3;
+    ``n_lines``: data curves drawn (limit lines, bands and markers not counted).
+    """
+
+    path: Path
+    n_switch_markers: int
+    n_fourbar_markers: int
+    n_shaded_windows: int
+    n_lines: int
+
+
+@dataclass(frozen=True)
+class PlotData:
+    """One solved trajectory, as read from an output folder (or handed over by the solver).
+
+    t (N,) [s]; q (N, 6) [rad]; ijk (N, 3) int branch indices; P (N, 3) Jacobian factors of
+    eq. (14); events: N strings, each empty or ``|``-joined event kinds; eps (3,) switching
+    tolerances of eq. (17); tool: 4x4 flange->TCP or None; source: label for titles.
+    """
+
+    t: FloatArray
+    q: FloatArray
+    ijk: NDArray[np.int64]
+    P: FloatArray
+    events: tuple[str, ...]
+    robot: Robot
+    strategy: str
+    eps: FloatArray
+    tool: FloatArray | None
+    source: str
+
+    @property
+    def n(self) -> int:
+        return int(self.t.shape[0])
+
+    def has_event(self, kind: str) -> NDArray[np.bool_]:
+        """(N,) mask of the rows whose event column contains ``kind``."""
+        return np.fromiter((kind in e.split("|") if e else False for e in self.events),
+                           dtype=bool, count=self.n)
+
+
+# --------------------------------------------------------------------------------------------
+# reading
+
+
+def _read_report(path: Path) -> dict[str, Any]:
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InputError(
+            "report.json is missing: this is not a `urik solve` output folder",
+            where=str(path),
+            fix="plot the folder given to `urik solve ... --out DIR`",
+        ) from None
+    except OSError as e:
+        raise InputError(f"cannot read report.json: {e.strerror}", where=str(path)) from None
+    try:
+        doc = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise InputError(f"not valid JSON: {e.msg}", where=f"{path}:{e.lineno}:{e.colno}",
+                         fix="re-run `urik solve` to rewrite it") from None
+    if not isinstance(doc, dict):
+        raise InputError("report.json must hold a JSON object", where=str(path))
+    return doc
+
+
+def _robot_from_report(doc: Mapping[str, Any], where: str) -> Robot:
+    name = doc.get("robot")
+    if not isinstance(name, str) or not name:
+        raise InputError("no robot name", where=f"{where}: robot",
+                         fix="re-run `urik solve` to rewrite report.json")
+    key = name.strip().lower().replace("-", "").replace("_", "")
+    if key in BUILTIN:
+        robot = get_robot(name)
+    else:
+        dh = doc.get("robot_dh")
+        if not isinstance(dh, Mapping):
+            raise InputError(f"robot '{name}' is not built in and robot_dh is missing",
+                             where=f"{where}: robot_dh",
+                             fix="re-run `urik solve` to rewrite report.json")
+        try:
+            robot = Robot(name, **{k: float(dh[k]) for k in ("d1", "a2", "a3", "d4", "d5", "d6")})
+        except (KeyError, TypeError, ValueError) as e:
+            raise InputError(f"robot_dh is incomplete or not numeric ({e})",
+                             where=f"{where}: robot_dh") from None
+    over: dict[str, tuple[float, ...]] = {}
+    for key in ("q_min", "q_max", "qdot_max"):
+        v = doc.get(key)
+        if v is None:
+            continue
+        try:
+            arr = np.asarray(v, dtype=float)
+        except (TypeError, ValueError):
+            raise InputError(f"{key} must be 6 numbers", where=f"{where}: {key}") from None
+        if arr.shape != (6,) or not np.all(np.isfinite(arr)):
+            raise InputError(f"{key} must be 6 finite numbers", where=f"{where}: {key}")
+        over[key] = tuple(float(x) for x in arr)
+    return replace(robot, **over) if over else robot
+
+
+def _eps_from_report(doc: Mapping[str, Any], where: str) -> FloatArray:
+    try:
+        eps = np.asarray(doc["eps"], dtype=float)
+    except KeyError:
+        raise InputError("eps is missing", where=f"{where}: eps",
+                         fix="re-run `urik solve` to rewrite report.json") from None
+    except (TypeError, ValueError):
+        raise InputError("eps must be three numbers", where=f"{where}: eps") from None
+    if eps.shape != (3,) or not np.all(np.isfinite(eps)) or np.any(eps < 0):
+        raise InputError("eps must be three finite non-negative numbers", where=f"{where}: eps")
+    return eps
+
+
+def _tool_from_report(doc: Mapping[str, Any], where: str) -> FloatArray | None:
+    tool = doc.get("tool")
+    if tool is None:
+        return None
+    try:
+        T = np.asarray(tool, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError("tool must be a 4x4 matrix or null", where=f"{where}: tool") from None
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        raise InputError("tool must be a 4x4 matrix or null", where=f"{where}: tool")
+    return T
+
+
+def _read_joints(path: Path) -> tuple[FloatArray, list[str]]:
+    """Numeric columns (N, 14) and the event column (N strings) of joints.csv."""
+    try:
+        with path.open(encoding="utf-8", newline="") as f:
+            lines = f.read().splitlines()
+    except FileNotFoundError:
+        raise InputError("joints.csv is missing", where=str(path),
+                         fix="plot the folder given to `urik solve ... --out DIR`") from None
+    except OSError as e:
+        raise InputError(f"cannot read joints.csv: {e.strerror}", where=str(path)) from None
+    if not lines or lines[0].strip() != JOINTS_HEADER:
+        got = lines[0][:80] if lines else "(empty file)"
+        raise InputError(f"unexpected header {got!r}", where=f"{path}:1",
+                         fix=f"joints.csv must start with {JOINTS_HEADER}")
+    rows = lines[1:]
+    while rows and not rows[-1].strip():
+        rows.pop()
+    if not rows:
+        raise InputError("joints.csv has no rows", where=str(path),
+                         fix="the solve produced no poses; check the path file")
+    try:
+        num = np.loadtxt(rows, delimiter=",", usecols=range(14), dtype=float, ndmin=2)
+    except ValueError as e:
+        raise InputError(f"a row is not numeric: {e}", where=str(path),
+                         fix="re-run `urik solve` to rewrite joints.csv") from None
+    events = [r.rpartition(",")[2].strip() for r in rows]
+    return num, events
+
+
+def _source_label(doc: Mapping[str, Any], out_dir: Path) -> str:
+    for key in ("input", "path_file", "source", "path"):
+        v = doc.get(key)
+        if isinstance(v, str) and v:
+            return Path(v).name
+    return f"{out_dir.name}/joints.csv"
+
+
+def load_plot_data(out_dir: str | Path) -> PlotData:
+    """Read ``joints.csv`` and ``report.json`` of a `urik solve` output folder.
+
+    Raises `InputError` naming the file (and key) when either is missing or malformed."""
+    out_dir = Path(out_dir)
+    rep_path = out_dir / "report.json"
+    doc = _read_report(rep_path)
+    where = str(rep_path)
+    robot = _robot_from_report(doc, where)
+    eps = _eps_from_report(doc, where)
+    tool = _tool_from_report(doc, where)
+    num, events = _read_joints(out_dir / "joints.csv")
+    return PlotData(
+        t=np.ascontiguousarray(num[:, 1]),
+        q=np.ascontiguousarray(num[:, 2:8]),
+        ijk=num[:, 8:11].astype(np.int64),
+        P=np.ascontiguousarray(num[:, 11:14]),
+        events=tuple(events),
+        robot=robot,
+        strategy=str(doc.get("strategy", "?")),
+        eps=eps,
+        tool=tool,
+        source=_source_label(doc, out_dir),
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# data reduction
+
+
+def singular_runs(P: FloatArray, eps: FloatArray) -> list[NDArray[np.intp]]:
+    """Per factor n, the contiguous runs of ``|Pn| < eps_n`` as an (R_n, 2) array of
+    [first, last] row indices (inclusive). P (N, 3), eps (3,)."""
+    inside = np.abs(np.asarray(P, dtype=float)) < np.asarray(eps, dtype=float)  # NaN -> False
+    out = []
+    for n in range(3):
+        m = np.concatenate([[False], inside[:, n], [False]]).astype(np.int8)
+        d = np.diff(m)
+        starts = np.flatnonzero(d == 1)
+        ends = np.flatnonzero(d == -1) - 1
+        out.append(np.stack([starts, ends], axis=1))
+    return out
+
+
+def decimate(y: FloatArray, max_points: int = MAX_POINTS,
+             keep: NDArray[np.intp] | None = None) -> list[NDArray[np.intp]]:
+    """Row indices to draw for each column of y (N, m): min and max of each of
+    ``max_points // 2`` buckets (peaks and jumps survive), first and last row, and ``keep``.
+    Returns m sorted index arrays; all rows when N <= max_points."""
+    y = np.asarray(y, dtype=float)
+    if y.ndim == 1:
+        y = y[:, None]
+    n, m = y.shape
+    if n <= max_points:
+        return [np.arange(n)] * m
+    buckets = max(1, max_points // 2)
+    size = n // buckets
+    used = buckets * size
+    block = y[:used].reshape(buckets, size, m)
+    # NaN-safe arg-extrema: NaN rows rank as neither min nor max
+    lo = np.where(np.isnan(block), np.inf, block).argmin(axis=1)
+    hi = np.where(np.isnan(block), -np.inf, block).argmax(axis=1)
+    base = (np.arange(buckets) * size)[:, None]
+    extra = [np.array([0, n - 1]), np.arange(used, n)]
+    if keep is not None:
+        extra.append(np.asarray(keep, dtype=np.intp))
+    tail = np.concatenate(extra)
+    return [np.unique(np.concatenate([lo[:, c] + base[:, 0], hi[:, c] + base[:, 0], tail]))
+            for c in range(m)]
+
+
+def _keep_rows(data: PlotData, max_points: int) -> NDArray[np.intp]:
+    mask = np.zeros(data.n, dtype=bool)
+    for kind in _KEEP_EVENTS:
+        mask |= data.has_event(kind)
+    idx = np.flatnonzero(mask)
+    if idx.size > max_points:  # more events than points: thin them, extremes still kept
+        idx = idx[np.linspace(0, idx.size - 1, max_points).astype(np.intp)]
+    return idx
+
+
+# --------------------------------------------------------------------------------------------
+# drawing helpers
+
+
+def _mpl() -> Any:
+    """The matplotlib modules urik draws with (Figure + Agg canvas), or an OptionError."""
+    try:
+        import matplotlib
+    except ImportError:
+        raise OptionError("plotting needs matplotlib", fix="pip install 'urik[plot]'") from None
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    del matplotlib
+    return Figure, FigureCanvasAgg
+
+
+def _save(fig: Any, path: Path, dpi: int) -> None:
+    """Write ``fig`` to ``path`` atomically (temp file in the same folder, then os.replace)."""
+    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.png")
+    try:
+        fig.savefig(tmp, format="png", dpi=dpi, metadata={"Software": None})
+        os.replace(tmp, path)
+    except OSError as e:
+        tmp.unlink(missing_ok=True)
+        raise OutputError(f"cannot write figure: {e.strerror}", where=str(path),
+                          fix="check the folder exists and is writable") from None
+
+
+def _new_figure(size: tuple[float, float]) -> Any:
+    Figure, FigureCanvasAgg = _mpl()
+    fig = Figure(figsize=size, layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _windows_x(t: FloatArray, runs: NDArray[np.intp]) -> list[tuple[float, float]]:
+    """(x0, width) of each run, widened by half a sample on each side (a 1-sample run shows)."""
+    if runs.size == 0:
+        return []
+    n = t.size
+    dt = np.diff(t) if n > 1 else np.array([1.0])
+    s, e = runs[:, 0], runs[:, 1]
+    left = t[s] - 0.5 * np.where(s > 0, dt[np.maximum(s - 1, 0)], dt[np.minimum(s, n - 2)])
+    right = t[e] + 0.5 * np.where(e < n - 1, dt[np.minimum(e, n - 2)], dt[np.maximum(e - 1, 0)])
+    left = np.maximum(left, t[0] - 0.5 * dt[0]) if n > 1 else left
+    return [(float(a), float(b - a)) for a, b in zip(left, right)]
+
+
+def _shade(ax: Any, t: FloatArray, runs: list[NDArray[np.intp]], label: bool) -> None:
+    for n in range(3):
+        xr = _windows_x(t, runs[n])
+        if not xr:
+            continue
+        ax.broken_barh(xr, (0.0, 1.0), transform=ax.get_xaxis_transform(),
+                       facecolor=_FACTOR_COLOURS[n], alpha=0.18, edgecolor="none", zorder=0,
+                       label=f"|P{n + 1}| < ε{n + 1} {_FACTOR_NAMES[n].split()[1]}" if label else None)
+
+
+def _vlines(ax: Any, ts: FloatArray, label: str | None) -> None:
+    if ts.size:
+        ax.vlines(ts, 0.0, 1.0, transform=ax.get_xaxis_transform(), colors="black",
+                  linestyles="-", linewidth=0.9, alpha=0.75, zorder=3, label=label)
+
+
+def _xlim(ax: Any, t: FloatArray) -> None:
+    if t.size > 1 and t[-1] > t[0]:
+        ax.set_xlim(float(t[0]), float(t[-1]))
+    else:
+        ax.set_xlim(float(t[0]) - 0.5, float(t[0]) + 0.5)
+
+
+def _title(data: PlotData, what: str) -> str:
+    return f"{what} — {data.robot.name}, strategy '{data.strategy}', {data.source}"
+
+
+def _near_limits(lo: float, hi: float, q_min: float, q_max: float) -> list[float]:
+    """The joint limits worth drawing: those within half the data span (at least 20°) of the
+    data range; farther ones would only flatten the curve."""
+    reach = max(0.5 * (hi - lo), math.radians(20.0))
+    return [v for v in (q_min, q_max) if lo - reach <= v <= hi + reach]
+
+
+# --------------------------------------------------------------------------------------------
+# figures
+
+
+def _plot_joints(data: PlotData, path: Path, dpi: int, keep: NDArray[np.intp],
+                 runs: list[NDArray[np.intp]]) -> FigureInfo:
+    t, q = data.t, data.q
+    deg = np.degrees(q)
+    sw = data.has_event("branch_switch")
+    fb = np.flatnonzero(data.has_event("fourbar"))
+    fig = _new_figure((10.0, 11.0))
+    axes = fig.subplots(6, 1, sharex=True)
+    idx = decimate(deg, keep=keep)
+    lo_lim, hi_lim = np.degrees(data.robot.lower), np.degrees(data.robot.upper)
+    for h, ax in enumerate(axes):
+        ax.plot(t[idx[h]], deg[idx[h], h], color=_JOINT_COLOURS[h], linewidth=1.2,
+                label=f"q{h + 1}")
+        finite = deg[:, h][np.isfinite(deg[:, h])]
+        if finite.size:
+            for v in _near_limits(float(finite.min()), float(finite.max()),
+                                  float(lo_lim[h]), float(hi_lim[h])):
+                ax.axhline(v, color="crimson", linestyle="--", linewidth=1.0,
+                           label="joint limit")
+        _shade(ax, t, runs, label=(h == 0))
+        _vlines(ax, t[sw], "branch switch" if h == 0 else None)
+        if fb.size and h in _FOURBAR_JOINTS:
+            ax.plot(t[fb], deg[fb, h], linestyle="none", marker="D", markersize=4,
+                    markerfacecolor="white", markeredgecolor="black", zorder=4,
+                    label="4-bar step")
+        ax.set_ylabel(f"q{h + 1} [deg]")
+        ax.grid(True, alpha=0.3)
+        _xlim(ax, t)
+    # one legend for the whole figure, from the artists of every axes (deduplicated)
+    handles: dict[str, Any] = {}
+    for ax in axes:
+        for hd, lb in zip(*ax.get_legend_handles_labels()):
+            if not lb.startswith("q"):
+                handles.setdefault(lb, hd)
+    if handles:
+        fig.legend(list(handles.values()), list(handles), loc="outside lower center",
+                   ncol=min(4, len(handles)), fontsize="small")
+    axes[-1].set_xlabel("t [s]")
+    fig.suptitle(_title(data, "Joint angles"))
+    _save(fig, path, dpi)
+    return FigureInfo(path, int(sw.sum()), int(fb.size), sum(len(r) for r in runs), 6)
+
+
+def _plot_factors(data: PlotData, path: Path, dpi: int, keep: NDArray[np.intp],
+                  runs: list[NDArray[np.intp]]) -> FigureInfo:
+    t, P, eps = data.t, data.P, data.eps
+    sw = data.has_event("branch_switch")
+    fig = _new_figure((10.0, 9.0))
+    axes = fig.subplots(6, 1, sharex=True, height_ratios=[3, 3, 3, 1, 1, 1])
+    idx = decimate(P, keep=keep)
+    for n in range(3):
+        ax = axes[n]
+        e = float(eps[n])
+        ax.axhspan(-e, e, color=_FACTOR_COLOURS[n], alpha=0.25, linewidth=0,
+                   label=f"±ε{n + 1} = {e:.3g}")
+        ax.axhline(0.0, color="grey", linewidth=0.6)
+        ax.plot(t[idx[n]], P[idx[n], n], color=_FACTOR_COLOURS[n], linewidth=1.2,
+                label=_FACTOR_NAMES[n])
+        _shade(ax, t, [runs[m] if m == n else runs[m][:0] for m in range(3)], label=False)
+        _vlines(ax, t[sw], "branch switch" if n == 0 else None)
+        if e > 0:
+            # linear inside ±eps, logarithmic outside: the band and the whole swing both read
+            ax.set_yscale("symlog", linthresh=e, linscale=1.0)
+        ax.set_ylabel(f"P{n + 1} [-]\n(symlog)" if e > 0 else f"P{n + 1} [-]")
+        ax.legend(loc="upper right", fontsize="small")
+        ax.grid(True, alpha=0.3)
+    names = ("i (shoulder)", "j (wrist)", "k (elbow)")
+    didx = decimate(data.ijk.astype(float), keep=keep)
+    for c in range(3):
+        ax = axes[3 + c]
+        ax.step(t[didx[c]], data.ijk[didx[c], c], where="post", color="black", linewidth=1.2)
+        _vlines(ax, t[sw], None)
+        ax.set_ylim(-1.5, 1.5)
+        ax.set_yticks([-1, 0, 1])
+        ax.set_ylabel(names[c], rotation=0, ha="right", va="center")
+        ax.grid(True, alpha=0.3)
+    for ax in axes:
+        _xlim(ax, t)
+    axes[-1].set_xlabel("t [s]")
+    fig.suptitle(_title(data, "Jacobian factors (eq. 14) and branch indices"))
+    _save(fig, path, dpi)
+    return FigureInfo(path, int(sw.sum()), 0, sum(len(r) for r in runs), 6)
+
+
+def _plot_speeds(data: PlotData, path: Path, dpi: int, keep: NDArray[np.intp]) -> FigureInfo:
+    t, q = data.t, data.q
+    lim = np.degrees(data.robot.speeds)
+    fig = _new_figure((10.0, 11.0))
+    axes = fig.subplots(6, 1, sharex=True)
+    n_lines = 0
+    if data.n >= 2:
+        dt = np.diff(t)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            qd = np.degrees(np.diff(q, axis=0)) / dt[:, None]
+        qd[~(dt > 0)] = np.nan  # repeated or decreasing time stamps: no speed, a gap
+        tm = 0.5 * (t[1:] + t[:-1])
+        kk = np.unique(np.clip(np.concatenate([keep - 1, keep]), 0, data.n - 2))
+        idx = decimate(qd, keep=kk)
+        ratio = np.abs(qd) / lim
+        peak = np.where(np.isnan(ratio), -np.inf, ratio).max(axis=0)
+        worst = int(np.argmax(peak))
+        note = (f"peak |q̇|/q̇max = {peak[worst]:.2f} (q{worst + 1})"
+                if np.isfinite(peak[worst]) else "no valid time steps")
+        n_lines = 6
+    else:
+        note = "one sample: no speeds"
+    for h, ax in enumerate(axes):
+        L = float(lim[h])
+        ax.axhline(L, color="crimson", linestyle="--", linewidth=1.0, label="±q̇max")
+        ax.axhline(-L, color="crimson", linestyle="--", linewidth=1.0)
+        ax.axhline(0.0, color="grey", linewidth=0.6)
+        top = 1.15 * L
+        if data.n >= 2:
+            ax.plot(tm[idx[h]], qd[idx[h], h], color=_JOINT_COLOURS[h], linewidth=1.0,
+                    label=f"q̇{h + 1}")
+            over = np.abs(qd[:, h]) > L
+            if over.any():
+                oi = np.flatnonzero(over)[:MAX_POINTS]
+                ax.plot(tm[oi], qd[oi, h], linestyle="none", marker=".", color="crimson",
+                        markersize=3, label="over limit")
+            col = qd[:, h][np.isfinite(qd[:, h])]
+            if col.size:
+                top = max(top, 1.05 * float(np.abs(col).max()))
+        ax.set_ylim(-top, top)
+        ax.set_ylabel(f"q̇{h + 1} [deg/s]")
+        ax.legend(loc="upper right", fontsize="x-small", ncol=3)
+        ax.grid(True, alpha=0.3)
+        _xlim(ax, t)
+    axes[-1].set_xlabel("t [s]")
+    fig.suptitle(_title(data, f"Joint speeds (finite differences), {note}"))
+    _save(fig, path, dpi)
+    return FigureInfo(path, 0, 0, 0, n_lines)
+
+
+def _plot_tcp(data: PlotData, path: Path, dpi: int, keep: NDArray[np.intp]) -> FigureInfo:
+    from matplotlib.colors import LogNorm
+    from mpl_toolkits.mplot3d.art3d import Line3DCollection
+
+    from .kinematics import fk
+
+    sw = np.flatnonzero(data.has_event("branch_switch"))
+    fb = np.flatnonzero(data.has_event("fourbar"))
+    # one index set for x, y, z: the union of each coordinate's extremes
+    q = data.q
+    good = np.all(np.isfinite(q), axis=1)
+    rows = np.flatnonzero(good)
+    fig = _new_figure((9.0, 8.0))
+    ax = fig.add_subplot(projection="3d")
+    n_lines = 0
+    if rows.size:
+        p_all = fk(data.robot, q[rows], data.tool)[:, :3, 3]
+        kpos = np.searchsorted(rows, keep[np.isin(keep, rows)])
+        sel = np.unique(np.concatenate(decimate(p_all, keep=kpos)))
+        p = p_all[sel]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            near = np.min(np.abs(data.P[rows[sel]]) / np.where(data.eps > 0, data.eps, np.nan),
+                          axis=1, initial=np.inf, where=np.isfinite(data.P[rows[sel]])
+                          & (data.eps > 0))
+        near = np.where(np.isfinite(near), near, 1e3)
+        vmin, vmax = 0.1, float(np.clip(near.max(), 10.0, 1e3))
+        c = np.clip(near, vmin, vmax)
+        norm = LogNorm(vmin=vmin, vmax=vmax)
+        if p.shape[0] >= 2:
+            seg = np.stack([p[:-1], p[1:]], axis=1)
+            lc = Line3DCollection(seg, cmap="viridis", norm=norm, linewidth=2.0)
+            lc.set_array(np.minimum(c[:-1], c[1:]))
+            ax.add_collection3d(lc)
+            cb = fig.colorbar(lc, ax=ax, shrink=0.7, pad=0.08)
+        else:
+            sc = ax.scatter(p[:, 0], p[:, 1], p[:, 2], c=c, cmap="viridis", norm=norm, s=30)
+            cb = fig.colorbar(sc, ax=ax, shrink=0.7, pad=0.08)
+        cb.set_label("nearness to singularity  min_n |Pn|/εn  [-]  (log, clipped; <1 inside)")
+        n_lines = 1
+        ax.scatter(*p[0], color="tab:green", s=60, marker="o", label="start", depthshade=False)
+        ax.scatter(*p[-1], color="tab:red", s=60, marker="s", label="end", depthshade=False)
+        ps = fk(data.robot, q[sw[good[sw]]], data.tool)[:, :3, 3] if sw.size else None
+        if ps is not None and ps.size:
+            ax.scatter(ps[:, 0], ps[:, 1], ps[:, 2], color="black", marker="x", s=50,
+                       label="branch switch", depthshade=False)
+        pf = fk(data.robot, q[fb[good[fb]]], data.tool)[:, :3, 3] if fb.size else None
+        if pf is not None and pf.size:
+            ax.scatter(pf[:, 0], pf[:, 1], pf[:, 2], facecolor="white", edgecolor="black",
+                       marker="D", s=30, label="4-bar step", depthshade=False)
+        lo, hi = p_all.min(axis=0), p_all.max(axis=0)
+        mid, half = 0.5 * (lo + hi), max(0.5 * float(np.max(hi - lo)), 0.01)
+        ax.set_xlim(mid[0] - half, mid[0] + half)
+        ax.set_ylim(mid[1] - half, mid[1] + half)
+        ax.set_zlim(mid[2] - half, mid[2] + half)
+        ax.set_box_aspect((1, 1, 1))
+        ax.legend(loc="upper left", fontsize="small")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    what = "TCP path (base frame)" + ("" if data.tool is not None else ", flange (no tool)")
+    fig.suptitle(_title(data, what))
+    _save(fig, path, dpi)
+    return FigureInfo(path, int(sw.size), int(fb.size), 0, n_lines)
+
+
+def plot_outputs(out_dir: str | Path, *, data: PlotData | None = None,
+                 dpi: int = 110) -> dict[str, FigureInfo]:
+    """Write ``joints.png``, ``factors.png``, ``speeds.png`` and ``tcp_path.png`` into
+    ``out_dir`` (each atomically) and return what each shows, keyed by figure stem.
+
+    ``data``: the trajectory when the caller already holds it (else read from ``out_dir`` by
+    `load_plot_data`). Lines are decimated to at most `MAX_POINTS` points (min/max per bucket,
+    branch-switch, 4-bar and singular enter/leave samples always kept), so a 1,000,000-row
+    result takes seconds. Singular windows are the runs of ``|Pn| < eps_n`` (eq. 17).
+    Raises `InputError` (missing/malformed files), `OptionError` (no matplotlib),
+    `OutputError` (folder not writable)."""
+    out_dir = Path(out_dir)
+    if dpi < 30 or dpi > 600:
+        raise OptionError(f"dpi must be in [30, 600], got {dpi}", fix="e.g. dpi=110")
+    _mpl()
+    if data is None:
+        data = load_plot_data(out_dir)
+    if not out_dir.is_dir():
+        raise OutputError("output folder does not exist", where=str(out_dir))
+    keep = _keep_rows(data, MAX_POINTS)
+    runs = singular_runs(data.P, data.eps)
+    return {
+        "joints": _plot_joints(data, out_dir / "joints.png", dpi, keep, runs),
+        "factors": _plot_factors(data, out_dir / "factors.png", dpi, keep, runs),
+        "speeds": _plot_speeds(data, out_dir / "speeds.png", dpi, keep),
+        "tcp_path": _plot_tcp(data, out_dir / "tcp_path.png", dpi, keep),
+    }
+
+
+def plot_compare(results: dict[str, tuple[np.ndarray, np.ndarray]], out: str | Path,
+                 robot_name: str, title: str, *, dpi: int = 110) -> FigureInfo:
+    """Joint trajectories of several strategies side by side (the paper's Figs. 11 and 13).
+
+    results: strategy name -> (t (N,) [s], q (N, 6) [rad]); one panel per strategy, shared
+    time and angle axes, angles in degrees. Lines are decimated as in `plot_outputs`.
+    ``robot_name`` names the robot in the title (and gives joint limits when built in)."""
+    if not results:
+        raise OptionError("nothing to compare", fix="give at least one strategy")
+    out = Path(out)
+    fig = _new_figure((5.0 * len(results) + 1.0, 5.5))
+    axes = np.atleast_1d(fig.subplots(1, len(results), sharex=True, sharey=True, squeeze=False)[0])
+    key = robot_name.strip().lower().replace("-", "").replace("_", "")
+    robot = BUILTIN.get(key)
+    n_lines = 0
+    for ax, (name, (t, q)) in zip(axes, results.items()):
+        t = np.asarray(t, dtype=float).reshape(-1)
+        q = np.asarray(q, dtype=float).reshape(-1, 6)
+        if t.shape[0] != q.shape[0]:
+            raise InputError(f"t has {t.shape[0]} samples but q has {q.shape[0]} rows",
+                             where=f"strategy '{name}'")
+        deg = np.degrees(q)
+        idx = decimate(deg)
+        for h in range(6):
+            ax.plot(t[idx[h]], deg[idx[h], h], color=_JOINT_COLOURS[h], linewidth=1.2,
+                    label=f"q{h + 1}")
+            n_lines += 1
+        if robot is not None and q.size:
+            lo_l, hi_l = np.degrees(robot.lower), np.degrees(robot.upper)
+            f = deg[np.isfinite(deg)]
+            if f.size:
+                # limits shared by several joints are drawn once
+                vals = {round(v, 9) for h in range(6)
+                        for v in _near_limits(float(f.min()), float(f.max()),
+                                              float(lo_l[h]), float(hi_l[h]))}
+                for v in sorted(vals):
+                    ax.axhline(v, color="crimson", linestyle="--", linewidth=0.8)
+        ax.set_title(name)
+        ax.set_xlabel("t [s]")
+        ax.grid(True, alpha=0.3)
+        if t.size:
+            _xlim(ax, t)
+    axes[0].set_ylabel("joint angle [deg]")
+    axes[-1].legend(loc="best", fontsize="small")
+    fig.suptitle(f"{title} — {robot_name}")
+    _save(fig, out, dpi)
+    return FigureInfo(out, 0, 0, 0, n_lines)
