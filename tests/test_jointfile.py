@@ -1,0 +1,169 @@
+"""joints.csv + report.json reader: contract, speed, and errors that name line and column."""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from urik_cli.errors import InputError
+from urik_cli.jointfile import HEADER, read_joint_file
+from urik_cli.robots import HOME_Q, get_robot
+
+
+def smooth_q(n: int, fc: float = 500.0, amp: float = 0.3, omega: float = 1.5) -> np.ndarray:
+    """q(t) = q0 + A sin(w t) per joint, phases differ; peak speed A*w < every UR joint limit."""
+    t = np.arange(n) / fc
+    phase = np.arange(6) * 0.7
+    return HOME_Q + amp * np.sin(omega * t[:, None] + phase) - amp * np.sin(phase)
+
+
+def write_trajectory(folder: Path, q: np.ndarray, *, fc: float = 500.0, robot: str = "ur5e",
+                     events: dict[int, str] | None = None, report: dict | None | bool = True,
+                     t: np.ndarray | None = None) -> Path:
+    """Write joints.csv (+ report.json unless report is False) following the solve contract."""
+    folder.mkdir(parents=True, exist_ok=True)
+    n = q.shape[0]
+    t = np.arange(n) / fc if t is None else t
+    events = events or {}
+    rows = [HEADER]
+    for s in range(n):
+        cells = [str(s), repr(float(t[s]))] + [repr(float(v)) for v in q[s]]
+        cells += ["1", "-1", "1", "0.4", "-0.1", "0.3", events.get(s, "")]
+        rows.append(",".join(cells))
+    path = folder / "joints.csv"
+    path.write_text("\n".join(rows) + "\n", encoding="ascii")
+    if report is not False:
+        r = get_robot(robot)
+        doc = {
+            "robot": r.name, "robot_dh": r.as_dict()["dh"], "strategy": "switch", "fc": fc,
+            "eps": [1e-3, 1e-3, 1e-3], "eps_wrist": 1e-9, "steps": n, "step_margin": 1e-6,
+            "ok": True, "events": [], "unreachable": [],
+            "max_joint_step": [0.0] * 6, "max_joint_speed": [0.0] * 6,
+            "source": "samples/x.yaml",
+        }
+        if isinstance(report, dict):
+            doc.update(report)
+        (folder / "report.json").write_text(json.dumps(doc), encoding="utf-8")
+    return path
+
+
+def test_round_trip_exact(tmp_path: Path) -> None:
+    q = smooth_q(300)
+    path = write_trajectory(tmp_path, q, events={5: "singular_enter|branch_switch"})
+    jf = read_joint_file(path)
+    assert jf.q.shape == (300, 6) and jf.q.dtype == np.float64
+    np.testing.assert_array_equal(jf.q, q)  # repr floats: exact
+    np.testing.assert_array_equal(jf.t, np.arange(300) / 500.0)
+    assert jf.indices.tolist()[0] == [1, -1, 1]
+    assert jf.events[5] == "singular_enter|branch_switch" and jf.events[4] == ""
+    assert jf.report is not None and jf.report["robot"] == "ur5e"
+    assert jf.line_of(5) == 7
+
+
+def test_no_report_gives_none(tmp_path: Path) -> None:
+    path = write_trajectory(tmp_path, smooth_q(3), report=False)
+    assert read_joint_file(path).report is None
+
+
+def test_single_row(tmp_path: Path) -> None:
+    jf = read_joint_file(write_trajectory(tmp_path, smooth_q(1)))
+    assert jf.n == 1
+
+
+def test_fast_100k_rows(tmp_path: Path) -> None:
+    path = write_trajectory(tmp_path, smooth_q(2000))
+    # Replicate to 100k rows cheaply (same q pattern, consecutive steps and times).
+    lines = path.read_text().splitlines()[1:]
+    body = [HEADER]
+    for rep in range(50):
+        for ln in lines:
+            cells = ln.split(",")
+            s = int(cells[0]) + rep * 2000
+            cells[0], cells[1] = str(s), repr(s / 500.0)
+            body.append(",".join(cells))
+    path.write_text("\n".join(body) + "\n")
+    t0 = time.perf_counter()
+    jf = read_joint_file(path)
+    dt = time.perf_counter() - t0
+    assert jf.n == 100_000
+    assert dt < 1.0, f"100k rows took {dt:.2f} s"
+
+
+def _corrupt(tmp_path: Path, line: int, col: int, value: str) -> Path:
+    path = write_trajectory(tmp_path, smooth_q(10))
+    lines = path.read_text().splitlines()
+    cells = lines[line - 1].split(",")
+    cells[col - 1] = value
+    lines[line - 1] = ",".join(cells)
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+@pytest.mark.parametrize("value", ["nan", "inf", "-inf"])
+def test_nonfinite_joint_names_row_and_joint(tmp_path: Path, value: str) -> None:
+    path = _corrupt(tmp_path, line=6, col=5, value=value)  # q3 of step 4
+    with pytest.raises(InputError) as e:
+        read_joint_file(path)
+    assert ":6, column 5 (q3)" in str(e.value) and "q3" in e.value.what
+
+
+def test_not_a_number_names_line_and_column(tmp_path: Path) -> None:
+    path = _corrupt(tmp_path, line=4, col=7, value="0.1x")
+    with pytest.raises(InputError, match=r":4, column 7 \(q5\)"):
+        read_joint_file(path)
+
+
+def test_wrong_column_count(tmp_path: Path) -> None:
+    path = write_trajectory(tmp_path, smooth_q(5))
+    lines = path.read_text().splitlines()
+    lines[3] += ",extra"
+    path.write_text("\n".join(lines) + "\n")
+    with pytest.raises(InputError, match=r":4: 16 columns"):
+        read_joint_file(path)
+
+
+def test_wrong_header(tmp_path: Path) -> None:
+    path = write_trajectory(tmp_path, smooth_q(5))
+    path.write_text(path.read_text().replace("q1,q2", "q2,q1", 1))
+    with pytest.raises(InputError, match=r":1: header"):
+        read_joint_file(path)
+
+
+def test_bad_branch_step_time_event(tmp_path: Path) -> None:
+    with pytest.raises(InputError, match=r":3, column 9 \(i\)"):
+        read_joint_file(_corrupt(tmp_path / "a", 3, 9, "0"))
+    with pytest.raises(InputError, match=r":5, column 1 \(step\)"):
+        read_joint_file(_corrupt(tmp_path / "b", 5, 1, "7"))
+    with pytest.raises(InputError, match=r":5, column 2 \(t\)"):
+        read_joint_file(_corrupt(tmp_path / "c", 5, 2, "0.0"))
+    with pytest.raises(InputError, match=r"unknown event 'oops'"):
+        read_joint_file(_corrupt(tmp_path / "d", 5, 15, "jump|oops"))
+
+
+def test_empty_and_missing(tmp_path: Path) -> None:
+    (tmp_path / "joints.csv").write_text(HEADER + "\n")
+    with pytest.raises(InputError, match="no joint rows"):
+        read_joint_file(tmp_path / "joints.csv")
+    with pytest.raises(InputError, match="cannot read"):
+        read_joint_file(tmp_path / "absent.csv")
+
+
+def test_bad_report(tmp_path: Path) -> None:
+    path = write_trajectory(tmp_path, smooth_q(3))
+    (tmp_path / "report.json").write_text('{"robot": "ur5e",\n "fc": }')
+    with pytest.raises(InputError, match=r"report.json:2:"):
+        read_joint_file(path)
+    (tmp_path / "report.json").write_text(json.dumps({"fc": -1}))
+    with pytest.raises(InputError, match="fc"):
+        read_joint_file(path)
+
+
+def test_smooth_q_within_speed_limits() -> None:
+    q = smooth_q(2000)
+    step = np.abs(np.diff(q, axis=0)).max()
+    assert step <= math.pi / 500  # ur5e: 180 deg/s

@@ -1,0 +1,212 @@
+"""Read the joint trajectory `urik solve` writes: ``joints.csv`` and the ``report.json`` beside it."""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import InputError
+
+__all__ = ["HEADER", "EVENT_KINDS", "JointFile", "read_joint_file", "read_report"]
+
+#: The exact header line of ``joints.csv``.
+HEADER = "step,t,q1,q2,q3,q4,q5,q6,i,j,k,P1,P2,P3,event"
+COLUMNS = tuple(HEADER.split(","))
+#: Event kinds a row may carry (``|``-joined in the ``event`` column).
+EVENT_KINDS = frozenset({
+    "singular_enter", "singular_leave", "branch_switch", "fourbar", "unreachable", "jump",
+    "speed_limit", "joint_limit",
+})
+_N_NUM = 14  # step .. P3
+
+
+@dataclass(frozen=True, eq=False)
+class JointFile:
+    """One joint trajectory sampled at the control rate.
+
+    q: joint targets [rad], shape (N, 6). t: time [s], shape (N,). indices: branch (i, j, k)
+    per row, shape (N, 3), entries in {-1, 1}. events: the ``event`` text per row ("" or
+    ``|``-joined kinds), length N. steps: the ``step`` column, shape (N,) (kept through
+    decimation so that messages name the original row). report: ``report.json`` or None.
+    path: the ``joints.csv`` read (or a label for an in-memory trajectory).
+    """
+
+    q: np.ndarray
+    t: np.ndarray
+    indices: np.ndarray
+    events: list[str]
+    report: dict[str, Any] | None
+    path: Path
+    steps: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+
+    def __post_init__(self) -> None:
+        n = self.q.shape[0]
+        if self.q.ndim != 2 or self.q.shape[1] != 6:
+            raise ValueError(f"q must have shape (N, 6), got {self.q.shape}")
+        if self.steps.shape[0] != n:
+            object.__setattr__(self, "steps", np.arange(n, dtype=np.int64))
+        if self.t.shape != (n,) or self.indices.shape != (n, 3) or len(self.events) != n:
+            raise ValueError("t, indices and events must have one entry per row of q")
+
+    @property
+    def n(self) -> int:
+        """Number of rows."""
+        return int(self.q.shape[0])
+
+    def line_of(self, row: int) -> int:
+        """1-based line of ``row`` in joints.csv (line 1 is the header)."""
+        return int(self.steps[row]) + 2
+
+
+def read_report(path: str | Path) -> dict[str, Any] | None:
+    """``report.json`` as a dict, or None when the file does not exist."""
+    p = Path(path)
+    if not p.exists():
+        return None
+    try:
+        text = p.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as e:
+        raise InputError(f"cannot read report: {e}", where=str(p)) from None
+    try:
+        doc = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise InputError(f"not valid JSON: {e.msg}", where=f"{p}:{e.lineno}:{e.colno}",
+                         fix="re-run `urik solve` to rewrite the report") from None
+    if not isinstance(doc, dict):
+        raise InputError("report must be a JSON object", where=str(p))
+    _check_report(doc, p)
+    return doc
+
+
+def _check_report(doc: dict[str, Any], p: Path) -> None:
+    """Type checks of the report keys the exporter relies on (the rest is the solver's)."""
+    def bad(key: str, want: str) -> InputError:
+        return InputError(f"'{key}' must be {want}, got {doc[key]!r}", where=f"{p}: {key}",
+                          fix="re-run `urik solve` to rewrite the report")
+
+    if "robot" in doc and not isinstance(doc["robot"], str):
+        raise bad("robot", "a robot name")
+    if "fc" in doc:
+        fc = doc["fc"]
+        if isinstance(fc, bool) or not isinstance(fc, (int, float)) or not (
+                math.isfinite(fc) and fc > 0):
+            raise bad("fc", "a positive number [Hz]")
+    if "ok" in doc and not isinstance(doc["ok"], bool):
+        raise bad("ok", "true or false")
+    for key in ("events", "unreachable"):
+        if key in doc and not isinstance(doc[key], list):
+            raise bad(key, "a list")
+    if "step_margin" in doc:
+        m = doc["step_margin"]
+        if isinstance(m, bool) or not isinstance(m, (int, float)) or not (0 <= m < 1):
+            raise bad("step_margin", "a number in [0, 1)")
+
+
+def read_joint_file(path: str | Path) -> JointFile:
+    """Read ``joints.csv`` (and ``report.json`` from the same folder, if present).
+
+    Numeric columns go through ``np.loadtxt`` (100k rows in ~0.2 s); only when that fails is
+    the file rescanned line by line to name the bad line and column. Rejects with
+    :class:`InputError`: a wrong header, a wrong column count, non-numbers, NaN/inf (naming
+    row and joint), steps not 0..N-1, t not increasing, branch indices not ±1, unknown events.
+    """
+    p = Path(path)
+    try:
+        raw = p.read_bytes()
+    except OSError as e:
+        raise InputError(f"cannot read joint file: {e.strerror}", where=str(p),
+                         fix="give the joints.csv written by `urik solve`") from None
+    try:
+        text = raw.decode("ascii")
+    except UnicodeDecodeError as e:
+        line = raw[: e.start].count(b"\n") + 1
+        raise InputError("non-ASCII byte", where=f"{p}:{line}") from None
+    text = text.replace("\r\n", "\n")
+    head, sep, body = text.partition("\n")
+    if head != HEADER:
+        raise InputError(f"header is {head[:80]!r}", where=f"{p}:1",
+                         fix=f"the first line must be exactly {HEADER}")
+    lines = body.split("\n")
+    if lines and lines[-1] == "":
+        lines.pop()
+    if not lines:
+        raise InputError("no joint rows after the header", where=f"{p}:2")
+    num = _parse_numbers(p, body, lines)
+    events = [ln[ln.rfind(",") + 1:] for ln in lines]
+    _check_rows(p, num, events)
+    q = np.ascontiguousarray(num[:, 2:8])
+    report = read_report(p.parent / "report.json")
+    return JointFile(q=q, t=np.ascontiguousarray(num[:, 1]),
+                     indices=num[:, 8:11].astype(np.int64), events=events, report=report,
+                     path=p, steps=num[:, 0].astype(np.int64))
+
+
+def _parse_numbers(p: Path, body: str, lines: list[str]) -> np.ndarray:
+    try:
+        num = np.loadtxt(io.StringIO(body), delimiter=",", usecols=range(_N_NUM),
+                         dtype=np.float64, ndmin=2, comments=None)
+        # loadtxt ignores extra columns and blank lines: enforce 15 columns on every line.
+        if num.shape[0] == len(lines) and all(ln.count(",") == _N_NUM for ln in lines):
+            return num
+    except ValueError:
+        pass
+    _scan_for_error(p, lines)
+    raise InputError("cannot parse the joint rows", where=str(p))  # pragma: no cover
+
+
+def _scan_for_error(p: Path, lines: list[str]) -> None:
+    """Slow path: find the first bad line/column and raise naming it."""
+    for ln_no, ln in enumerate(lines, start=2):
+        cells = ln.split(",")
+        if len(cells) != len(COLUMNS):
+            raise InputError(f"{len(cells)} columns, expected {len(COLUMNS)}",
+                             where=f"{p}:{ln_no}", fix=f"columns are {HEADER}")
+        for c, (name, cell) in enumerate(zip(COLUMNS[:_N_NUM], cells), start=1):
+            try:
+                float(cell)
+            except ValueError:
+                raise InputError(f"{name} = {cell[:40]!r} is not a number",
+                                 where=f"{p}:{ln_no}, column {c} ({name})") from None
+
+
+def _check_rows(p: Path, num: np.ndarray, events: list[str]) -> None:
+    n = num.shape[0]
+    bad = ~np.isfinite(num)
+    if bad.any():
+        r, c = (int(v) for v in np.argwhere(bad)[0])
+        name = COLUMNS[c]
+        what = f"{name} is {num[r, c]!r}"
+        if 2 <= c < 8:
+            what = f"joint {name} is {num[r, c]!r} (not a finite angle)"
+        raise InputError(what, where=f"{p}:{r + 2}, column {c + 1} ({name})",
+                         fix="joints.csv must hold finite values only: re-run `urik solve`")
+    steps = num[:, 0]
+    wrong = np.flatnonzero(steps != np.arange(n))
+    if wrong.size:
+        r = int(wrong[0])
+        raise InputError(f"step is {steps[r]!r}, expected {r}", where=f"{p}:{r + 2}, column 1 "
+                         "(step)", fix="steps must count 0, 1, 2, ... without gaps")
+    if n > 1:
+        back = np.flatnonzero(np.diff(num[:, 1]) <= 0)
+        if back.size:
+            r = int(back[0]) + 1
+            raise InputError(f"t = {num[r, 1]!r} does not increase from {num[r - 1, 1]!r}",
+                             where=f"{p}:{r + 2}, column 2 (t)")
+    ijk = num[:, 8:11]
+    off = np.argwhere(np.abs(ijk) != 1)
+    if off.size:
+        r, c = (int(v) for v in off[0])
+        raise InputError(f"{COLUMNS[8 + c]} = {ijk[r, c]!r}, expected -1 or 1",
+                         where=f"{p}:{r + 2}, column {9 + c} ({COLUMNS[8 + c]})")
+    for r in (i for i, e in enumerate(events) if e):
+        for kind in events[r].split("|"):
+            if kind not in EVENT_KINDS:
+                raise InputError(f"unknown event {kind!r}",
+                                 where=f"{p}:{r + 2}, column 15 (event)",
+                                 fix=f"events are {', '.join(sorted(EVENT_KINDS))}")
