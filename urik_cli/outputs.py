@@ -1,0 +1,59 @@
+"""Atomic output writing: every file goes to a temporary name in its folder, and only when all
+of them are written are they renamed into place. An interrupted or failed run leaves either the
+previous files or none, never a truncated one."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+from .errors import OutputError
+
+__all__ = ["ensure_dir", "write_files"]
+
+
+def ensure_dir(path: Path) -> Path:
+    """Create ``path`` (and parents) or raise OutputError naming it."""
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise OutputError(f"cannot create output folder: {e.strerror}", where=str(path),
+                          fix="choose a writable folder with --out") from None
+    if not os.access(path, os.W_OK):
+        raise OutputError("output folder is not writable", where=str(path),
+                          fix="choose a writable folder with --out")
+    return path
+
+
+def write_files(files: dict[Path, str | bytes]) -> list[Path]:
+    """Write all ``files`` atomically as a set (temp files, fsync, then os.replace each)."""
+    tmps: list[tuple[str, Path]] = []
+    try:
+        for path, data in files.items():
+            ensure_dir(path.parent)
+            fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+            tmps.append((tmp, path))
+            with os.fdopen(fd, "wb") as f:
+                f.write(data.encode("utf-8") if isinstance(data, str) else data)
+                f.flush()
+                os.fsync(f.fileno())
+        for tmp, path in tmps:
+            os.replace(tmp, path)
+    except OSError as e:
+        for tmp, _ in tmps:
+            try:
+                os.unlink(tmp)
+            except OSError:
+                pass
+        raise OutputError(f"cannot write output: {e.strerror}",
+                          where=str(getattr(e, "filename", "") or ""),
+                          fix="check the folder's permissions and free space") from None
+    except BaseException:
+        for tmp, _ in tmps:
+            try:
+                os.unlink(tmp)
+            except OSError:
+                pass
+        raise
+    return [p for _, p in tmps]

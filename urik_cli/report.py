@@ -1,0 +1,305 @@
+"""What a solved trajectory does: events (singular windows, branch switches, 4-bar steps,
+unreachable ranges, jumps, speed and joint-limit violations), continuity and accuracy figures,
+and the ``report.json`` / ``joints.csv`` outputs."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from . import __version__
+from .kinematics import REASON_OK, REASON_TEXT, fk, wrap_to_pi
+from .robots import Robot
+from .rotations import matrix_to_rotvec, rotation_angle, rotvec_to_matrix
+from .solver import Trajectory
+from .tolerances import STEP_MARGIN, Tolerances
+
+__all__ = ["EVENT_KINDS", "Analysis", "analyse", "build_report", "joints_csv_text",
+           "JOINTS_HEADER", "runs"]
+
+EVENT_KINDS = ("singular_enter", "singular_leave", "branch_switch", "fourbar", "unreachable",
+               "jump", "speed_limit", "joint_limit")
+JOINTS_HEADER = "step,t,q1,q2,q3,q4,q5,q6,i,j,k,P1,P2,P3,event"
+_FACTOR_OF_INDEX = ("P3", "P2", "P1")  # i <-> P3, j <-> P2, k <-> P1 (Sec. II-B)
+_JOINT = ("q1", "q2", "q3", "q4", "q5", "q6")
+
+
+def runs(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
+    """Contiguous True runs of a 1-D mask as inclusive (start, end) pairs."""
+    m = np.asarray(mask, dtype=np.int8)
+    if m.size == 0:
+        return []
+    d = np.diff(np.concatenate([[0], m, [0]]))
+    starts = np.flatnonzero(d == 1)
+    ends = np.flatnonzero(d == -1) - 1
+    return list(zip(starts.tolist(), ends.tolist()))
+
+
+@dataclass(frozen=True)
+class Analysis:
+    """Everything measured on a trajectory; ``row_events[n]`` is the ``event`` cell of row n."""
+
+    events: list[dict[str, Any]]
+    row_events: list[str]
+    unreachable: list[dict[str, Any]]
+    max_joint_step: NDArray[np.float64]
+    max_joint_speed: NDArray[np.float64]
+    step_bound: NDArray[np.float64]
+    worst_step: dict[str, Any]
+    fk_position: float
+    fk_orientation: float
+    fourbar_residual: dict[str, float] | None
+    midpoint: dict[str, Any]
+    violations: list[str]
+    warnings: list[str] = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        return not self.violations
+
+
+def _pose_errors(T_fk: NDArray[np.float64], T_req: NDArray[np.float64]):
+    pos = np.linalg.norm(T_fk[:, :3, 3] - T_req[:, :3, 3], axis=1)
+    rot = rotation_angle(T_fk[:, :3, :3], T_req[:, :3, :3])
+    return pos, rot
+
+
+def _midpoint_deviation(robot: Robot, q: NDArray[np.float64], T_req: NDArray[np.float64],
+                        tool, exclude: NDArray[np.bool_]) -> dict[str, Any]:
+    """Largest Cartesian deviation of the joint-space midpoint between consecutive samples from
+    the requested path's midpoint (position: mean of the two positions; orientation: half-way
+    rotation). What a controller interpolating between samples will do."""
+    if q.shape[0] < 2:
+        return {"position": 0.0, "orientation": 0.0, "step": None}
+    qm = 0.5 * (q[1:] + q[:-1])
+    Tm = fk(robot, qm, tool)
+    pm = 0.5 * (T_req[1:, :3, 3] + T_req[:-1, :3, 3])
+    Ra, Rb = T_req[:-1, :3, :3], T_req[1:, :3, :3]
+    half = rotvec_to_matrix(0.5 * matrix_to_rotvec(np.swapaxes(Ra, -1, -2) @ Rb))
+    Rm = Ra @ half
+    pos = np.linalg.norm(Tm[:, :3, 3] - pm, axis=1)
+    rot = rotation_angle(Tm[:, :3, :3], Rm)
+    skip = exclude[1:] | exclude[:-1]
+    pos = np.where(skip, 0.0, pos)
+    rot = np.where(skip, 0.0, rot)
+    s = int(np.argmax(pos))
+    return {"position": float(pos.max()), "orientation": float(rot.max()), "step": s + 1}
+
+
+def analyse(robot: Robot, T_req: NDArray[np.float64], t: NDArray[np.float64], traj: Trajectory,
+            tol: Tolerances, tool=None) -> Analysis:
+    """Events and figures of a trajectory against the requested TCP poses ``T_req`` (N, 4, 4).
+
+    Continuity is judged at execution rate: one sample per control period 1/f_c (what servoj
+    does), so the bound per step is qdot_max / f_c * (1 + STEP_MARGIN) per joint. A step over
+    the bound is a ``jump`` when the one-step change of velocity alone exceeds the bound (a
+    discontinuity), otherwise a ``speed_limit`` (a continuous path asking for too much speed).
+    """
+    q, P, ind = traj.q, traj.P, traj.indices
+    N = q.shape[0]
+    fc = tol.fc
+    eps = np.asarray(tol.eps)
+    qd = np.asarray(tol.qdot_max)
+    bound = qd / fc * (1.0 + STEP_MARGIN)
+    per_row: list[list[str]] = [[] for _ in range(N)]
+    events: list[dict[str, Any]] = []
+    tt = t.tolist()
+
+    def ev(step: int, kind: str, **kw: Any) -> None:
+        events.append({"step": int(step), "t": float(tt[step]), "kind": kind, **kw})
+        if kind not in per_row[step]:
+            per_row[step].append(kind)
+
+    # singular windows per factor
+    for n_f in range(3):
+        name = f"P{n_f + 1}"
+        for a, b in runs(np.abs(P[:, n_f]) < eps[n_f]):
+            ev(a, "singular_enter", factor=name, eps=float(eps[n_f]),
+               min_abs=float(np.abs(P[a:b + 1, n_f]).min()))
+            if b + 1 < N:
+                ev(b + 1, "singular_leave", factor=name)
+    # branch switches
+    if N > 1:
+        ch = np.flatnonzero(np.any(ind[1:] != ind[:-1], axis=1)) + 1
+        for n in ch.tolist():
+            diff = [f for f, a_, b_ in zip(_FACTOR_OF_INDEX, ind[n - 1], ind[n]) if a_ != b_]
+            ev(n, "branch_switch", factor="+".join(diff), **{
+                "from": [int(v) for v in ind[n - 1]], "to": [int(v) for v in ind[n]]})
+    # pose accuracy
+    T_fk = fk(robot, q, tool)
+    pos, rot = _pose_errors(T_fk, T_req)
+    for n in np.flatnonzero(traj.fourbar).tolist():
+        ev(n, "fourbar", factor="P2", q6=float(q[n, 5]), position_error=float(pos[n]),
+           orientation_error=float(rot[n]))
+    unreach = traj.reason != REASON_OK
+    unreachable = []
+    for a, b in runs(unreach):
+        codes = sorted(set(traj.reason[a:b + 1].tolist()) - {REASON_OK})
+        item = {"start": a, "end": b, "t_start": tt[a], "t_end": tt[b], "count": b - a + 1,
+                "reason": "; ".join(REASON_TEXT[c] for c in codes),
+                "max_position_error": float(pos[a:b + 1].max()),
+                "max_orientation_error": float(rot[a:b + 1].max())}
+        unreachable.append(item)
+        ev(a, "unreachable", end=b, count=b - a + 1, reason=item["reason"],
+           max_position_error=item["max_position_error"])
+        for n in range(a + 1, b + 1):
+            if "unreachable" not in per_row[n]:
+                per_row[n].append("unreachable")
+    good = ~unreach & ~traj.fourbar
+    fk_pos = float(pos[good].max()) if good.any() else 0.0
+    fk_rot = float(rot[good].max()) if good.any() else 0.0
+    fb_res = None
+    if traj.fourbar.any():
+        fb_res = {"position": float(pos[traj.fourbar].max()),
+                  "orientation": float(rot[traj.fourbar].max())}
+    # continuity, speed, limits
+    violations: list[str] = []
+    warnings: list[str] = []
+    if N > 1:
+        dq = np.diff(q, axis=0)
+        adq = np.abs(dq)
+        max_step = adq.max(axis=0)
+        over = adq > bound
+        acc = np.zeros_like(adq)
+        acc[1:] = np.abs(np.diff(dq, axis=0))
+        acc[0] = adq[0]
+        is_jump = over & (acc > bound)
+        for h in range(6):
+            for a, b in runs(is_jump[:, h]):
+                ev(a + 1, "jump", joint=_JOINT[h], end=b + 1, value=float(adq[a:b + 1, h].max()),
+                   limit=float(bound[h]))
+            for a, b in runs(over[:, h] & ~is_jump[:, h]):
+                ev(a + 1, "speed_limit", joint=_JOINT[h], end=b + 1,
+                   value=float(adq[a:b + 1, h].max() * fc), limit=float(qd[h]))
+                for n in range(a + 2, b + 2):
+                    if "speed_limit" not in per_row[n]:
+                        per_row[n].append("speed_limit")
+        r, h = np.unravel_index(int(np.argmax(adq / bound)), adq.shape)
+        worst = {"step": int(r) + 1, "joint": _JOINT[h], "value": float(adq[r, h]),
+                 "limit": float(bound[h])}
+        if over.any():
+            nj = int(is_jump.any(axis=1).sum())
+            ns = int((over & ~is_jump).any(axis=1).sum())
+            if nj:
+                violations.append(f"{nj} step(s) jump (joint change over qdot_max/f_c in one "
+                                  "sample); first at step "
+                                  f"{int(np.flatnonzero(is_jump.any(axis=1))[0]) + 1}")
+            if ns:
+                violations.append(f"{ns} step(s) over the joint speed limit; first at step "
+                                  f"{int(np.flatnonzero((over & ~is_jump).any(axis=1))[0]) + 1}")
+        if t.shape[0] > 1:
+            dts = np.diff(t)
+            med = float(np.median(dts))
+            if abs(med * fc - 1.0) > 0.01:
+                warnings.append(
+                    f"samples are {med:.6g} s apart but f_c = {fc:g} Hz: a servoj stream runs one "
+                    f"sample per {1 / fc:.6g} s, i.e. {1 / (med * fc):.3g}x the requested speed; "
+                    "speeds here are judged at f_c")
+    else:
+        max_step = np.zeros(6)
+        worst = {"step": 0, "joint": "q1", "value": 0.0, "limit": float(bound[0])}
+    lo, hi = robot.lower, robot.upper
+    outside = (q < lo) | (q > hi)
+    for h in range(6):
+        for a, b in runs(outside[:, h]):
+            ev(a, "joint_limit", joint=_JOINT[h], end=b,
+               value=float(q[a:b + 1, h].min() if q[a, h] < lo[h] else q[a:b + 1, h].max()),
+               limit=[float(lo[h]), float(hi[h])])
+    if outside.any():
+        violations.append(f"joint limits exceeded on {int(outside.any(axis=1).sum())} row(s)")
+    if unreachable:
+        violations.append(f"{int(unreach.sum())} pose(s) out of reach in {len(unreachable)} "
+                          f"range(s); first at step {unreachable[0]['start']}")
+    mid = _midpoint_deviation(robot, q, T_req, tool, unreach)
+    events.sort(key=lambda e: (e["step"], EVENT_KINDS.index(e["kind"])))
+    row_events = ["|".join(sorted(k, key=EVENT_KINDS.index)) for k in per_row]
+    return Analysis(events, row_events, unreachable, max_step, max_step * fc, bound, worst,
+                    fk_pos, fk_rot, fb_res, mid, violations, warnings)
+
+
+def build_report(robot: Robot, traj: Trajectory, an: Analysis, tol: Tolerances, *,
+                 source: str, t: NDArray[np.float64], tool=None,
+                 notes: tuple[str, ...] = ()) -> dict[str, Any]:
+    """The ``report.json`` document (schema: schemas/report.schema.json)."""
+    N = traj.q.shape[0]
+    fc = tol.fc
+    return {
+        "urik_version": __version__,
+        "source": source,
+        "robot": robot.name,
+        "robot_dh": {k: getattr(robot, k) for k in ("d1", "a2", "a3", "d4", "d5", "d6")},
+        "q_min": list(robot.q_min),
+        "q_max": list(robot.q_max),
+        "qdot_max": list(tol.qdot_max),
+        "tool": None if tool is None else np.asarray(tool).tolist(),
+        "strategy": traj.strategy,
+        "select": traj.select,
+        "fc": fc,
+        "eps": list(tol.eps),
+        "eps_wrist": tol.eps_wrist,
+        "eps_source": tol.source,
+        "step_margin": STEP_MARGIN,
+        "steps": N,
+        "duration": float(t[-1] - t[0]) if N else 0.0,
+        "start_indices": list(traj.start_indices),
+        "start_note": traj.start_note,
+        "end_indices": [int(v) for v in traj.indices[-1]] if N else list(traj.start_indices),
+        "events": an.events,
+        "counts": {k: sum(1 for e in an.events if e["kind"] == k) for k in EVENT_KINDS},
+        "unreachable": an.unreachable,
+        "max_joint_step": an.max_joint_step.tolist(),
+        "step_bound": an.step_bound.tolist(),
+        "worst_step": an.worst_step,
+        "max_joint_speed": an.max_joint_speed.tolist(),
+        "joint_speed_limit": list(tol.qdot_max),
+        "max_fk_error": {"position": an.fk_position, "orientation": an.fk_orientation},
+        "fourbar_fk_error": an.fourbar_residual,
+        "midpoint_deviation": an.midpoint,
+        "timing": {"solve_seconds": traj.solve_seconds,
+                   "us_per_pose": traj.solve_seconds / max(N, 1) * 1e6},
+        "violations": an.violations,
+        "warnings": an.warnings,
+        "notes": list(notes) + list(traj.notes),
+        "ok": an.ok,
+    }
+
+
+def report_json_text(report: dict[str, Any]) -> str:
+    """Deterministic JSON text (timing excluded from nothing: callers pass a fixed report)."""
+
+    def clean(o: Any) -> Any:
+        if isinstance(o, float):
+            if not math.isfinite(o):
+                raise ValueError("non-finite number in report")
+            return o
+        if isinstance(o, dict):
+            return {k: clean(v) for k, v in o.items()}
+        if isinstance(o, (list, tuple)):
+            return [clean(v) for v in o]
+        if isinstance(o, np.generic):
+            return clean(o.item())
+        return o
+
+    return json.dumps(clean(report), indent=2, allow_nan=False) + "\n"
+
+
+def joints_csv_text(t: NDArray[np.float64], traj: Trajectory, row_events: list[str]) -> str:
+    """``joints.csv``: ``step,t,q1..q6,i,j,k,P1,P2,P3,event``, floats as shortest round-trip
+    repr (full precision). Raises if any value is not finite (never NaN in an output file)."""
+    q, P = traj.q, traj.P
+    if not (np.isfinite(q).all() and np.isfinite(P).all() and np.isfinite(t).all()):
+        raise ValueError("non-finite value in a trajectory: refusing to write it")
+    N = q.shape[0]
+    r = float.__repr__
+    cols = [list(map(str, range(N))), list(map(r, t.tolist()))]
+    cols += [list(map(r, q[:, h].tolist())) for h in range(6)]
+    cols += [list(map(str, traj.indices[:, c].tolist())) for c in range(3)]
+    cols += [list(map(r, P[:, c].tolist())) for c in range(3)]
+    cols.append(row_events)
+    body = "\n".join(map(",".join, zip(*cols)))
+    return JOINTS_HEADER + "\n" + body + ("\n" if N else "")
