@@ -144,7 +144,7 @@ def test_markers_follow_the_data(wrist_dir: tuple[Path, dict[str, int]]) -> None
         n_switch, n_fourbar, windows)
     assert info["factors"].n_shaded_windows == windows
     assert info["tcp_path"].n_switch_markers == n_switch
-    assert j.n_lines == 6 and info["speeds"].n_lines == 6 and info["tcp_path"].n_lines == 1
+    assert j.n_lines == 6 and info["speeds"].n_lines == 12 and info["tcp_path"].n_lines == 1
 
 
 def test_many_windows_are_counted(tmp_path: Path) -> None:
@@ -225,6 +225,15 @@ def test_custom_robot_from_report(tmp_path: Path) -> None:
     assert data.robot.name == "my_arm" and data.robot.d6 == 0.2
     assert np.allclose(data.robot.speeds, 1.0)
     np.testing.assert_allclose(data.q, q, rtol=0, atol=0)
+
+
+def test_joint_limits_drawn_only_near_the_data() -> None:
+    from urik_cli.plots import _near_limits
+
+    lim = (-math.pi, math.pi)
+    assert _near_limits(-0.1, 0.1, *lim) == []  # far away: would flatten the curve
+    assert _near_limits(2.5, 3.0, *lim) == [math.pi]
+    assert _near_limits(-3.1, 3.1, *lim) == [-math.pi, math.pi]
 
 
 def test_decimate_keeps_peaks_and_events() -> None:

@@ -340,16 +340,20 @@ def _new_figure(size: tuple[float, float]) -> Any:
 
 
 def _windows_x(t: FloatArray, runs: NDArray[np.intp]) -> list[tuple[float, float]]:
-    """(x0, width) of each run, widened by half a sample on each side (a 1-sample run shows)."""
+    """(x0, width) of each run: from half a sample before its first row to half a sample after
+    its last, and at least 0.4 % of the time span wide so that a short window still shows."""
     if runs.size == 0:
         return []
     n = t.size
+    span = float(t[-1] - t[0]) if n > 1 else 0.0
     dt = np.diff(t) if n > 1 else np.array([1.0])
     s, e = runs[:, 0], runs[:, 1]
-    left = t[s] - 0.5 * np.where(s > 0, dt[np.maximum(s - 1, 0)], dt[np.minimum(s, n - 2)])
-    right = t[e] + 0.5 * np.where(e < n - 1, dt[np.minimum(e, n - 2)], dt[np.maximum(e - 1, 0)])
-    left = np.maximum(left, t[0] - 0.5 * dt[0]) if n > 1 else left
-    return [(float(a), float(b - a)) for a, b in zip(left, right)]
+    half_l = 0.5 * dt[np.clip(s - 1, 0, dt.size - 1)]
+    half_r = 0.5 * dt[np.clip(e, 0, dt.size - 1)]
+    left, right = t[s] - half_l, t[e] + half_r
+    grow = np.maximum(0.0, 0.004 * (span if span > 0 else 1.0) - (right - left))
+    left, right = left - 0.5 * grow, right + 0.5 * grow
+    return [(float(a), float(b - a)) for a, b in zip(left, right, strict=True)]
 
 
 def _shade(ax: Any, t: FloatArray, runs: list[NDArray[np.intp]], label: bool) -> None:
@@ -358,14 +362,15 @@ def _shade(ax: Any, t: FloatArray, runs: list[NDArray[np.intp]], label: bool) ->
         if not xr:
             continue
         ax.broken_barh(xr, (0.0, 1.0), transform=ax.get_xaxis_transform(),
-                       facecolor=_FACTOR_COLOURS[n], alpha=0.18, edgecolor="none", zorder=0,
-                       label=f"|P{n + 1}| < ε{n + 1} {_FACTOR_NAMES[n].split()[1]}" if label else None)
+                       facecolor=_FACTOR_COLOURS[n], alpha=0.35, edgecolor="none", zorder=0,
+                       label=f"|P{n + 1}| < ε{n + 1} {_FACTOR_NAMES[n].split()[1]}"
+                       if label else None)
 
 
 def _vlines(ax: Any, ts: FloatArray, label: str | None) -> None:
     if ts.size:
         ax.vlines(ts, 0.0, 1.0, transform=ax.get_xaxis_transform(), colors="black",
-                  linestyles="-", linewidth=0.9, alpha=0.75, zorder=3, label=label)
+                  linestyles=(0, (4, 3)), linewidth=0.9, alpha=0.8, zorder=3, label=label)
 
 
 def _xlim(ax: Any, t: FloatArray) -> None:
@@ -384,6 +389,23 @@ def _near_limits(lo: float, hi: float, q_min: float, q_max: float) -> list[float
     data range; farther ones would only flatten the curve."""
     reach = max(0.5 * (hi - lo), math.radians(20.0))
     return [v for v in (q_min, q_max) if lo - reach <= v <= hi + reach]
+
+
+def _symlog_ticks(ax: Any, p: FloatArray, e: float, n: int) -> None:
+    """Ticks 0, ±eps_n and the decades beyond 3*eps_n up to the data (no crowding near 0)."""
+    from matplotlib.ticker import NullLocator
+
+    f = np.abs(p[np.isfinite(p)])
+    top = max(float(f.max()) if f.size else 1.0, 3.0 * e)
+    d0, d1 = math.ceil(math.log10(3.0 * e)), math.ceil(math.log10(top))
+    dec = [10.0**d for d in range(d0, d1 + 1)]
+    ticks = [-v for v in reversed(dec)] + [-e, 0.0, e] + dec
+    labels = [f"{v:g}" for v in ticks]
+    labels[len(dec)], labels[len(dec) + 2] = f"−ε{n}", f"ε{n}"
+    ax.set_yticks(ticks, labels)
+    ax.yaxis.set_minor_locator(NullLocator())
+    ax.set_ylim(-1.4 * top if np.any(p < -e) else -3.0 * e,
+                1.4 * top if np.any(p > e) else 3.0 * e)
 
 
 # --------------------------------------------------------------------------------------------
@@ -421,7 +443,7 @@ def _plot_joints(data: PlotData, path: Path, dpi: int, keep: NDArray[np.intp],
     # one legend for the whole figure, from the artists of every axes (deduplicated)
     handles: dict[str, Any] = {}
     for ax in axes:
-        for hd, lb in zip(*ax.get_legend_handles_labels()):
+        for hd, lb in zip(*ax.get_legend_handles_labels(), strict=True):
             if not lb.startswith("q"):
                 handles.setdefault(lb, hd)
     if handles:
@@ -453,6 +475,7 @@ def _plot_factors(data: PlotData, path: Path, dpi: int, keep: NDArray[np.intp],
         if e > 0:
             # linear inside ±eps, logarithmic outside: the band and the whole swing both read
             ax.set_yscale("symlog", linthresh=e, linscale=1.0)
+            _symlog_ticks(ax, P[:, n], e, n + 1)
         ax.set_ylabel(f"P{n + 1} [-]\n(symlog)" if e > 0 else f"P{n + 1} [-]")
         ax.legend(loc="upper right", fontsize="small")
         ax.grid(True, alpha=0.3)
@@ -475,11 +498,16 @@ def _plot_factors(data: PlotData, path: Path, dpi: int, keep: NDArray[np.intp],
 
 
 def _plot_speeds(data: PlotData, path: Path, dpi: int, keep: NDArray[np.intp]) -> FigureInfo:
+    """Top: every joint's |q̇h|/q̇max_h in % against the 100 % line (who is closest to its limit);
+    below: each signed q̇h [deg/s] with ±q̇max_h dashed (when within 3x of the data, else named
+    in the panel so that slow paths are not flattened onto the zero line)."""
     t, q = data.t, data.q
     lim = np.degrees(data.robot.speeds)
-    fig = _new_figure((10.0, 11.0))
-    axes = fig.subplots(6, 1, sharex=True)
+    fig = _new_figure((10.0, 12.0))
+    axes = fig.subplots(7, 1, sharex=True, height_ratios=[2.2, 1, 1, 1, 1, 1, 1])
     n_lines = 0
+    qd = np.zeros((0, 6))
+    tm = np.zeros(0)
     if data.n >= 2:
         dt = np.diff(t)
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -487,36 +515,51 @@ def _plot_speeds(data: PlotData, path: Path, dpi: int, keep: NDArray[np.intp]) -
         qd[~(dt > 0)] = np.nan  # repeated or decreasing time stamps: no speed, a gap
         tm = 0.5 * (t[1:] + t[:-1])
         kk = np.unique(np.clip(np.concatenate([keep - 1, keep]), 0, data.n - 2))
-        idx = decimate(qd, keep=kk)
-        ratio = np.abs(qd) / lim
-        peak = np.where(np.isnan(ratio), -np.inf, ratio).max(axis=0)
+        use = 100.0 * np.abs(qd) / lim
+        idx = decimate(use, keep=kk)
+        peak = np.where(np.isnan(use), -np.inf, use).max(axis=0)
         worst = int(np.argmax(peak))
-        note = (f"peak |q̇|/q̇max = {peak[worst]:.2f} (q{worst + 1})"
+        note = (f"peak {peak[worst]:.0f} % of q̇max (q{worst + 1})"
                 if np.isfinite(peak[worst]) else "no valid time steps")
-        n_lines = 6
+        ax = axes[0]
+        for h in range(6):
+            ax.plot(tm[idx[h]], use[idx[h], h], color=_JOINT_COLOURS[h], linewidth=1.1,
+                    label=f"q{h + 1}")
+        ax.axhline(100.0, color="crimson", linestyle="--", linewidth=1.2, label="limit")
+        top = max(110.0, 1.05 * float(np.nanmax(use)) if np.isfinite(use).any() else 0.0)
+        ax.set_ylim(0.0, top)
+        ax.legend(loc="upper right", fontsize="small", ncol=7)
+        n_lines = 12  # six utilisation curves and six signed speeds
     else:
         note = "one sample: no speeds"
-    for h, ax in enumerate(axes):
+        axes[0].text(0.5, 0.5, note, transform=axes[0].transAxes, ha="center", va="center")
+    axes[0].set_ylabel("|q̇|/q̇max [%]")
+    axes[0].grid(True, alpha=0.3)
+    sidx = decimate(qd, keep=kk) if data.n >= 2 else []
+    for h in range(6):
+        ax = axes[h + 1]
         L = float(lim[h])
-        ax.axhline(L, color="crimson", linestyle="--", linewidth=1.0, label="±q̇max")
-        ax.axhline(-L, color="crimson", linestyle="--", linewidth=1.0)
+        col = qd[:, h][np.isfinite(qd[:, h])] if data.n >= 2 else np.zeros(0)
+        peak_h = float(np.abs(col).max()) if col.size else 0.0
         ax.axhline(0.0, color="grey", linewidth=0.6)
-        top = 1.15 * L
         if data.n >= 2:
-            ax.plot(tm[idx[h]], qd[idx[h], h], color=_JOINT_COLOURS[h], linewidth=1.0,
-                    label=f"q̇{h + 1}")
-            over = np.abs(qd[:, h]) > L
-            if over.any():
-                oi = np.flatnonzero(over)[:MAX_POINTS]
-                ax.plot(tm[oi], qd[oi, h], linestyle="none", marker=".", color="crimson",
-                        markersize=3, label="over limit")
-            col = qd[:, h][np.isfinite(qd[:, h])]
-            if col.size:
-                top = max(top, 1.05 * float(np.abs(col).max()))
+            ax.plot(tm[sidx[h]], qd[sidx[h], h], color=_JOINT_COLOURS[h], linewidth=1.0)
+            over = np.flatnonzero(np.abs(qd[:, h]) > L)[:MAX_POINTS]
+            if over.size:
+                ax.plot(tm[over], qd[over, h], linestyle="none", marker=".", color="crimson",
+                        markersize=3)
+        if peak_h >= L / 3.0 or peak_h == 0.0:
+            ax.axhline(L, color="crimson", linestyle="--", linewidth=1.0)
+            ax.axhline(-L, color="crimson", linestyle="--", linewidth=1.0)
+            top = max(1.15 * L, 1.05 * peak_h)
+        else:
+            ax.text(0.99, 0.92, f"q̇max = ±{L:.0f} deg/s (off scale)", transform=ax.transAxes,
+                    ha="right", va="top", fontsize="x-small", color="crimson")
+            top = 1.15 * peak_h
         ax.set_ylim(-top, top)
-        ax.set_ylabel(f"q̇{h + 1} [deg/s]")
-        ax.legend(loc="upper right", fontsize="x-small", ncol=3)
+        ax.set_ylabel(f"q̇{h + 1}\n[deg/s]")
         ax.grid(True, alpha=0.3)
+    for ax in axes:
         _xlim(ax, t)
     axes[-1].set_xlabel("t [s]")
     fig.suptitle(_title(data, f"Joint speeds (finite differences), {note}"))
@@ -554,14 +597,14 @@ def _plot_tcp(data: PlotData, path: Path, dpi: int, keep: NDArray[np.intp]) -> F
         norm = LogNorm(vmin=vmin, vmax=vmax)
         if p.shape[0] >= 2:
             seg = np.stack([p[:-1], p[1:]], axis=1)
-            lc = Line3DCollection(seg, cmap="viridis", norm=norm, linewidth=2.0)
+            lc = Line3DCollection(seg, cmap="RdYlGn", norm=norm, linewidth=2.0)
             lc.set_array(np.minimum(c[:-1], c[1:]))
             ax.add_collection3d(lc)
             cb = fig.colorbar(lc, ax=ax, shrink=0.7, pad=0.08)
         else:
-            sc = ax.scatter(p[:, 0], p[:, 1], p[:, 2], c=c, cmap="viridis", norm=norm, s=30)
+            sc = ax.scatter(p[:, 0], p[:, 1], p[:, 2], c=c, cmap="RdYlGn", norm=norm, s=30)
             cb = fig.colorbar(sc, ax=ax, shrink=0.7, pad=0.08)
-        cb.set_label("nearness to singularity  min_n |Pn|/εn  [-]  (log, clipped; <1 inside)")
+        cb.set_label("min_n |Pn|/εn [-]  (log, clipped; < 1: inside a singular window)")
         n_lines = 1
         ax.scatter(*p[0], color="tab:green", s=60, marker="o", label="start", depthshade=False)
         ax.scatter(*p[-1], color="tab:red", s=60, marker="s", label="end", depthshade=False)
@@ -633,7 +676,7 @@ def plot_compare(results: dict[str, tuple[np.ndarray, np.ndarray]], out: str | P
     key = robot_name.strip().lower().replace("-", "").replace("_", "")
     robot = BUILTIN.get(key)
     n_lines = 0
-    for ax, (name, (t, q)) in zip(axes, results.items()):
+    for ax, (name, (t, q)) in zip(axes, results.items(), strict=True):
         t = np.asarray(t, dtype=float).reshape(-1)
         q = np.asarray(q, dtype=float).reshape(-1, 6)
         if t.shape[0] != q.shape[0]:
