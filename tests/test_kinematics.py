@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import assume, given, settings
+from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
@@ -205,7 +205,7 @@ def test_factors_have_the_geometric_meaning_of_sec_2b(robot, rng):
     # P3 |a2| = [1 0 0] {p15}_1 and P2 = z4 . (z3 x z5) (Sec. II-B); P1 = s3.
     q = _random_q(rng, 20)
     P = factors(robot, q)
-    for x, p in zip(q, P):
+    for x, p in zip(q, P, strict=True):
         F = reference_frames(robot, x)
         p15 = F[1][:3, :3].T @ (F[5][:3, 3] - F[1][:3, 3])
         assert abs(p[2] * abs(robot.a2) - p15[0]) < 1e-14
