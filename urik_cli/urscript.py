@@ -1,0 +1,437 @@
+"""Export a joint trajectory as a URScript ``servoj`` program, after refusing anything unsafe.
+
+Two layouts (see ``ExportOptions.layout``):
+
+* ``embedded``: one self-contained program; the joint data sit in flat list literals of
+  ``CHUNK_ROWS`` rows (index ``6*n + h``) handed to a nested ``urik_play`` loop, so the program
+  grows by about one line per ``CHUNK_ROWS`` samples instead of one motion line per sample.
+* ``rtde``: a small resident loop fed by a PC through RTDE input registers (what the paper ran,
+  Sec. V: RTDE + servoj, lookahead 0.2 s, gain 2000); the PC side is :mod:`urik_cli.rtde_stream`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+import tempfile
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from .errors import OptionError, OutputError, SafetyError
+from .jointfile import JointFile
+from .robots import Robot, get_robot
+
+__all__ = [
+    "ExportOptions", "ExportResult", "check_safe", "decimate", "export_program",
+    "write_program", "q_checksum", "CHUNK_ROWS", "ARRIVAL_TOL", "STOP_ACCEL",
+    "WARN_SAMPLES", "WARN_BYTES",
+]
+
+#: Rows per embedded list literal: 600 numbers, ~12 kB per line.
+CHUNK_ROWS = 100
+#: [rad] per joint: the arm must be this close to row 0 after the movej, else the program halts
+#: before any servoj (a 1 mrad offset closed by servoj over the 0.2 s lookahead is gentle).
+ARRIVAL_TOL = 1e-3
+#: [rad/s^2] for the final stopj; the arm is already still after the hold. UR's own ROS driver
+#: script stops with stopj(4.0).
+STOP_ACCEL = 4.0
+#: Above these, warn: UR-FACTS reports controllers failing to load/run programs past about
+#: 1,000-2,500 motion lines; list literals are far denser, but a multi-MB program is untested.
+WARN_SAMPLES = 5000
+WARN_BYTES = 1_000_000
+#: Default step margin when the report gives none (report.json ``step_margin``).
+DEFAULT_MARGIN = 1e-6
+_FC_REL_TOL = 1e-9
+
+
+@dataclass(frozen=True)
+class ExportOptions:
+    """How to export. Ranges are the controller's (UR-FACTS, servoj and movej).
+
+    robot: from ``--robot``; must agree with the report's robot if both are known.
+    fc: control rate [Hz]; must agree with the report's ``fc`` (rel 1e-9) if both are known.
+    lookahead: servoj lookahead_time [s] in [0.03, 0.2]. gain: servoj gain in [100, 2000].
+    approach_speed: movej v to row 0 [rad/s], 0 < v <= 1.05 (movej's default speed: row 0 may
+    be far from where the arm stands, and nothing is gained by approaching it faster).
+    approach_accel: movej a [rad/s^2], 0 < a <= 1.4 (movej's default acceleration).
+    layout: "embedded" or "rtde". decimate: keep every N-th row and the last; servoj t = N/fc.
+    program_name: the URScript ``def`` name (an identifier).
+    """
+
+    robot: Robot | None = None
+    fc: float | None = None
+    lookahead: float = 0.2
+    gain: float = 2000
+    approach_speed: float = 0.5
+    approach_accel: float = 0.5
+    layout: str = "embedded"
+    decimate: int = 1
+    program_name: str = "urik_path"
+
+    def __post_init__(self) -> None:
+        def need(ok: bool, opt: str, value: object, rng: str, why: str = "") -> None:
+            if not ok:
+                raise OptionError(f"{opt} = {value!r} is outside {rng}{why}", where=opt,
+                                  fix=f"give {opt} in {rng}")
+
+        def num(v: object) -> bool:
+            return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+        need(num(self.lookahead) and 0.03 <= self.lookahead <= 0.2, "--lookahead",
+             self.lookahead, "[0.03, 0.2] s", " (servoj lookahead_time)")
+        need(num(self.gain) and 100 <= self.gain <= 2000, "--gain", self.gain, "[100, 2000]",
+             " (servoj gain)")
+        need(num(self.approach_speed) and 0 < self.approach_speed <= 1.05, "--approach-speed",
+             self.approach_speed, "(0, 1.05] rad/s", " (movej default speed)")
+        need(num(self.approach_accel) and 0 < self.approach_accel <= 1.4, "--approach-accel",
+             self.approach_accel, "(0, 1.4] rad/s^2", " (movej default acceleration)")
+        need(self.layout in ("embedded", "rtde"), "--layout", self.layout,
+             "{embedded, rtde}")
+        need(isinstance(self.decimate, int) and not isinstance(self.decimate, bool)
+             and self.decimate >= 1, "--decimate", self.decimate, "integers >= 1")
+        need(self.fc is None or (num(self.fc) and self.fc > 0), "--fc", self.fc, "(0, inf) Hz")
+        name = self.program_name
+        need(isinstance(name, str) and name.isascii() and name.isidentifier()
+             and not name.startswith("urik_") or name == "urik_path", "--program-name", name,
+             "ASCII identifiers not starting with urik_ (reserved)")
+
+
+@dataclass(frozen=True)
+class ExportResult:
+    """The exported text(s); nothing is written until :func:`write_program`.
+
+    script: the URScript program. streamer: the rtde layout's Python streamer (else None).
+    warnings: human-readable notes. n_servo: servoj samples streamed (without the hold).
+    checksum: first 16 hex digits of SHA-256 of the servoed q (n_servo, 6) float64 LE bytes.
+    size_bytes: len(script) in bytes. lines: lines of the script.
+    """
+
+    script: str
+    streamer: str | None
+    warnings: list[str] = field(default_factory=list)
+    n_servo: int = 0
+    checksum: str = ""
+    size_bytes: int = 0
+    lines: int = 0
+    servo_t: float = 0.0
+    hold: int = 0
+
+
+def q_checksum(q: np.ndarray) -> str:
+    """First 16 hex digits of SHA-256 over ``q`` (N, 6) as little-endian float64, row major."""
+    data = np.ascontiguousarray(q, dtype="<f8").tobytes()
+    return hashlib.sha256(data).hexdigest()[:16]
+
+
+def decimate(jf: JointFile, n: int) -> JointFile:
+    """Every ``n``-th row of ``jf`` plus the last one (original step numbers kept)."""
+    if n == 1:
+        return jf
+    keep = np.arange(0, jf.n, n)
+    if keep[-1] != jf.n - 1:
+        keep = np.append(keep, jf.n - 1)
+    return replace(jf, q=jf.q[keep], t=jf.t[keep], indices=jf.indices[keep],
+                   events=[jf.events[i] for i in keep], steps=jf.steps[keep])
+
+
+def _where(jf: JointFile, row: int) -> str:
+    return f"{jf.path.name}:{jf.line_of(row)} (step {int(jf.steps[row])})"
+
+
+def _report_robot_agrees(report: dict, robot: Robot) -> str | None:
+    """None if the report's robot is ``robot``, else why not."""
+    name = report.get("robot")
+    dh = report.get("robot_dh")
+    if isinstance(dh, dict):
+        for key in ("d1", "a2", "a3", "d4", "d5", "d6"):
+            v = dh.get(key)
+            ref = getattr(robot, key)
+            if not isinstance(v, (int, float)) or abs(v - ref) > 1e-9 * max(1.0, abs(ref)):
+                return f"the report's robot_dh.{key} = {v!r} but {robot.name} has {ref!r}"
+        if name is not None and name != robot.name and name not in _same_arm(robot):
+            return f"the report was solved for {name!r}, not {robot.name!r}"
+        return None
+    if name is not None and name != robot.name:
+        return f"the report was solved for {name!r}, not {robot.name!r}"
+    return None
+
+
+def _same_arm(robot: Robot) -> set[str]:
+    from .robots import BUILTIN
+    return {r.name for r in BUILTIN.values()
+            if (r.d1, r.a2, r.a3, r.d4, r.d5, r.d6, r.q_min, r.q_max, r.qdot_max)
+            == (robot.d1, robot.a2, robot.a3, robot.d4, robot.d5, robot.d6, robot.q_min,
+                robot.q_max, robot.qdot_max)}
+
+
+def check_safe(jf: JointFile, robot: Robot, fc: float, margin: float) -> None:
+    """Refuse (``SafetyError``, exit 1) a trajectory that must not reach the arm.
+
+    Report checks: the report's robot and ``fc`` must be ``robot`` and ``fc``; no unreachable
+    poses; ``ok`` true. Row checks, reporting the first offending row and joint: values finite;
+    ``q_min <= q <= q_max``; |q[n+1] - q[n]| <= qdot_max / fc * (1 + margin) per joint (the
+    jump bound: one control period at full joint speed); no ``jump``/``unreachable`` event.
+    For a decimated trajectory pass ``fc / N``: the bound then scales with N.
+    """
+    fix_solve = "re-solve the path (urik solve) and export that output"
+    rep = jf.report
+    if rep is not None:
+        why = _report_robot_agrees(rep, robot)
+        if why:
+            raise SafetyError(why, where=f"{jf.path.parent / 'report.json'}: robot",
+                              fix="export with the robot the path was solved for")
+        rfc = rep.get("fc")
+        if rfc is not None and abs(rfc - fc) > _FC_REL_TOL * fc:
+            raise SafetyError(f"the report was solved at fc = {rfc!r} Hz, not {fc!r} Hz",
+                              where=f"{jf.path.parent / 'report.json'}: fc",
+                              fix="export with the fc the path was solved at")
+        unr = rep.get("unreachable") or []
+        if unr:
+            first = unr[0] if isinstance(unr[0], dict) else {}
+            raise SafetyError(
+                f"the report lists {len(unr)} unreachable stretch(es), first steps "
+                f"{first.get('start')}..{first.get('end')} ({first.get('reason', '?')})",
+                where=f"{jf.path.parent / 'report.json'}: unreachable", fix=fix_solve)
+        if rep.get("ok") is False:
+            kinds = sorted({str(e.get("kind")) for e in rep.get("events", [])
+                            if isinstance(e, dict)})
+            raise SafetyError(f"the report says ok = false (events: {', '.join(kinds) or '-'})",
+                              where=f"{jf.path.parent / 'report.json'}: ok", fix=fix_solve)
+    q = jf.q
+    names = [f"q{h + 1}" for h in range(6)]
+    # Each check: (first row, message) so that the earliest offending row is the one named.
+    found: list[tuple[int, int, str, str]] = []
+    bad = ~np.isfinite(q)
+    if bad.any():
+        r, h = (int(v) for v in np.argwhere(bad)[0])
+        found.append((r, 0, f"joint {names[h]} is {q[r, h]!r}", "remove non-finite values"))
+    with np.errstate(invalid="ignore"):
+        out = (q < robot.lower) | (q > robot.upper)
+    if out.any():
+        r, h = (int(v) for v in np.argwhere(out)[0])
+        found.append((r, 1, f"joint {names[h]} = {q[r, h]!r} rad is outside {robot.name}'s "
+                      f"limits [{robot.q_min[h]!r}, {robot.q_max[h]!r}]", fix_solve))
+    if jf.n > 1:
+        bound = robot.speeds / fc * (1.0 + margin)
+        with np.errstate(invalid="ignore"):
+            step = np.abs(np.diff(q, axis=0))
+            over = step > bound
+        if over.any():
+            r, h = (int(v) for v in np.argwhere(over)[0])
+            found.append((r + 1, 2, f"joint {names[h]} steps {step[r, h]!r} rad from the "
+                          f"previous row, more than qdot_max/fc*(1+margin) = {bound[h]!r} rad "
+                          f"(a jump at {robot.speeds[h]!r} rad/s, fc {fc!r} Hz)", fix_solve))
+    for r, ev in enumerate(jf.events):
+        if ev and ("jump" in ev.split("|") or "unreachable" in ev.split("|")):
+            found.append((r, 3, f"row carries event '{ev}'", fix_solve))
+            break
+    if found:
+        r, _, what, fix = min(found)
+        raise SafetyError(what, where=_where(jf, r), fix=fix)
+
+
+def _resolve(jf: JointFile, opts: ExportOptions) -> tuple[Robot, float, list[str]]:
+    notes: list[str] = []
+    rep = jf.report or {}
+    robot = opts.robot
+    if robot is None:
+        if isinstance(rep.get("robot"), str):
+            try:
+                robot = get_robot(rep["robot"])
+            except Exception:
+                raise OptionError(f"the report's robot {rep['robot']!r} is not built in",
+                                  where="--robot",
+                                  fix="give --robot-file with the robot it was solved for") \
+                    from None
+        else:
+            robot = get_robot("ur5e")
+            notes.append("no report.json robot: assuming ur5e (give --robot to change)")
+    fc = opts.fc
+    if fc is None:
+        rfc = rep.get("fc")
+        if isinstance(rfc, (int, float)) and not isinstance(rfc, bool):
+            fc = float(rfc)
+        else:
+            fc = 500.0
+            notes.append("no report.json fc: assuming 500 Hz (give --fc to change)")
+    return robot, float(fc), notes
+
+
+def _check_timing(jf: JointFile, fc: float, servo_t: float) -> None:
+    """The t column must be spaced 1/fc (else servoj would replay it at the wrong speed)."""
+    if servo_t < 0.002 - 1e-12:
+        raise OptionError(f"servoj t = {servo_t!r} s is shorter than the 2 ms controller period",
+                          where="--fc", fix="use fc <= 500 Hz or --decimate")
+    if jf.n > 1:
+        dt = np.diff(jf.t)
+        off = np.flatnonzero(np.abs(dt * fc - 1.0) > 1e-6)
+        if off.size:
+            r = int(off[0]) + 1
+            raise SafetyError(f"t steps {dt[r - 1]!r} s but fc = {fc!r} Hz needs {1 / fc!r} s",
+                              where=_where(jf, r) + ", column t",
+                              fix="export with the fc the path was sampled at")
+
+
+def _num(x: float) -> str:
+    """Shortest round-trip decimal, never in exponent form (URScript-safe)."""
+    s = repr(x)
+    if "e" in s or "E" in s:
+        s = np.format_float_positional(x, unique=True, trim="0")
+    return s
+
+
+def _list(values: np.ndarray) -> str:
+    return "[" + ", ".join(_num(v) for v in values.ravel().tolist()) + "]"
+
+
+def export_program(jf: JointFile, opts: ExportOptions) -> ExportResult:
+    """Check ``jf`` (:func:`check_safe`, on the full and on the decimated rows) and build the
+    program text(s). No I/O. Raises ``SafetyError`` / ``OptionError``; never emits NaN."""
+    robot, fc, notes = _resolve(jf, opts)
+    margin = float((jf.report or {}).get("step_margin", DEFAULT_MARGIN))
+    check_safe(jf, robot, fc, margin)
+    N = opts.decimate
+    servo_t = N / fc
+    _check_timing(jf, fc, 1.0 / fc)
+    dj = decimate(jf, N)
+    if N > 1:
+        check_safe(dj, robot, fc / N, margin)
+    hold = math.ceil(opts.lookahead / servo_t - 1e-9) + 1
+    checksum = q_checksum(dj.q)
+    header = _header(jf, dj, opts, robot, fc, servo_t, hold, checksum)
+    streamer = None
+    if opts.layout == "embedded":
+        script = _embedded(dj, opts, servo_t, hold, header)
+    else:
+        from .rtde_stream import render_program, render_streamer
+        script = render_program(dj.q, name=opts.program_name, header=header,
+                                servo_t=servo_t, lookahead=opts.lookahead, gain=opts.gain,
+                                approach=(opts.approach_accel, opts.approach_speed),
+                                hold=hold, step_bound=robot.speeds * servo_t * (1 + margin),
+                                arrival_tol=ARRIVAL_TOL, stop_accel=STOP_ACCEL)
+        streamer = render_streamer(dj.q, fc=fc / N, checksum=checksum,
+                                   source=jf.path.name, program=opts.program_name)
+    size = len(script.encode("ascii"))
+    warnings = list(notes)
+    if opts.layout == "embedded" and (dj.n > WARN_SAMPLES or size > WARN_BYTES):
+        warnings.append(
+            f"{dj.n} servo samples, {size / 1e6:.2f} MB of URScript: controllers are reported "
+            "to fail on programs past ~1,000-2,500 motion lines; this one packs the data in "
+            f"list literals ({CHUNK_ROWS} rows a line) but is large - consider --decimate N "
+            "or --layout rtde")
+    lines = script.count("\n")
+    return ExportResult(script=script, streamer=streamer, warnings=warnings, n_servo=dj.n,
+                        checksum=checksum, size_bytes=size, lines=lines, servo_t=servo_t,
+                        hold=hold)
+
+
+def _header(jf: JointFile, dj: JointFile, opts: ExportOptions, robot: Robot, fc: float,
+            servo_t: float, hold: int, checksum: str) -> list[str]:
+    rep = jf.report or {}
+    strategy = rep.get("strategy", "?")
+    src = rep.get("source", "?")
+    text = [
+        f"urik {__version__}: servoj program ({opts.layout} layout)",
+        f"robot: {robot.name}",
+        f"joints: {jf.path.name} ({jf.n} rows; path {src}; strategy {strategy})",
+        f"f_c: {_num(fc)} Hz; servoj t = {_num(servo_t)} s, lookahead_time = "
+        f"{_num(float(opts.lookahead))} s, gain = {_num(float(opts.gain))}",
+        (f"decimation: {opts.decimate} (every {opts.decimate}th row and the last: "
+         if opts.decimate > 1 else "decimation: none (") +
+        f"{dj.n} servo samples), then {hold} holds of the last target",
+        f"data sha256[:16] = {checksum}: of the servoed q ({dj.n} x 6) as little-endian float64",
+    ]
+    # Header text comes from files: keep it to printable ASCII so the program stays valid.
+    return ["".join(c if " " <= c <= "~" else "?" for c in s) for s in text]
+
+
+def _embedded(dj: JointFile, opts: ExportOptions, servo_t: float, hold: int,
+              header: list[str]) -> str:
+    """Self-contained program; see the module docstring for the data layout."""
+    T, LA, G = _num(servo_t), _num(float(opts.lookahead)), _num(float(opts.gain))
+    out = [f"def {opts.program_name}():"]
+    out += [f"  # {h}" for h in header]
+    out += [
+        f"  # data: flat lists of {CHUNK_ROWS} rows x 6 joints, joint h of row n at 6*n+h",
+        "  def urik_play(d, n):",
+        "    k = 0",
+        "    while k < n:",
+        "      servoj([d[6*k], d[6*k+1], d[6*k+2], d[6*k+3], d[6*k+4], d[6*k+5]], 0, 0, "
+        f"{T}, {LA}, {G})",
+        "      k = k + 1",
+        "    end",
+        "  end",
+    ]
+    out += _approach(dj.q[0], opts, servo_t)
+    q = dj.q
+    for s in range(0, dj.n, CHUNK_ROWS):
+        chunk = q[s:s + CHUNK_ROWS]
+        out.append(f"  urik_play({_list(chunk)}, {chunk.shape[0]})")
+    out += [
+        f"  # hold the last target for >= lookahead_time: {hold} x {T} s",
+        f"  urik_last = {_list(q[-1])}",
+        "  urik_i = 0",
+        f"  while urik_i < {hold}:",
+        f"    servoj(urik_last, 0, 0, {T}, {LA}, {G})",
+        "    urik_i = urik_i + 1",
+        "  end",
+        f"  stopj({_num(STOP_ACCEL)})",
+        "end",
+    ]
+    return "\n".join(out) + "\n"
+
+
+def _approach(q0: np.ndarray, opts: ExportOptions, servo_t: float) -> list[str]:
+    """movej to row 0, then halt unless every joint is within ARRIVAL_TOL of it and the
+    controller period fits servoj t."""
+    return [
+        "  urik_q0 = " + _list(q0),
+        f"  movej(urik_q0, a={_num(float(opts.approach_accel))}, "
+        f"v={_num(float(opts.approach_speed))})",
+        "  urik_qa = get_actual_joint_positions()",
+        "  urik_h = 0",
+        "  while urik_h < 6:",
+        f"    if norm(urik_qa[urik_h] - urik_q0[urik_h]) > {_num(ARRIVAL_TOL)}:",
+        '      popup("urik: the arm is not at row 0 after movej; stopping", "urik", False, '
+        "True, True)",
+        "      halt",
+        "    end",
+        "    urik_h = urik_h + 1",
+        "  end",
+        f"  if get_steptime() > {_num(servo_t + 1e-9)}:",
+        '    popup("urik: controller period longer than servoj t; re-export with --fc", '
+        '"urik", False, True, True)',
+        "    halt",
+        "  end",
+    ]
+
+
+def write_program(result: ExportResult, out: Path) -> list[Path]:
+    """Write ``out`` (and ``program_stream.py`` beside it for the rtde layout) atomically:
+    each file goes to a temporary file in the same folder, then ``os.replace``."""
+    out = Path(out)
+    files = [(out, result.script)]
+    if result.streamer is not None:
+        files.append((out.with_name("program_stream.py"), result.streamer))
+    if not out.parent.is_dir():
+        raise OutputError("output folder does not exist", where=str(out.parent),
+                          fix="create it or choose another -o")
+    written: list[Path] = []
+    for path, text in files:
+        try:
+            fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+            try:
+                with os.fdopen(fd, "w", encoding="ascii", newline="\n") as f:
+                    f.write(text)
+                os.replace(tmp, path)
+            except BaseException:
+                Path(tmp).unlink(missing_ok=True)
+                raise
+        except OSError as e:
+            raise OutputError(f"cannot write: {e.strerror}", where=str(path)) from None
+        written.append(path)
+    return written
