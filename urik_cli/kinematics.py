@@ -67,7 +67,13 @@ REASON_TEXT: Final = {
     REASON_ELBOW: "elbow (eq. 10): wrist centre out of the arm's reach",
 }
 
-_DOMAIN_TOL = 1e-12
+#: A pose counts as reachable when it is within this distance [m] of the reachable set: the
+#: clamped solution then reproduces it to 1e-8 m, far below any arm's repeatability.
+#: (Rounding near the double singularity q3 ~ 0, q5 ~ 0 moves O4 by a few 1e-9 m.)
+_REACH_TOL_M = 1e-8
+#: |s5| below which q6 of eq. (8) is rounding noise: the exact wrist singularity.
+_S5_EXACT = 1e-13
+_Q6_GRID = np.linspace(-math.pi, math.pi, 24, endpoint=False)
 _TWO_PI = 2.0 * math.pi
 
 
@@ -200,7 +206,7 @@ def ik_branch(
     # eqs. (2)-(3), beta2 = acos(d4 / r) in atan2 form
     r2 = p5x * p5x + p5y * p5y
     h2 = r2 - d4 * d4
-    bad_sh = h2 < -_DOMAIN_TOL * max(d4 * d4, 1e-300)
+    bad_sh = h2 < -2.0 * abs(d4) * _REACH_TOL_M
     beta2 = np.arctan2(np.sqrt(np.maximum(h2, 0.0)), d4)
     q1 = np.arctan2(p5y, p5x) + i * beta2 + 0.5 * math.pi
     s1, c1 = np.sin(q1), np.cos(q1)
@@ -213,8 +219,10 @@ def ik_branch(
     bad_wr = np.abs(w6) > 1.0 + 1e-9
     q5 = j * np.arctan2(np.hypot(A, B), C)
     s5, c5 = np.sin(q5), np.cos(q5)
+    exact_wrist = None
     if q6 is None:
         q6 = np.arctan2(-j * B, j * A)  # eq. (8), sgn(s5) = j
+        exact_wrist = np.hypot(A, B) < _S5_EXACT
     else:
         q6 = np.asarray(q6, dtype=float) + 0.0 * q5
     s6, c6 = np.sin(q6), np.cos(q6)
@@ -235,7 +243,8 @@ def ik_branch(
     two_a2a3 = 2.0 * a2 * a3
     one_minus_c3 = ((a2 + a3) ** 2 - n2) / two_a2a3
     one_plus_c3 = (n2 - (a2 - a3) ** 2) / two_a2a3
-    bad_el = (one_minus_c3 < -_DOMAIN_TOL) | (one_plus_c3 < -_DOMAIN_TOL)
+    tol_el = _REACH_TOL_M * (abs(a2) + abs(a3)) / abs(a2 * a3)
+    bad_el = (one_minus_c3 < -tol_el) | (one_plus_c3 < -tol_el)
     omc = np.clip(one_minus_c3, 0.0, 2.0)
     opc = np.clip(one_plus_c3, 0.0, 2.0)
     # eq. (10) in atan2 form: q3 = k * 2 atan2(sqrt(1 - c3), sqrt(1 + c3))
@@ -253,7 +262,32 @@ def ik_branch(
     reason = np.where(bad_sh, REASON_SHOULDER,
                       np.where(bad_wr, REASON_WRIST, np.where(bad_el, REASON_ELBOW, REASON_OK)))
     reason = np.broadcast_to(reason, q.shape[:-1]).astype(np.int8)
+    if exact_wrist is not None:
+        fix = np.broadcast_to(exact_wrist, reason.shape) & (reason == REASON_ELBOW)
+        if fix.any():
+            _free_q6(robot, T, i, j, k, q, P, reason, fix)
     return q, P, reason
+
+
+def _free_q6(robot: Robot, T, i, j, k, q, P, reason, fix) -> None:
+    """At q5 = 0 exactly q6 is free (4-bar, Sec. III-B) and eq. (8) returns noise; where that
+    noise leaves the planar 2R out of reach, take the q6 of a fixed grid that reaches the pose
+    with the widest elbow margin (in place)."""
+    shape = reason.shape
+    Tb = np.broadcast_to(T, shape + (4, 4))[fix]
+    ib, jb, kb = (np.broadcast_to(x, shape)[fix] for x in (i, j, k))
+    n = Tb.shape[0]
+    g = _Q6_GRID[None, :]
+    qg, Pg, rg = ik_branch(robot, Tb[:, None], ib[:, None], jb[:, None], kb[:, None],
+                           q6=np.broadcast_to(g, (n, g.shape[1])))
+    margin = np.minimum(np.abs(Pg[..., 0]), 2.0) * (rg == REASON_OK) - (rg != REASON_OK)
+    best = np.argmax(margin, axis=1)
+    rows = np.arange(n)
+    ok = rg[rows, best] == REASON_OK
+    sel_q, sel_P = qg[rows, best], Pg[rows, best]
+    qf, Pf, rf = q[fix], P[fix], reason[fix]
+    qf[ok], Pf[ok], rf[ok] = sel_q[ok], sel_P[ok], REASON_OK
+    q[fix], P[fix], reason[fix] = qf, Pf, rf
 
 
 def ik(robot: Robot, T06: ArrayLike, tool: ArrayLike | None = None,
