@@ -391,17 +391,18 @@ def _near_limits(lo: float, hi: float, q_min: float, q_max: float) -> list[float
     return [v for v in (q_min, q_max) if lo - reach <= v <= hi + reach]
 
 
-def _symlog_ticks(ax: Any, p: FloatArray, e: float, n: int) -> None:
-    """Ticks 0, ±eps_n and the decades beyond 3*eps_n up to the data (no crowding near 0)."""
+def _symlog_ticks(ax: Any, p: FloatArray, e: float, name: str) -> None:
+    """Ticks 0, ±e (labelled ``name``) and the decades beyond 3e up to the data, on an axis in
+    symlog scale with linthresh e (no crowding near 0); y limits just beyond the data."""
     from matplotlib.ticker import NullLocator
 
     f = np.abs(p[np.isfinite(p)])
     top = max(float(f.max()) if f.size else 1.0, 3.0 * e)
     d0, d1 = math.ceil(math.log10(3.0 * e)), math.ceil(math.log10(top))
-    dec = [10.0**d for d in range(d0, d1 + 1)]
+    dec = [10.0**d for d in range(d0, d1 + 1)][::-2][::-1]  # every other decade, top kept
     ticks = [-v for v in reversed(dec)] + [-e, 0.0, e] + dec
     labels = [f"{v:g}" for v in ticks]
-    labels[len(dec)], labels[len(dec) + 2] = f"−ε{n}", f"ε{n}"
+    labels[len(dec)], labels[len(dec) + 2] = f"−{name}", name
     ax.set_yticks(ticks, labels)
     ax.yaxis.set_minor_locator(NullLocator())
     ax.set_ylim(-1.4 * top if np.any(p < -e) else -3.0 * e,
@@ -475,7 +476,7 @@ def _plot_factors(data: PlotData, path: Path, dpi: int, keep: NDArray[np.intp],
         if e > 0:
             # linear inside ±eps, logarithmic outside: the band and the whole swing both read
             ax.set_yscale("symlog", linthresh=e, linscale=1.0)
-            _symlog_ticks(ax, P[:, n], e, n + 1)
+            _symlog_ticks(ax, P[:, n], e, f"ε{n + 1}")
         ax.set_ylabel(f"P{n + 1} [-]\n(symlog)" if e > 0 else f"P{n + 1} [-]")
         ax.legend(loc="upper right", fontsize="small")
         ax.grid(True, alpha=0.3)
@@ -526,8 +527,12 @@ def _plot_speeds(data: PlotData, path: Path, dpi: int, keep: NDArray[np.intp]) -
             ax.plot(tm[idx[h]], use[idx[h], h], color=_JOINT_COLOURS[h], linewidth=1.1,
                     label=f"q{h + 1}")
         ax.axhline(100.0, color="crimson", linestyle="--", linewidth=1.2, label="limit")
-        top = max(110.0, 1.05 * float(np.nanmax(use)) if np.isfinite(use).any() else 0.0)
-        ax.set_ylim(0.0, top)
+        top = float(np.nanmax(use)) if np.isfinite(use).any() else 0.0
+        if top > 300.0:  # jumps: a log axis keeps the motion within the limit readable
+            ax.set_yscale("log")
+            ax.set_ylim(1.0, 2.0 * top)
+        else:
+            ax.set_ylim(0.0, max(110.0, 1.05 * top))
         ax.legend(loc="upper right", fontsize="small", ncol=7)
         n_lines = 12  # six utilisation curves and six signed speeds
     else:
@@ -548,16 +553,23 @@ def _plot_speeds(data: PlotData, path: Path, dpi: int, keep: NDArray[np.intp]) -
             if over.size:
                 ax.plot(tm[over], qd[over, h], linestyle="none", marker=".", color="crimson",
                         markersize=3)
-        if peak_h >= L / 3.0 or peak_h == 0.0:
+        unit = "[deg/s]"
+        if peak_h > 3.0 * L:  # jumps: linear within ±q̇max, logarithmic beyond
+            ax.axhline(L, color="crimson", linestyle="--", linewidth=1.0)
+            ax.axhline(-L, color="crimson", linestyle="--", linewidth=1.0)
+            ax.set_yscale("symlog", linthresh=L, linscale=1.5)
+            _symlog_ticks(ax, qd[:, h], L, f"{L:.0f}")
+            unit = "[deg/s]\n(symlog)"
+        elif peak_h >= L / 3.0 or peak_h == 0.0:
             ax.axhline(L, color="crimson", linestyle="--", linewidth=1.0)
             ax.axhline(-L, color="crimson", linestyle="--", linewidth=1.0)
             top = max(1.15 * L, 1.05 * peak_h)
-        else:
+            ax.set_ylim(-top, top)
+        else:  # slow joint: the limit lines would flatten the curve onto the zero line
             ax.text(0.99, 0.92, f"q̇max = ±{L:.0f} deg/s (off scale)", transform=ax.transAxes,
                     ha="right", va="top", fontsize="x-small", color="crimson")
-            top = 1.15 * peak_h
-        ax.set_ylim(-top, top)
-        ax.set_ylabel(f"q̇{h + 1}\n[deg/s]")
+            ax.set_ylim(-1.15 * peak_h, 1.15 * peak_h)
+        ax.set_ylabel(f"q̇{h + 1}\n{unit}")
         ax.grid(True, alpha=0.3)
     for ax in axes:
         _xlim(ax, t)
@@ -592,7 +604,7 @@ def _plot_tcp(data: PlotData, path: Path, dpi: int, keep: NDArray[np.intp]) -> F
                           axis=1, initial=np.inf, where=np.isfinite(data.P[rows[sel]])
                           & (data.eps > 0))
         near = np.where(np.isfinite(near), near, 1e3)
-        vmin, vmax = 0.1, float(np.clip(near.max(), 10.0, 1e3))
+        vmin, vmax = 0.1, 10.0  # 1 (a window edge) is the middle of the colour map
         c = np.clip(near, vmin, vmax)
         norm = LogNorm(vmin=vmin, vmax=vmax)
         if p.shape[0] >= 2:
@@ -600,10 +612,10 @@ def _plot_tcp(data: PlotData, path: Path, dpi: int, keep: NDArray[np.intp]) -> F
             lc = Line3DCollection(seg, cmap="RdYlGn", norm=norm, linewidth=2.0)
             lc.set_array(np.minimum(c[:-1], c[1:]))
             ax.add_collection3d(lc)
-            cb = fig.colorbar(lc, ax=ax, shrink=0.7, pad=0.08)
+            cb = fig.colorbar(lc, ax=ax, shrink=0.7, pad=0.08, extend="both")
         else:
             sc = ax.scatter(p[:, 0], p[:, 1], p[:, 2], c=c, cmap="RdYlGn", norm=norm, s=30)
-            cb = fig.colorbar(sc, ax=ax, shrink=0.7, pad=0.08)
+            cb = fig.colorbar(sc, ax=ax, shrink=0.7, pad=0.08, extend="both")
         cb.set_label("min_n |Pn|/εn [-]  (log, clipped; < 1: inside a singular window)")
         n_lines = 1
         ax.scatter(*p[0], color="tab:green", s=60, marker="o", label="start", depthshade=False)
