@@ -18,9 +18,10 @@ from __future__ import annotations
 import json
 import math
 import re
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 __all__ = ["ReadError", "Program", "parse", "Machine", "Halt", "load_catalogue", "check_calls"]
 
@@ -472,7 +473,7 @@ def check_calls(program: Program, catalogue: dict[str, list[dict]]) -> list[str]
             if k not in labels or k in given:
                 raise ReadError(f"line {n.line}: {n.name} has no (free) parameter {k!r}")
             given.add(k)
-        missing = [lab for lab, p in zip(labels, params)
+        missing = [lab for lab, p in zip(labels, params, strict=True)
                    if p.get("Default", "") == "" and lab not in given]
         if missing or len(given) < required:
             raise ReadError(f"line {n.line}: {n.name} misses {missing}")
@@ -485,9 +486,9 @@ class Machine:
 
     ``servoj``/``movej``/``stopj``/``popup`` calls are appended to ``self.log`` as
     (name, args, kwargs). ``actual_q`` is what get_actual_joint_positions returns (default:
-    the last movej target). ``on_servoj`` (optional) is called after each servoj, e.g. to play
-    the streamer side of the rtde layout; ``inputs_int``/``inputs_float``/``outputs_int`` are
-    the RTDE registers.
+    the last movej target). ``on_servoj``/``on_sync``/``on_input`` (optional) are called at
+    each servoj, sync and read_input_integer_register, e.g. to play the streamer side of the
+    rtde layout; ``inputs_int``/``inputs_float``/``outputs_int`` are the RTDE registers.
     """
 
     def __init__(self, program: Program, *, steptime: float = 0.002,
@@ -501,6 +502,7 @@ class Machine:
         self.outputs_int: dict[int, int] = {}
         self.on_servoj: Callable[[Machine], None] | None = None
         self.on_sync: Callable[[Machine], None] | None = None
+        self.on_input: Callable[[Machine], None] | None = None
         self.halted = False
         self.budget = max_steps
         self.funcs: dict[str, FuncDef] = {}
@@ -530,6 +532,8 @@ class Machine:
         if name == "get_steptime":
             return self.steptime
         if name == "read_input_integer_register":
+            if self.on_input:
+                self.on_input(self)
             return self.inputs_int.get(args[0], 0)
         if name == "read_input_float_register":
             return self.inputs_float.get(args[0], 0.0)
@@ -543,7 +547,7 @@ class Machine:
         raise ReadError(f"interpreter has no model of built-in {name}")
 
     # evaluation --------------------------------------------------------
-    def run(self) -> "Machine":
+    def run(self) -> Machine:
         try:
             self._call(self.program.main, [], {})
         except Halt:
@@ -551,7 +555,7 @@ class Machine:
         return self
 
     def _call(self, f: FuncDef, args: list, kwargs: dict) -> Any:
-        env = dict(zip(f.params, args))
+        env = dict(zip(f.params, args, strict=True))
         for node in f.body:
             if isinstance(node, FuncDef):
                 self.funcs[node.name] = node

@@ -1,4 +1,4 @@
-"""Read the joint trajectory `urik solve` writes: ``joints.csv`` and the ``report.json`` beside it."""
+"""Read the joint trajectory `urik solve` writes: ``joints.csv`` and ``report.json`` beside it."""
 
 from __future__ import annotations
 
@@ -167,7 +167,8 @@ def _scan_for_error(p: Path, lines: list[str]) -> None:
         if len(cells) != len(COLUMNS):
             raise InputError(f"{len(cells)} columns, expected {len(COLUMNS)}",
                              where=f"{p}:{ln_no}", fix=f"columns are {HEADER}")
-        for c, (name, cell) in enumerate(zip(COLUMNS[:_N_NUM], cells), start=1):
+        pairs = zip(COLUMNS[:_N_NUM], cells[:_N_NUM], strict=True)
+        for c, (name, cell) in enumerate(pairs, start=1):
             try:
                 float(cell)
             except ValueError:

@@ -299,7 +299,8 @@ def export_program(jf: JointFile, opts: ExportOptions) -> ExportResult:
     _check_timing(jf, fc, 1.0 / fc)
     dj = decimate(jf, N)
     if N > 1:
-        check_safe(dj, robot, fc / N, margin)
+        # report already checked at fc; the rows N periods apart get the N-fold bound
+        check_safe(replace(dj, report=None), robot, fc / N, margin)
     hold = math.ceil(opts.lookahead / servo_t - 1e-9) + 1
     checksum = q_checksum(dj.q)
     header = _header(jf, dj, opts, robot, fc, servo_t, hold, checksum)
