@@ -185,6 +185,12 @@ def _accepted() -> str:
 
 def _columns(names: list[str], where: str) -> tuple[dict[str, int], str]:
     """Map header names to indices; return (index by name, orientation form)."""
+    try:
+        float(names[0])
+        raise PathFileError("the first line holds numbers, not column names", where=where,
+                            fix=f"add a header line, e.g. t,x,y,z,rx,ry,rz ({_accepted()})")
+    except ValueError:
+        pass
     idx: dict[str, int] = {}
     for c, name in enumerate(names):
         if name == "":
@@ -197,12 +203,6 @@ def _columns(names: list[str], where: str) -> tuple[dict[str, int], str]:
     known = {"t", *_POSITION, *(n for cols in ORIENTATION_COLUMNS.values() for n in cols)}
     unknown = [n for n in names if n not in known]
     if unknown:
-        try:
-            float(names[0])
-            raise PathFileError("the first line holds numbers, not column names", where=where,
-                                fix=f"add a header line, e.g. t,x,y,z,rx,ry,rz ({_accepted()})")
-        except ValueError:
-            pass
         raise PathFileError(
             f"unknown column{'s' if len(unknown) > 1 else ''} "
             + ", ".join(f"'{n}'" for n in unknown), where=where, fix=f"accepted: {_accepted()}")
@@ -230,9 +230,10 @@ def _columns(names: list[str], where: str) -> tuple[dict[str, int], str]:
 class _Lines:
     """File line numbers of the data rows, computed only when a message needs them."""
 
-    def __init__(self, text: str, body_start: int, first_line: int, n_rows: int) -> None:
+    def __init__(self, text: str, body_start: int, first_line: int, n_rows: int,
+                 numbers: list[int] | None = None) -> None:
         self._text, self._start, self._first, self._n = text, body_start, first_line, n_rows
-        self._map: list[int] | None = None
+        self._map: list[int] | None = numbers
 
     def _build(self) -> list[int]:
         if self._map is None:
@@ -264,10 +265,14 @@ class _Lines:
 
 
 def _slow_scan(text: str, body_start: int, first_line: int, names: list[str], delim: str,
-               source: str) -> PathFileError:
-    """The first bad row/column of a CSV body that `np.loadtxt` refused, as an error."""
+               source: str) -> tuple[list[str], list[int]]:
+    """Scan a CSV body that `np.loadtxt` refused, line by line: raise naming the first bad
+    line/column, else return the cleaned data lines and their file line numbers (lines that
+    loadtxt trips on but that hold no data, e.g. whitespace only, are dropped)."""
     ncol = len(names)
     body = text[body_start:]
+    kept: list[str] = []
+    numbers: list[int] = []
     for off, raw in enumerate(body.split("\n")):
         line = _strip_comment(raw.replace("\r", ""))
         if not line:
@@ -275,7 +280,7 @@ def _slow_scan(text: str, body_start: int, first_line: int, names: list[str], de
         ln = first_line + off
         cells = [c.strip() for c in line.split(delim)]
         if len(cells) != ncol:
-            return PathFileError(
+            raise PathFileError(
                 f"{len(cells)} cells but the header has {ncol} columns", where=f"{source}:{ln}",
                 fix=f"give one value per column ({delim.join(names)}), separated by '{delim}'")
         for c, cell in enumerate(cells):
@@ -289,9 +294,11 @@ def _slow_scan(text: str, body_start: int, first_line: int, names: list[str], de
                     what = f"'{cell}' uses a decimal comma"
                 else:
                     what = f"'{cell}' is not a number"
-                return PathFileError(what, where=f"{source}:{ln}, column {names[c]}", fix=hint)
-    return PathFileError("cannot parse the table", where=source,
-                         fix="check delimiters and quoting")
+                raise PathFileError(what, where=f"{source}:{ln}, column {names[c]}",
+                                    fix=hint) from None
+        kept.append(line)
+        numbers.append(ln)
+    return kept, numbers
 
 
 def parse_csv_text(text: str, source: str, *, units: str = "m", angles: str = "rad",
@@ -334,14 +341,17 @@ def parse_csv_text(text: str, source: str, *, units: str = "m", angles: str = "r
         try:
             data = np.loadtxt(io.StringIO(text[body_start:]), delimiter=delim, comments="#",
                               dtype=float, ndmin=2, quotechar='"')
+            numbers = None
         except ValueError:
-            raise _slow_scan(text, body_start, first, names, delim, source) from None
+            data = None
+        if data is None or (data.shape[0] and data.shape[1] != len(names)):
+            kept, numbers = _slow_scan(text, body_start, first, names, delim, source)
+            data = np.loadtxt(kept, delimiter=delim, comments=None, dtype=float, ndmin=2,
+                              quotechar='"') if kept else np.zeros((0, len(names)))
     if data.shape[0] == 0:
         raise PathFileError("header only: no data rows", where=hwhere,
                             fix="add one row per pose below the header")
-    if data.shape[1] != len(names):
-        raise _slow_scan(text, body_start, first, names, delim, source)
-    lines = _Lines(text, body_start, first, data.shape[0])
+    lines = _Lines(text, body_start, first, data.shape[0], numbers)
 
     bad = ~np.isfinite(data)
     if bad.any():
@@ -660,6 +670,10 @@ def read_yaml_path(path: str | Path, *, fc: float | None = None) -> PosePath:
                 zyz1 = trajgen.matrix_to_zyz(R1)
             zyz0 = zyz if zyz is not None else trajgen.matrix_to_zyz(R, near=zyz1)
             Ts = trajgen.reorient_poses(p, zyz0, zyz1, s)
+            # end exactly on the given rotations (the triples reproduce them to ~1e-16 only)
+            Ts[-1, :3, :3] = R1
+            if repeated:
+                Ts[0, :3, :3] = R
             chunks.append(Ts)
             R, zyz = R1, zyz1
         else:  # hold
