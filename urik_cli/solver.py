@@ -145,17 +145,27 @@ def choose_start(robot: Robot, T0: NDArray[np.float64], opts: SolveOptions
     return idx, what
 
 
-def _candidate_set(ind: tuple[int, int, int], P: NDArray[np.float64], eps: NDArray[np.float64],
+def _candidate_set(ind: tuple[int, int, int], P8: NDArray[np.float64], eps: NDArray[np.float64],
                    reachable: bool) -> list[int]:
-    """Branch rows for I x J x K of Algorithm 1 lines 15-17. Unreachable poses (clamped) are
-    handled the same way: the factor that vanishes at the clamp frees its index."""
-    i, j, k = ind
-    I_ = (1, -1) if abs(P[2]) < eps[2] else (i,)
-    J_ = (1, -1) if abs(P[1]) < eps[1] else (j,)
-    K_ = (1, -1) if abs(P[0]) < eps[0] else (k,)
-    if not reachable and len(I_) == len(J_) == len(K_) == 1:
-        I_, J_, K_ = (1, -1), (1, -1), (1, -1)
-    return [4 * (a < 0) + 2 * (b < 0) + (c < 0) for a in I_ for b in J_ for c in K_]
+    """Branch rows for I x J x K of Algorithm 1 lines 15-17, closed under the same rule: a
+    candidate whose own factor n is below eps_n frees index n too. (When two singular sets are
+    crossed in the same step, the current branch's q_init may be near only one of them, while
+    the candidate across it is near the other.) Unreachable poses (clamped) are handled the same
+    way: the factor that vanishes at the clamp frees its index; if none does, all 8 compete."""
+    start = 4 * (ind[0] < 0) + 2 * (ind[1] < 0) + (ind[2] < 0)
+    seen = {start}
+    todo = [start]
+    # row bit for each factor: P1 <-> k (bit 0), P2 <-> j (bit 1), P3 <-> i (bit 2)
+    while todo:
+        b = todo.pop()
+        Pb = P8[b]
+        for n, bit in ((0, 1), (1, 2), (2, 4)):
+            if abs(Pb[n]) < eps[n] and (b ^ bit) not in seen:
+                seen.add(b ^ bit)
+                todo.append(b ^ bit)
+    if not reachable and len(seen) == 1:
+        return list(range(8))
+    return sorted(seen)
 
 
 def _extrapolate(hist: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -264,7 +274,7 @@ def _solve_switch(robot: Robot, T06: np.ndarray, start: tuple[int, int, int], op
                         cur = (cur[0], cur[1], kf)
                         ind_out[row] = cur
                         continue
-                rows = _candidate_set(cur, Pi, eps, bool(r8[s, b] == REASON_OK))
+                rows = _candidate_set(cur, P8[s], eps, bool(r8[s, b] == REASON_OK))
                 best = walker.pick(row, rows, q8[s], r8[s])
                 q_out[row], P_out[row], reason_out[row] = q8[s, best], P8[s, best], r8[s, best]
                 cur = tuple(int(v) for v in BRANCHES[best])
@@ -418,7 +428,7 @@ def solve_reference(robot: Robot, T: ArrayLike, opts: SolveOptions,
                         cur = (cur[0], cur[1], kf)
                         ind[n] = cur
                         continue
-                rows = _candidate_set(cur, Pi, eps, bool(r8[b] == REASON_OK))
+                rows = _candidate_set(cur, P8, eps, bool(r8[b] == REASON_OK))
                 best = walker.pick(n, rows, q8, r8)
         q_w[n], P[n], reason[n] = q8[best], P8[best], r8[best]
         cur = tuple(int(v) for v in BRANCHES[best])
