@@ -358,3 +358,12 @@ def test_catalogue_check_rejects_unknown_and_bad_arity(catalogue: dict) -> None:
         with pytest.raises(ReadError):
             check_calls(parse(f"def p():\n  {body}\nend\n"), catalogue)
     check_calls(parse("def p():\n  movej([0, 0, 0, 0, 0, 0], v=0.1)\nend\n"), catalogue)
+
+
+def test_servo_period_at_least_2ms(tmp_path: Path) -> None:
+    jf = read_joint_file(write_trajectory(tmp_path, smooth_q(100, fc=1000.0, amp=0.1),
+                                          fc=1000.0))
+    with pytest.raises(OptionError, match="2 ms"):
+        export_program(jf, ExportOptions())
+    res = export_program(jf, ExportOptions(decimate=2))
+    assert "servoj t = 0.002 s" in res.script

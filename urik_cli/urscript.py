@@ -262,7 +262,8 @@ def _resolve(jf: JointFile, opts: ExportOptions) -> tuple[Robot, float, list[str
 
 
 def _check_timing(jf: JointFile, fc: float, servo_t: float) -> None:
-    """The t column must be spaced 1/fc (else servoj would replay it at the wrong speed)."""
+    """servoj t must be >= the 2 ms e-Series period; the t column must be spaced 1/fc (else
+    servoj would replay the path at the wrong speed)."""
     if servo_t < 0.002 - 1e-12:
         raise OptionError(f"servoj t = {servo_t!r} s is shorter than the 2 ms controller period",
                           where="--fc", fix="use fc <= 500 Hz or --decimate")
@@ -296,7 +297,7 @@ def export_program(jf: JointFile, opts: ExportOptions) -> ExportResult:
     check_safe(jf, robot, fc, margin)
     N = opts.decimate
     servo_t = N / fc
-    _check_timing(jf, fc, 1.0 / fc)
+    _check_timing(jf, fc, servo_t)
     dj = decimate(jf, N)
     if N > 1:
         # report already checked at fc; the rows N periods apart get the N-fold bound
