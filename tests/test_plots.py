@@ -110,15 +110,17 @@ FIGS = ("joints", "factors", "speeds", "tcp_path")
 
 
 @pytest.fixture(scope="module")
-def wrist_dir(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, int]]:
+def wrist_dir(tmp_path_factory: pytest.TempPathFactory):
+    """A wrist-singularity result, plotted once: (folder, event counts, FigureInfos, bytes)."""
     d = tmp_path_factory.mktemp("wrist")
     t, q = wrist_path(2501)
-    return d, write_result(d, t, q)
+    counts = write_result(d, t, q)
+    info = plot_outputs(d, dpi=80)
+    return d, counts, info, {n: (d / f"{n}.png").read_bytes() for n in FIGS}
 
 
-def test_figures_exist_and_are_pngs(wrist_dir: tuple[Path, dict[str, int]]) -> None:
-    d, _ = wrist_dir
-    info = plot_outputs(d)
+def test_figures_exist_and_are_pngs(wrist_dir) -> None:
+    d, _, info, _ = wrist_dir
     assert set(info) == set(FIGS)
     for name in FIGS:
         p = d / f"{name}.png"
@@ -129,10 +131,9 @@ def test_figures_exist_and_are_pngs(wrist_dir: tuple[Path, dict[str, int]]) -> N
     assert not list(d.glob(".*tmp*")), "temp files left behind"
 
 
-def test_markers_follow_the_data(wrist_dir: tuple[Path, dict[str, int]]) -> None:
-    d, counts = wrist_dir
+def test_markers_follow_the_data(wrist_dir) -> None:
+    d, counts, info, _ = wrist_dir
     assert counts.get("branch_switch", 0) == 1 and counts.get("fourbar", 0) == 1
-    info = plot_outputs(d)
     text = (d / "joints.csv").read_text().splitlines()[1:]
     n_switch = sum("branch_switch" in line.split(",")[-1] for line in text)
     n_fourbar = sum("fourbar" in line.split(",")[-1] for line in text)
@@ -147,32 +148,30 @@ def test_markers_follow_the_data(wrist_dir: tuple[Path, dict[str, int]]) -> None
     assert j.n_lines == 6 and info["speeds"].n_lines == 12 and info["tcp_path"].n_lines == 1
 
 
+def test_deterministic_bytes(wrist_dir) -> None:
+    d, _, _, first = wrist_dir
+    plot_outputs(d, dpi=80)
+    for n in FIGS:
+        assert (d / f"{n}.png").read_bytes() == first[n], n
+    assert b"matplotlib" not in first["joints"].lower()  # no software tag
+    assert b"tIME" not in first["joints"]  # no timestamp chunk
+
+
 def test_many_windows_are_counted(tmp_path: Path) -> None:
     t, q = wrist_path(3001, wiggle=0.01)
     counts = write_result(tmp_path, t, q)
     P = factors(ROBOT, q)
     expect = sum(runs_by_groupby(np.abs(P[:, n]) < EPS[n]) for n in range(3))
     assert expect >= 5  # the elbow wiggle enters the window repeatedly
-    info = plot_outputs(tmp_path)
+    info = plot_outputs(tmp_path, dpi=60)
     assert info["joints"].n_shaded_windows == expect
     assert info["joints"].n_switch_markers == counts["branch_switch"] > 1
-
-
-def test_deterministic_bytes(tmp_path: Path) -> None:
-    t, q = wrist_path(801)
-    write_result(tmp_path, t, q)
-    plot_outputs(tmp_path)
-    first = {n: (tmp_path / f"{n}.png").read_bytes() for n in FIGS}
-    plot_outputs(tmp_path)
-    for n in FIGS:
-        assert (tmp_path / f"{n}.png").read_bytes() == first[n], n
-    assert b"matplotlib" not in first["joints"].lower()  # no software tag
 
 
 def test_one_row_and_all_singular(tmp_path: Path) -> None:
     t, q = wrist_path(1)
     write_result(tmp_path / "one", t, q)
-    info = plot_outputs(tmp_path / "one")
+    info = plot_outputs(tmp_path / "one", dpi=70)
     assert all(png_size(i.path)[0] >= 400 for i in info.values())
     assert info["speeds"].n_lines == 0
     # every sample singular in all three factors
@@ -184,7 +183,7 @@ def test_one_row_and_all_singular(tmp_path: Path) -> None:
     write_result(tmp_path / "all", t, q)
     P = factors(ROBOT, q)
     assert np.all(np.abs(P) < EPS)
-    info = plot_outputs(tmp_path / "all")
+    info = plot_outputs(tmp_path / "all", dpi=60)
     assert info["joints"].n_shaded_windows == 3
     assert info["joints"].n_fourbar_markers == n
 
@@ -286,8 +285,9 @@ def test_compare(tmp_path: Path) -> None:
     q_jump = q.copy()
     q_jump[200:, 3] += math.pi
     out = tmp_path / "cmp.png"
-    info = plot_compare({"keep": (t, q_jump), "switch": (t, q)}, out, "ur5e", "Peg-in-Hole")
+    info = plot_compare({"keep": (t, q_jump), "switch": (t, q)}, out, "ur5e", "Peg-in-Hole",
+                        dpi=80)
     assert info.path == out and info.n_lines == 12
-    assert png_size(out)[0] >= 800
+    assert png_size(out)[0] >= 800 * 80 // 110
     with pytest.raises(InputError):
         plot_compare({"bad": (t, q[:10])}, out, "ur5e", "x")

@@ -604,7 +604,7 @@ def _plot_tcp(data: PlotData, path: Path, dpi: int, keep: NDArray[np.intp]) -> F
                           axis=1, initial=np.inf, where=np.isfinite(data.P[rows[sel]])
                           & (data.eps > 0))
         near = np.where(np.isfinite(near), near, 1e3)
-        vmin, vmax = 0.1, 10.0  # 1 (a window edge) is the middle of the colour map
+        vmin, vmax = 0.01, 100.0  # 1 (a window edge) is the middle of the colour map
         c = np.clip(near, vmin, vmax)
         norm = LogNorm(vmin=vmin, vmax=vmax)
         if p.shape[0] >= 2:
@@ -704,12 +704,17 @@ def plot_compare(results: dict[str, tuple[np.ndarray, np.ndarray]], out: str | P
             lo_l, hi_l = np.degrees(robot.lower), np.degrees(robot.upper)
             f = deg[np.isfinite(deg)]
             if f.size:
-                # limits shared by several joints are drawn once
-                vals = {round(v, 9) for h in range(6)
-                        for v in _near_limits(float(f.min()), float(f.max()),
-                                              float(lo_l[h]), float(hi_l[h]))}
-                for v in sorted(vals):
+                # a limit shared by several joints is drawn once, named by its joints
+                owners: dict[float, list[int]] = {}
+                for h in range(6):
+                    for v in _near_limits(float(f.min()), float(f.max()),
+                                          float(lo_l[h]), float(hi_l[h])):
+                        owners.setdefault(round(v, 9), []).append(h + 1)
+                for v, hs in sorted(owners.items()):
                     ax.axhline(v, color="crimson", linestyle="--", linewidth=0.8)
+                    ax.annotate("limit " + ",".join(f"q{h}" for h in hs), (0.005, v),
+                                xycoords=("axes fraction", "data"), fontsize="x-small",
+                                color="crimson", va="bottom" if v > 0 else "top")
         ax.set_title(name)
         ax.set_xlabel("t [s]")
         ax.grid(True, alpha=0.3)
