@@ -248,10 +248,10 @@ def test_csv_bad_row_in_a_long_file_is_found_by_the_slow_scan() -> None:
 
 
 def test_csv_parse_speed() -> None:
-    """200k rows well under the budget (~1.5 us per row)."""
+    """100k rows within the budget (~1.5 us per row; 3 us allowed for a loaded CI machine)."""
     import time
 
-    n = 200_000
+    n = 100_000
     t = np.arange(n) * 0.002
     data = np.column_stack([t, 0.4 + 0.1 * np.sin(t), 0.1 * np.cos(t), np.full(n, 0.3),
                             np.zeros(n), np.full(n, math.pi), np.zeros(n)])

@@ -1,0 +1,128 @@
+"""The paper's sample paths in samples/: counts, CSV twins, and the wrist arc solved by IK."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from urik_cli import trajgen
+from urik_cli.kinematics import classify, fk, ik, ik_branch
+from urik_cli.paths import load_path, read_csv_path, read_yaml_path
+from urik_cli.robots import get_robot
+from urik_cli.rotations import rot_x, rot_z, rotation_angle
+
+SAMPLES = Path(__file__).resolve().parents[1] / "samples"
+UR5E = get_robot("ur5e")
+COUNTS = {
+    "wrist_arc": 1001,
+    "peg_in_hole": 2501,
+    "pick_and_place": 10505,
+    "pick_and_place_corrected": 10505,
+}
+
+
+@pytest.mark.parametrize("name", sorted(COUNTS))
+def test_sample_loads_with_the_stated_count(name: str) -> None:
+    p = read_yaml_path(SAMPLES / f"{name}.yaml")
+    assert len(p) == COUNTS[name]
+    assert p.robot == "ur5e" and p.fc == 500.0 and p.t_given and p.notes == ()
+    np.testing.assert_allclose(np.diff(p.t), 1 / 500.0, rtol=1e-9)
+    assert np.all(np.isfinite(p.T))
+
+
+@pytest.mark.parametrize("name", sorted(COUNTS))
+def test_csv_twin_equals_yaml(name: str) -> None:
+    y = read_yaml_path(SAMPLES / f"{name}.yaml")
+    c = read_csv_path(SAMPLES / f"{name}.csv")
+    assert len(c) == len(y) and c.t_given
+    np.testing.assert_allclose(c.t, y.t, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(c.T, y.T, rtol=0, atol=1e-12)
+    assert float(np.max(rotation_angle(c.T[:, :3, :3], y.T[:, :3, :3]))) < 1e-12
+
+
+def test_make_csv_is_deterministic_and_current(tmp_path: Path) -> None:
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("make_csv", SAMPLES / "make_csv.py")
+    mod = importlib.util.module_from_spec(spec)
+    assert spec.loader is not None
+    spec.loader.exec_module(mod)
+    for name in COUNTS:
+        p = read_yaml_path(SAMPLES / f"{name}.yaml")
+        text = mod.csv_text(p, f"{name}.yaml")
+        assert text == mod.csv_text(p, f"{name}.yaml")
+        assert text == (SAMPLES / f"{name}.csv").read_text(encoding="utf-8"), name
+
+
+def test_peg_in_hole_geometry_and_tool_comment() -> None:
+    p = load_path(SAMPLES / "peg_in_hole.yaml")
+    np.testing.assert_allclose(p.positions[0], [-0.290, 0.204, 0.040])
+    np.testing.assert_allclose(p.positions[-1], [-0.290, -0.344, 0.040], atol=1e-15)
+    R = rot_x(math.pi / 2) @ rot_z(-math.pi / 2)
+    np.testing.assert_allclose(p.T[:, :3, :3], np.broadcast_to(R, (2501, 3, 3)), atol=1e-15)
+    np.testing.assert_allclose(p.tool[:3, 3], [0, 0, 0.051])
+    assert p.start == {"indices": [1, -1, 1]}
+    assert "# tool offset 0.051 m along z6: solve with --tool 0,0,0.051" in (
+        SAMPLES / "peg_in_hole.csv").read_text().splitlines()
+    # the path crosses the wrist singularity on the start branch: P2 changes sign
+    q, P, reason = ik_branch(UR5E, p.T @ np.linalg.inv(p.tool), 1, -1, 1)
+    assert np.all(reason == 0)
+    assert classify(UR5E, q[0]).tolist() == [1, -1, 1]
+
+
+def test_pick_and_place_as_printed_and_corrected() -> None:
+    pr = read_yaml_path(SAMPLES / "pick_and_place.yaml")
+    pc = read_yaml_path(SAMPLES / "pick_and_place_corrected.yaml")
+    assert pr.start == pc.start == {"indices": [-1, 1, 1]} and pr.tool is None
+    # waypoints, each held for one repeated sample at the segment boundaries
+    b = [0, 2500, 2501, 4001, 4002, 6502, 6503, 8003, 8004, 10504]
+    np.testing.assert_allclose(pr.positions[b[0]], [0.5, 0.3, 0.7])
+    np.testing.assert_allclose(pr.positions[b[1:5]], [[0.133, 0.2, 0.563]] * 4, atol=1e-15)
+    np.testing.assert_allclose(pr.positions[b[5:9]], [[0.133, -0.4, 0.563]] * 4, atol=1e-15)
+    np.testing.assert_allclose(pr.positions[-1], [-0.2, -0.6, 0.02], atol=1e-15)
+    # line 1: z6 from B2 to A2 (footnote 5); line 3: z6 along the travel
+    a, bb = np.array([0.5, 0.3, 0.7]), np.array([0.133, 0.2, 0.563])
+    np.testing.assert_allclose(pr.T[0, :3, 2], (a - bb) / np.linalg.norm(a - bb), atol=1e-15)
+    d, e = np.array([0.133, -0.4, 0.563]), np.array([-0.2, -0.6, 0.02])
+    np.testing.assert_allclose(pr.T[-1, :3, 2], (e - d) / np.linalg.norm(e - d), atol=1e-15)
+    # the two central triples are the same rotation, so the central lines agree in orientation
+    assert float(np.max(rotation_angle(pr.T[4002:6503, :3, :3], pc.T[4002:6503, :3, :3]))) < 1e-12
+    # correction 1: ~50 samples of the printed central line are unreachable on every branch
+    bad_r = (~ik(UR5E, pr.T).valid).all(axis=1)
+    bad_c = (~ik(UR5E, pc.T).valid).any(axis=1)
+    assert 40 <= int(bad_r.sum()) <= 60 and np.all(np.flatnonzero(bad_r) > 4002)
+    assert not bad_c.any()
+    # correction 2: the second reorientation on branch (1, 1, 1) asks q4 for > pi rad/s as printed
+    def q4_rate(p):  # noqa: ANN001, ANN202
+        q, _, _ = ik_branch(UR5E, p.T[6503:8004], 1, 1, 1)
+        return float(np.max(np.abs(np.diff(np.unwrap(q[:, 3]))))) * 500.0
+
+    assert q4_rate(pr) > math.pi and q4_rate(pc) < 1.0
+
+
+def test_wrist_arc_gives_q5_from_pi3_to_minus_pi3() -> None:
+    p = read_yaml_path(SAMPLES / "wrist_arc.yaml")
+    q0 = np.array([0, -math.pi / 2, math.pi / 2, -math.pi / 2, math.pi / 3, 0])
+    np.testing.assert_allclose(p.T[0], fk(UR5E, q0), atol=1e-15)
+    assert p.start == {"indices": classify(UR5E, q0).tolist()} == {"indices": [1, 1, 1]}
+    # O6 stays at distance d6 from O5
+    o5 = np.array([-0.4919, -0.1333, 0.5875])
+    np.testing.assert_allclose(np.linalg.norm(p.positions - o5, axis=1), UR5E.d6, rtol=1e-12)
+    # solved on its branch: j = 1 up to the singular sample 500, j = -1 from there
+    half = 500
+    qa, _, ra = ik_branch(UR5E, p.T[: half + 1], 1, 1, 1)
+    qb, _, rb = ik_branch(UR5E, p.T[half:], 1, -1, 1)
+    assert np.all(ra == 0) and np.all(rb == 0)
+    q = np.concatenate([qa, qb[1:]])
+    s = trajgen.law_samples("cubic", 1000, include_start=True)
+    np.testing.assert_allclose(q[:, 4], math.pi / 3 - 2 * math.pi / 3 * s, atol=1e-12)
+    assert abs(q[half, 4]) < 1e-12  # a sample exactly on the wrist singularity
+    others = q[:, [0, 1, 2, 3, 5]]
+    np.testing.assert_allclose(others, np.broadcast_to(q0[[0, 1, 2, 3, 5]], others.shape),
+                               atol=1e-9)
+    # keeping j = 1 past the singularity instead makes q2, q3, q4, q6 jump (Fig. 8(c))
+    qj, _, _ = ik_branch(UR5E, p.T, 1, 1, 1)
+    assert float(np.max(np.abs(qj[-1, [1, 2, 3, 5]] - q0[[1, 2, 3, 5]]))) > 0.5
