@@ -210,7 +210,8 @@ ROW = "0,0.3,0.1,0.3,0,0,0\n"
          "0.3,0,0.3,1,0.01,0,0,1,0,0,0,1\n", "p.csv:3, columns r11..r33", ["not orthonormal"]),
         ("x,y,z,r11,r12,r13,r21,r22,r23,r31,r32,r33\n0.3,0,0.3,1,0,0,0,1,0,0,0,-1\n",
          "p.csv:2, columns r11..r33", ["reflection"]),
-        (H + "0,400,100,300,0,0,0\n0.1,410,100,300,0,0,0\n", "p.csv", ["millimetres", "--units mm"]),
+        (H + "0,400,100,300,0,0,0\n0.1,410,100,300,0,0,0\n", "p.csv",
+         ["millimetres", "--units mm"]),
     ],
 )
 def test_csv_errors_name_line_and_column(text: str, where: str, words: list[str]) -> None:
@@ -288,13 +289,14 @@ def _yaml_err(tmp_path: Path, doc: object) -> str:
 
 
 def test_yaml_fields(tmp_path: Path) -> None:
-    d = _doc(tool={"xyz": [0, 0, 0.051], "rotvec": [0, 0, "pi/2"]}, start={"q": [0, -90, 90, -90, 60, 0], "units": "deg"})
+    d = _doc(tool={"xyz": [0, 0, 0.051], "rotvec": [0, 0, "pi/2"]},
+             start={"q": [0, -90, 90, -90, 60, 0], "units": "deg"})
     pp = read_yaml_path(_write(tmp_path, d))
     assert isinstance(pp, PosePath)
     assert pp.robot == "ur5e" and pp.fc == 500.0 and pp.t_given
     np.testing.assert_allclose(pp.tool[:3, 3], [0, 0, 0.051])
-    np.testing.assert_allclose(pp.tool[:3, :3], Rotation.from_rotvec([0, 0, math.pi / 2]).as_matrix(),
-                               atol=1e-15)
+    np.testing.assert_allclose(pp.tool[:3, :3],
+                               Rotation.from_rotvec([0, 0, math.pi / 2]).as_matrix(), atol=1e-15)
     np.testing.assert_allclose(pp.start["q"], np.radians([0, -90, 90, -90, 60, 0]))
     pp = read_yaml_path(_write(tmp_path, _doc(start={"indices": [1, -1, 1]}, tool=[0, 0, 0.1])))
     assert pp.start == {"indices": [1, -1, 1]}
@@ -453,7 +455,8 @@ def test_line_cubic_endpoints_and_zero_end_velocity(tmp_path: Path) -> None:
 def test_arc_radius_constant_and_follow(tmp_path: Path) -> None:
     c = np.array([0.3, 0.0, 0.4])
     axis = np.array([0.2, -0.1, 1.0])
-    d = _doc(start_pose={"position": [0.45, 0.05, 0.42], "orientation": {"rotvec": [0.1, 0.2, 0.3]}},
+    d = _doc(start_pose={"position": [0.45, 0.05, 0.42],
+                         "orientation": {"rotvec": [0.1, 0.2, 0.3]}},
              segments=[{"arc": {"centre": c.tolist(), "axis": axis.tolist(), "angle": "3*pi/2",
                                 "duration": 1.5, "law": "quintic", "orientation": "follow"}},
                        {"arc": {"centre": c.tolist(), "axis": axis.tolist(), "angle": -1.0,
@@ -504,10 +507,9 @@ def test_reorient_from_matrix_takes_the_triple_nearest_the_target(tmp_path: Path
 
 def test_matrix_to_zyz_round_trip_and_near() -> None:
     for e in RNG.uniform(-3, 3, size=(50, 3)):
-        R = trajgen.zyz_to_matrix(e) if hasattr(trajgen, "zyz_to_matrix") else None
         R = Rotation.from_euler("ZYZ", e).as_matrix()
-        np.testing.assert_allclose(Rotation.from_euler("ZYZ", trajgen.matrix_to_zyz(R)).as_matrix(),
-                                   R, atol=1e-12)
+        back = Rotation.from_euler("ZYZ", trajgen.matrix_to_zyz(R)).as_matrix()
+        np.testing.assert_allclose(back, R, atol=1e-12)
         near = e + RNG.uniform(-0.3, 0.3, 3)
         got = trajgen.matrix_to_zyz(R, near=near)
         np.testing.assert_allclose(Rotation.from_euler("ZYZ", got).as_matrix(), R, atol=1e-12)

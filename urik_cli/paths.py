@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from . import trajgen
 from .errors import OptionError, PathFileError
 from .rotations import (
     matrix_to_rotvec,
@@ -31,7 +32,6 @@ from .rotations import (
     rpy_to_matrix,
     zyz_to_matrix,
 )
-from . import trajgen
 
 __all__ = [
     "PosePath",
@@ -329,7 +329,8 @@ def parse_csv_text(text: str, source: str, *, units: str = "m", angles: str = "r
             break
     if header is None:
         raise PathFileError("empty file (no header, no data)", where=source,
-                            fix=f"first line: the column names, e.g. t,x,y,z,rx,ry,rz ({_accepted()})")
+                            fix="first line: the column names, e.g. t,x,y,z,rx,ry,rz "
+                                f"({_accepted()})")
     hwhere = f"{source}:{line_no}"
     delim = _sniff(header)
     names = [c.strip().strip('"').strip().lower() for c in header.split(delim)]
@@ -511,7 +512,8 @@ def _orientation(o: dict, ctx: _Ctx, key: str, direction: F | None = None,
         nq = float(np.linalg.norm(q))
         if nq < _QUAT_ZERO:
             raise PathFileError(f"quaternion of norm {nq:.3g} defines no rotation",
-                                where=ctx.where(f"{key}.quat"), fix="give a unit quaternion [x, y, z, w]")
+                                where=ctx.where(f"{key}.quat"),
+                                fix="give a unit quaternion [x, y, z, w]")
         if abs(nq - 1.0) > _QUAT_SILENT and notes is not None:
             notes.append(f"{ctx.where(key)}: quaternion normalised (norm {nq:.6g})")
         return quat_to_matrix(q), None
@@ -643,7 +645,8 @@ def read_yaml_path(path: str | Path, *, fc: float | None = None) -> PosePath:
                 if gap > _ORI_MATCH:
                     raise PathFileError(
                         f"orientation differs from the current one by {gap:.4g} rad: the pose "
-                        "would jump at the start of the segment", where=ctx.where(f"{key}.orientation"),
+                        "would jump at the start of the segment",
+                        where=ctx.where(f"{key}.orientation"),
                         fix="insert a reorient segment before it (to: next), or omit orientation")
                 R, zyz = R1, zyz1
             chunks.append(trajgen.line_poses(p, p1, R, s))
