@@ -104,10 +104,6 @@ def test_rpy_is_scipy_extrinsic_xyz(rng):
     np.testing.assert_allclose(back[:N], ref, atol=1e-9)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "matrix_to_rpy at gimbal lock (pitch = +-pi/2 exactly): roll = atan2(R21, R22) and "
-    "yaw = atan2(R10, R00) are both taken from rounding noise, so the angles returned are "
-    "a different rotation (entries off by up to ~1)"))
 def test_matrix_to_rpy_at_gimbal_lock_is_the_same_rotation(rng):
     rpy = np.c_[rng.uniform(-3, 3, 100), rng.choice([-1, 1], 100) * math.pi / 2,
                 rng.uniform(-3, 3, 100)]

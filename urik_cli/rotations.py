@@ -144,11 +144,15 @@ def rpy_to_matrix(rpy: ArrayLike) -> F:
 
 
 def matrix_to_rpy(R: ArrayLike) -> F:
-    """Inverse of `rpy_to_matrix` (pitch in [-pi/2, pi/2])."""
+    """Inverse of `rpy_to_matrix` (pitch in [-pi/2, pi/2]). At gimbal lock (pitch = ±pi/2)
+    only roll ∓ yaw is defined: roll = 0 and yaw = atan2(-R01, R11)."""
     R = np.asarray(R, dtype=float)
-    pitch = np.arctan2(-R[..., 2, 0], np.hypot(R[..., 0, 0], R[..., 1, 0]))
-    roll = np.arctan2(R[..., 2, 1], R[..., 2, 2])
-    yaw = np.arctan2(R[..., 1, 0], R[..., 0, 0])
+    cp = np.hypot(R[..., 0, 0], R[..., 1, 0])
+    pitch = np.arctan2(-R[..., 2, 0], cp)
+    lock = cp < 1e-12
+    roll = np.where(lock, 0.0, np.arctan2(R[..., 2, 1], R[..., 2, 2]))
+    yaw = np.where(lock, np.arctan2(-R[..., 0, 1], R[..., 1, 1]),
+                   np.arctan2(R[..., 1, 0], R[..., 0, 0]))
     return np.stack([roll, pitch, yaw], axis=-1)
 
 
