@@ -1,0 +1,594 @@
+"""`urik stream`: Algorithm 1 online, one CSV pose line in, one ``joints.csv`` row out.
+
+Each row is decided from past samples only, as on a controller. The hot path is a scalar
+(pure ``math``) single-pose, single-branch closed-form IK, `ik_scalar` (eqs. 1-12, the same
+formulas, atan2 forms, clamping and reason codes as `kinematics.ik_branch`); the 8 branches,
+the candidate set and the 4-bar step (Alg. 1 lines 9-24) run only inside singular windows,
+through the solver's own `_candidate_set` / `_Walker`, so rows equal `solver.solve` (strategy
+``switch``) row for row.
+
+What differs from ``urik solve`` (it cannot be done online):
+
+* no whole-trajectory shift of a joint by 2 pi into the limits (`solver.unwrap_joints` without
+  ``start_q``): joints are unwrapped from the first row in (-pi, pi] (or within pi of
+  ``start_q``); a joint outside its limits gets a ``joint_limit`` event at the row it leaves
+  them (the same rule as the report's, on the unshifted joints);
+* the "every pose is farther than 5 m: millimetres?" check looks at the first pose only, and
+  "no pose is within reach" is not raised (each unreachable row is flagged ``unreachable``).
+
+The ``event`` column uses the report's rules (`report.analyse`) and equals solve's column:
+every kind is decidable from the current and the two previous rows (``jump`` at the first step
+of a run of steps over qdot_max/f_c whose velocity change is over the bound too;
+``speed_limit`` on every other step over the bound; ``singular_leave`` on the first row back
+outside eps).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any, Iterable, TextIO
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .errors import PathFileError
+from .kinematics import BRANCHES, REASON_OK, ik_branch, tool_matrix
+from .paths import FAR_LIMIT, ORIENTATION_COLUMNS, ORTHO_FIX, ORTHO_REFUSE, _columns, _sniff
+from .report import EVENT_KINDS, JOINTS_HEADER
+from .robots import Robot
+from .rotations import orthonormality_error, orthonormalize
+from .solver import SolveOptions, _candidate_set, _Walker, choose_start
+from .tolerances import STEP_MARGIN, epsilon
+
+__all__ = ["ik_scalar", "OnlineSolver", "Streamer", "run_stream", "measure_latency",
+           "STDIN_NAME"]
+
+STDIN_NAME = "<stdin>"
+_PI = math.pi
+_TWO_PI = 2.0 * math.pi
+_HALF_PI = 0.5 * math.pi
+# the constants of kinematics.ik_branch (kept equal; tests compare against it)
+_REACH_TOL_M = 1e-8
+_S5_EXACT = 1e-13
+_QUAT_ZERO = 1e-3
+_ORDER = {k: n for n, k in enumerate(EVENT_KINDS)}
+
+_sin, _cos, _atan2, _sqrt, _hypot = math.sin, math.cos, math.atan2, math.sqrt, math.hypot
+
+Pose12 = tuple  # (r11, r12, r13, r21, r22, r23, r31, r32, r33, px, py, pz), row-major
+
+
+def _wrap(x: float) -> float:
+    """WrapToPi to (-pi, pi], bit-equal to `kinematics.wrap_to_pi` (floor modulo)."""
+    return _PI - (_PI - x) % _TWO_PI
+
+
+def _consts(robot: Robot) -> tuple[float, ...]:
+    a2, a3, d4 = robot.a2, robot.a3, robot.d4
+    return (a2, a3, robot.d1, d4, robot.d5, robot.d6,
+            -2.0 * abs(d4) * _REACH_TOL_M,
+            _REACH_TOL_M * (abs(a2) + abs(a3)) / abs(a2 * a3),
+            2.0 * a2 * a3, (a2 + a3) ** 2, (a2 - a3) ** 2, abs(a2))
+
+
+def _ik1(c: tuple[float, ...], m: Pose12, i: int, j: int, k: int, q6: float | None = None):
+    """Scalar eqs. (1)-(12) on one branch; None when q6 is free (exact wrist singularity with
+    the noise q6 out of the elbow's reach: the caller defers to `ik_branch`'s grid)."""
+    a2, a3, d1, d4, d5, d6, sh_tol, tol_el, two_a2a3, apa2, ama2, abs_a2 = c
+    xx, yx, zx, xy, yy, zy, xz, yz, zz, px, py, pz = m
+    p5x = px - d6 * zx  # eq. (1)
+    p5y = py - d6 * zy
+    h2 = (p5x * p5x + p5y * p5y) - d4 * d4
+    beta2 = _atan2(_sqrt(h2 if h2 > 0.0 else 0.0), d4)  # eq. (3), atan2 form
+    q1 = _atan2(p5y, p5x) + i * beta2 + _HALF_PI  # eq. (2)
+    s1, c1 = _sin(q1), _cos(q1)
+    A = s1 * xx - c1 * xy
+    B = s1 * yx - c1 * yy
+    C = s1 * zx - c1 * zy
+    w6 = (px * s1 - py * c1 - d4) / d6  # eq. (6) argument, checked only
+    hAB = _hypot(A, B)
+    q5 = j * _atan2(hAB, C)  # eq. (6), atan2 form
+    s5, c5 = _sin(q5), _cos(q5)
+    if q6 is None:
+        q6 = _atan2(-j * B, j * A)  # eq. (8)
+        exact = hAB < _S5_EXACT
+    else:
+        q6 = q6 + 0.0 * q5
+        exact = False
+    s6, c6 = _sin(q6), _cos(q6)
+    o4x = p5x + d5 * (s6 * xx + c6 * yx)
+    o4y = p5y + d5 * (s6 * xy + c6 * yy)
+    o4z = pz - d6 * zz + d5 * (s6 * xz + c6 * yz)
+    x4x = c5 * (c6 * xx - s6 * yx) - s5 * zx
+    x4y = c5 * (c6 * xy - s6 * yy) - s5 * zy
+    x4z = c5 * (c6 * xz - s6 * yz) - s5 * zz
+    q234 = _atan2(x4z, c1 * x4x + s1 * x4y)
+    u = c1 * o4x + s1 * o4y  # eq. (9)
+    v = o4z - d1
+    n2 = u * u + v * v
+    omc = (apa2 - n2) / two_a2a3
+    opc = (n2 - ama2) / two_a2a3
+    if h2 < sh_tol:
+        reason = 1
+    elif abs(w6) > 1.0 + 1e-9:
+        reason = 2
+    elif omc < -tol_el or opc < -tol_el:
+        reason = 3
+        if exact:
+            return None
+    else:
+        reason = 0
+    omc = 0.0 if omc < 0.0 else (2.0 if omc > 2.0 else omc)
+    opc = 0.0 if opc < 0.0 else (2.0 if opc > 2.0 else opc)
+    q3 = k * 2.0 * _atan2(_sqrt(omc), _sqrt(opc))  # eq. (10), atan2 form
+    s3, c3 = _sin(q3), _cos(q3)
+    mm = a2 + a3 * c3
+    q2 = _atan2(-a3 * s3 * u + mm * v, mm * u + a3 * s3 * v)  # eq. (11)
+    q4 = q234 - q2 - q3  # eq. (12)
+    w = _wrap
+    q2w, q3w = w(q2), w(q3)
+    P3 = (a2 * _cos(q2w) + a3 * _cos(q2w + q3w) + d5 * _sin(q234)) / abs_a2  # eq. (14)
+    return (w(q1), q2w, q3w, w(q4), w(q5), w(q6)), (s3, s5, P3), reason
+
+
+def _pose12(T: Any) -> Pose12:
+    T = np.asarray(T, dtype=float)
+    return tuple(T[:3, :3].reshape(-1).tolist() + T[:3, 3].tolist())
+
+
+def _matrix(m: Pose12) -> NDArray[np.float64]:
+    T = np.eye(4)
+    T[:3, :3] = np.reshape(m[:9], (3, 3))
+    T[:3, 3] = m[9:]
+    return T
+
+
+def _ik_numpy(robot: Robot, m: Pose12, i: int, j: int, k: int):
+    q, P, r = ik_branch(robot, _matrix(m), i, j, k)
+    return tuple(q.tolist()), tuple(P.tolist()), int(r)
+
+
+def ik_scalar(robot: Robot, T06: Any, i: int, j: int, k: int, q6: float | None = None
+              ) -> tuple[tuple[float, ...], tuple[float, float, float], int]:
+    """Closed-form IK of one flange pose ``T06`` (4, 4) on branch (i, j, k), pure ``math``
+    (~20x faster than `ik_branch` on one pose, equal to it to rounding). With ``q6`` given,
+    q6 is imposed (Solve4Bar). Returns ``(q (6,) [rad] in (-pi, pi], (P1, P2, P3), reason)``."""
+    m = _pose12(T06)
+    out = _ik1(_consts(robot), m, int(i), int(j), int(k), None if q6 is None else float(q6))
+    return out if out is not None else _ik_numpy(robot, m, int(i), int(j), int(k))
+
+
+class OnlineSolver:
+    """Algorithm 1 (strategy ``switch``) one flange pose at a time, with `solver.solve`'s
+    start rule (`choose_start`) and selection (`SolveOptions.select`, ``history``).
+
+    `step` takes a flange pose as 12 floats (row-major rotation, then position [m]) and returns
+    ``(q wrapped (6,), (i, j, k), (P1, P2, P3), reason, fourbar)``.
+    """
+
+    def __init__(self, robot: Robot, opts: SolveOptions) -> None:
+        self.robot = robot
+        self.opts = opts
+        self.start: tuple[int, int, int] | None = None
+        self.start_note = ""
+        self._c = _consts(robot)
+        self._eps = tuple(float(e) for e in opts.tol.eps)
+        self._eps_np = np.asarray(opts.tol.eps, dtype=float)
+        self._eps_w = float(opts.tol.eps_wrist)
+        K = max(opts.history, 2)
+        self._K = K
+        self._buf = np.zeros((K + 1, 6))  # past rows for _Walker (reference, 4-bar history)
+        self._walker = _Walker(robot, opts, self._buf)
+        self._past: list[tuple[float, ...]] = []
+        self._cur: tuple[int, int, int] = (1, 1, 1)
+        self.n = 0
+
+    def _ik(self, m: Pose12, i: int, j: int, k: int):
+        out = _ik1(self._c, m, i, j, k)
+        return out if out is not None else _ik_numpy(self.robot, m, i, j, k)
+
+    def step(self, m: Pose12):
+        n = self.n
+        if n == 0:
+            self.start, self.start_note = choose_start(self.robot, _matrix(m), self.opts)
+            self._cur = self.start
+        cur = self._cur
+        q, P, r = self._ik(m, *cur)
+        e1, e2, e3 = self._eps
+        fb = False
+        if not (r == REASON_OK and abs(P[0]) >= e1 and abs(P[1]) >= e2 and abs(P[2]) >= e3):
+            q, P, r, cur, fb = self._window(m, cur, q, P, r)
+            self._cur = cur
+        self._past.append(q)
+        if len(self._past) > self._K:
+            del self._past[0]
+        self.n = n + 1
+        return q, cur, P, r, fb
+
+    def _window(self, m: Pose12, cur, q, P, r):
+        """Alg. 1 lines 9-24 on one pose (as `solver._solve_switch`'s sequential window)."""
+        n = self.n
+        idx = min(n, self._K)
+        if idx:
+            self._buf[:idx] = self._past[-idx:]
+        w = self._walker
+        if r == REASON_OK and abs(P[1]) < self._eps_w:
+            qf, Pf, kf = w.fourbar(idx, _matrix(m), cur)
+            if qf is not None:
+                return (tuple(qf.tolist()), tuple(Pf.tolist()), REASON_OK,
+                        (cur[0], cur[1], kf), True)
+        sols = [self._ik(m, int(b[0]), int(b[1]), int(b[2])) for b in BRANCHES.tolist()]
+        q8 = np.array([s[0] for s in sols])
+        P8 = np.array([s[1] for s in sols])
+        r8 = np.array([s[2] for s in sols], dtype=np.int8)
+        rows = _candidate_set(cur, P8, self._eps_np, r == REASON_OK)
+        best = w.pick(idx, rows, q8, r8)
+        qb, Pb, rb = sols[best]
+        return qb, Pb, rb, tuple(int(v) for v in BRANCHES[best]), False
+
+
+class Streamer:
+    """Line-in, line-out `urik stream` state: `feed` one input line, get the text to write
+    (the ``joints.csv`` header for the input header, a row per pose, None for comments/blank).
+
+    Joints are unwrapped as `solver.unwrap_joints` does (continuous; first row in (-pi, pi],
+    or within pi of ``start_q``), without its whole-trajectory limit shift. Events as
+    `report.analyse` (see the module docstring).
+    """
+
+    def __init__(self, *, robot: Robot, fc: float = 500.0,
+                 start_indices: tuple[int, int, int] | None = None,
+                 start_q: Iterable[float] | None = None, tool: Any = None, units: str = "m",
+                 angles: str = "rad", select: str = "predicted", history: int = 2,
+                 source: str = STDIN_NAME) -> None:
+        from .paths import _check_options
+
+        _check_options(units, angles, fc)
+        self.robot = robot
+        self.source = source
+        self.fc = float(fc)
+        tol = epsilon(robot, self.fc)
+        self.tol = tol
+        sq = None if start_q is None else tuple(float(v) for v in start_q)
+        self.opts = SolveOptions(tol=tol, strategy="switch", select=select, history=history,
+                                 start_indices=start_indices, start_q=sq)
+        self.solver = OnlineSolver(robot, self.opts)
+        Tt = tool_matrix(None if tool is None else np.asarray(tool, dtype=float))
+        self._tool = None if Tt is None else np.linalg.inv(Tt).tolist()
+        self._scale = 1e-3 if units == "mm" else 1.0
+        self._ang = math.pi / 180.0 if angles == "deg" else 1.0
+        self._start_q = sq
+        self._bound = (np.asarray(tol.qdot_max) / self.fc * (1.0 + STEP_MARGIN)).tolist()
+        self._lo = robot.lower.tolist()
+        self._hi = robot.upper.tolist()
+        self._eps = tuple(float(e) for e in tol.eps)
+        self.line_no = 0
+        self.header: list[str] | None = None
+        self.rows = 0
+        # unwrapping / event state
+        self._qw_prev: list[float] = []
+        self._first: list[float] = []
+        self._S = [0.0] * 6
+        self._q_prev: list[float] = []
+        self._dq_prev: list[float] = []
+        self._jump_prev = [False] * 6
+        self._out_prev = [False] * 6
+        self._sing_prev = [False] * 3
+        self._ind_prev: tuple[int, int, int] | None = None
+        self._t_prev: float | None = None
+
+    # ------------------------------------------------------------------ input
+    def feed(self, line: str) -> str | None:
+        """One input line (with or without its newline) -> output text (no newline) or None."""
+        self.line_no += 1
+        h = line.find("#")
+        s = (line if h < 0 else line[:h]).strip()
+        if not s:
+            return None
+        if self.header is None:
+            if self.line_no == 1 and s.startswith("\ufeff"):
+                s = s[1:].strip()
+            self._set_header(s)
+            return JOINTS_HEADER
+        return self._row(s)
+
+    def finish(self) -> None:
+        """End of input: raise if there was no header, or no data row."""
+        if self.header is None:
+            raise PathFileError("no header: empty input", where=self.source,
+                                fix="first line: the column names, e.g. t,x,y,z,rx,ry,rz")
+        if self.rows == 0:
+            raise PathFileError("header only: no data rows", where=self.source,
+                                fix="send one row per pose after the header")
+
+    def _set_header(self, s: str) -> None:
+        where = f"{self.source}:{self.line_no}"
+        self.delim = _sniff(s)
+        names = [c.strip().strip('"').strip().lower() for c in s.split(self.delim)]
+        idx, form = _columns(names, where)
+        self.header = names
+        self.form = form
+        self._ncol = len(names)
+        self._ti = idx.get("t")
+        self._pi = [idx[k] for k in ("x", "y", "z")]
+        self._oi = [idx[k] for k in ORIENTATION_COLUMNS[form]]
+
+    def _cells(self, s: str) -> list[float]:
+        cells = s.split(self.delim)
+        if len(cells) != self._ncol:
+            raise PathFileError(
+                f"{len(cells)} cells but the header has {self._ncol} columns",
+                where=f"{self.source}:{self.line_no}",
+                fix=f"give one value per column ({self.delim.join(self.header)}), "
+                    f"separated by '{self.delim}'")
+        try:
+            vals = [float(c) for c in cells]
+        except ValueError:
+            vals = self._slow_cells(cells)
+        if not math.isfinite(sum(vals)):
+            for c, v in enumerate(vals):
+                if not math.isfinite(v):
+                    raise PathFileError(f"{v!r} is not a finite number",
+                                        where=self._where(c),
+                                        fix="every cell must be a finite number")
+        return vals
+
+    def _where(self, c: int | str) -> str:
+        name = self.header[c] if isinstance(c, int) else c
+        return f"{self.source}:{self.line_no}, column {name}"
+
+    def _slow_cells(self, cells: list[str]) -> list[float]:
+        out = []
+        for c, raw in enumerate(cells):
+            cell = raw.strip()
+            try:
+                out.append(float(cell.strip('"')))
+            except ValueError:
+                import re
+
+                if cell == "":
+                    what = "empty cell"
+                elif self.delim == ";" and re.fullmatch(r"[-+]?\d+,\d*([eE][-+]?\d+)?", cell):
+                    what = f"'{cell}' uses a decimal comma"
+                else:
+                    what = f"'{cell}' is not a number"
+                raise PathFileError(what, where=self._where(c),
+                                    fix="write a number with '.' as the decimal separator"
+                                    ) from None
+        return out
+
+    def _rotation(self, o: list[float]) -> list[float]:
+        form = self.form
+        if form == "rotvec":
+            a = self._ang
+            return _rotvec(o[0] * a, o[1] * a, o[2] * a)
+        if form == "rpy":
+            a = self._ang
+            return _rpy(o[0] * a, o[1] * a, o[2] * a)
+        if form == "quat":
+            nq = math.sqrt(o[0] * o[0] + o[1] * o[1] + o[2] * o[2] + o[3] * o[3])
+            if nq < _QUAT_ZERO:
+                raise PathFileError(f"quaternion of norm {nq:.3g} defines no rotation",
+                                    where=self._where("qx,qy,qz,qw"),
+                                    fix="give a unit quaternion (x, y, z, w)")
+            return _quat(o[0] / nq, o[1] / nq, o[2] / nq, o[3] / nq)
+        R = np.reshape(o, (3, 3))
+        err = float(orthonormality_error(R))
+        if err > ORTHO_REFUSE:
+            what = ("rotation matrix is a reflection (det < 0)" if not math.isfinite(err) else
+                    f"rotation matrix not orthonormal (max |R^T R - I| = {err:.3g} > "
+                    f"{ORTHO_REFUSE:g})")
+            raise PathFileError(what, where=self._where("r11..r33"),
+                                fix="write a proper rotation matrix (row-major r11,r12,...,r33)"
+                                    " with enough digits")
+        if err > ORTHO_FIX:
+            R = orthonormalize(R)
+        return R.reshape(-1).tolist()
+
+    def _row(self, s: str) -> str:
+        vals = self._cells(s)
+        n = self.rows
+        if self._ti is not None:
+            t = vals[self._ti]
+            if self._t_prev is not None and not t > self._t_prev:
+                what = "duplicate" if t == self._t_prev else "decreasing"
+                raise PathFileError(f"{what} time t = {t!r} (previous row t = {self._t_prev!r})",
+                                    where=self._where("t"), fix="times must be strictly increasing")
+        else:
+            t = n / self.fc
+        self._t_prev = t
+        sc = self._scale
+        pi = self._pi
+        px, py, pz = vals[pi[0]] * sc, vals[pi[1]] * sc, vals[pi[2]] * sc
+        if n == 0 and math.sqrt(px * px + py * py + pz * pz) > FAR_LIMIT:
+            raise PathFileError(
+                f"the first pose is farther than {FAR_LIMIT:g} m from the base; no UR arm "
+                "reaches past 1.8 m: this looks like millimetres", where=self._where("x,y,z"),
+                fix="use --units mm if the positions are in millimetres")
+        R = self._rotation([vals[c] for c in self._oi])
+        Ti = self._tool
+        if Ti is None:
+            m = (*R, px, py, pz)
+        else:
+            m = _times_inverse_tool(R, px, py, pz, Ti)
+        qw, ind, P, reason, fb = self.solver.step(m)
+        self.rows = n + 1
+        return self._emit(n, t, qw, ind, P, reason, fb)
+
+    # ------------------------------------------------------------------ output
+    def _emit(self, n: int, t: float, qw, ind, P, reason: int, fb: bool) -> str:
+        ev: list[str] = []
+        # singular windows (report: runs of |Pn| < eps_n)
+        e = self._eps
+        sp = self._sing_prev
+        for f in range(3):
+            inside = abs(P[f]) < e[f]
+            if inside and not sp[f]:
+                ev.append("singular_enter")
+            elif sp[f] and not inside:
+                ev.append("singular_leave")
+            sp[f] = inside
+        if n and ind != self._ind_prev:
+            ev.append("branch_switch")
+        self._ind_prev = ind
+        if fb:
+            ev.append("fourbar")
+        if reason != REASON_OK:
+            ev.append("unreachable")
+        # unwrapping (solver.unwrap_joints without the limit shift)
+        if n == 0:
+            sq = self._start_q
+            first = list(qw) if sq is None else [sq[h] + _wrap(qw[h] - sq[h]) for h in range(6)]
+            self._first = first
+            q = [qw[h] + _TWO_PI * round((first[h] - qw[h]) / _TWO_PI) for h in range(6)]
+        else:
+            S, first, qp = self._S, self._first, self._qw_prev
+            q = []
+            for h in range(6):
+                S[h] = S[h] + _wrap(qw[h] - qp[h]) if n > 1 else _wrap(qw[h] - qp[h])
+                q.append(qw[h] + _TWO_PI * round((first[h] + S[h] - qw[h]) / _TWO_PI))
+        self._qw_prev = qw
+        # continuity at f_c (report.analyse: jump / speed_limit) and joint limits
+        lo, hi, op = self._lo, self._hi, self._out_prev
+        limit = False
+        for h in range(6):
+            out = q[h] < lo[h] or q[h] > hi[h]
+            if out and not op[h]:
+                limit = True
+            op[h] = out
+        if n:
+            bound, qprev, jp = self._bound, self._q_prev, self._jump_prev
+            dqp = self._dq_prev
+            jump = speed = False
+            dq = []
+            for h in range(6):
+                d = q[h] - qprev[h]
+                dq.append(d)
+                ad = abs(d)
+                is_jump = False
+                if ad > bound[h]:
+                    acc = abs(d - dqp[h]) if n > 1 else ad
+                    if acc > bound[h]:
+                        is_jump = True
+                        if not jp[h]:
+                            jump = True
+                    else:
+                        speed = True
+                jp[h] = is_jump
+            self._dq_prev = dq
+            if jump:
+                ev.append("jump")
+            if speed:
+                ev.append("speed_limit")
+        if limit:
+            ev.append("joint_limit")
+        self._q_prev = q
+        if len(ev) > 1:
+            ev = sorted(set(ev), key=_ORDER.__getitem__)
+        r = float.__repr__
+        vals = q + list(P)
+        if not math.isfinite(sum(vals)):
+            raise ValueError("non-finite value in a trajectory row: refusing to write it")
+        return (f"{n},{r(t)},{r(q[0])},{r(q[1])},{r(q[2])},{r(q[3])},{r(q[4])},{r(q[5])},"
+                f"{ind[0]},{ind[1]},{ind[2]},{r(P[0])},{r(P[1])},{r(P[2])},{'|'.join(ev)}")
+
+
+def _rotvec(x: float, y: float, z: float) -> list[float]:
+    """Rodrigues (as `rotations.rotvec_to_matrix`, Taylor terms near 0), row-major 9."""
+    th2 = x * x + y * y + z * z
+    if th2 < 1e-12:
+        A = 1.0 - th2 / 6.0
+        B = 0.5 - th2 / 24.0
+    else:
+        th = _sqrt(th2)
+        A = _sin(th) / th
+        B = (1.0 - _cos(th)) / (th * th)
+    return [1.0 - B * (y * y + z * z), B * x * y - A * z, B * x * z + A * y,
+            B * x * y + A * z, 1.0 - B * (x * x + z * z), B * y * z - A * x,
+            B * x * z - A * y, B * y * z + A * x, 1.0 - B * (x * x + y * y)]
+
+
+def _rpy(r: float, p: float, y: float) -> list[float]:
+    """UR RPY: Rz(yaw) Ry(pitch) Rx(roll), row-major 9."""
+    cr, sr, cp, s_p, cy, sy = _cos(r), _sin(r), _cos(p), _sin(p), _cos(y), _sin(y)
+    return [cy * cp, cy * s_p * sr - sy * cr, cy * s_p * cr + sy * sr,
+            sy * cp, sy * s_p * sr + cy * cr, sy * s_p * cr - cy * sr,
+            -s_p, cp * sr, cp * cr]
+
+
+def _quat(x: float, y: float, z: float, w: float) -> list[float]:
+    """Unit quaternion (x, y, z, w) -> row-major 9 (as `rotations.quat_to_matrix`)."""
+    return [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w),
+            2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w),
+            2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]
+
+
+def _times_inverse_tool(R: list[float], px: float, py: float, pz: float,
+                        Ti: list[list[float]]) -> Pose12:
+    """Flange pose T06 = T_tcp inv(T_tool) (as `solver.flange_poses`), 12 floats."""
+    rows = ((R[0], R[1], R[2], px), (R[3], R[4], R[5], py), (R[6], R[7], R[8], pz))
+    out = [0.0] * 12
+    for r, (a, b, c, d) in enumerate(rows):
+        for col in range(4):
+            v = a * Ti[0][col] + b * Ti[1][col] + c * Ti[2][col] + d * Ti[3][col]
+            if col < 3:
+                out[3 * r + col] = v
+            else:
+                out[9 + r] = v
+    return tuple(out)
+
+
+def run_stream(stdin: TextIO, stdout: TextIO, *, robot: Robot, fc: float,
+               start_indices: tuple[int, int, int] | None, start_q: Iterable[float] | None,
+               tool: Any, units: str, angles: str, select: str) -> None:
+    """`urik stream`: read CSV pose lines from ``stdin``, write the ``joints.csv`` header and one
+    row per pose to ``stdout``, flushed per line. Raises `PathFileError` (exit 2) naming
+    ``<stdin>:LINE, column NAME`` on a malformed line; rows already written stay written."""
+    st = Streamer(robot=robot, fc=fc, start_indices=start_indices, start_q=start_q, tool=tool,
+                  units=units, angles=angles, select=select)
+    write, flush, readline = stdout.write, stdout.flush, stdin.readline
+    feed = st.feed
+    while True:
+        line = readline()
+        if not line:
+            break
+        out = feed(line)
+        if out is not None:
+            write(out + "\n")
+            flush()
+    st.finish()
+
+
+class _Sink:
+    """A stdout stand-in for timing: keeps the text, flush is a no-op call."""
+
+    def __init__(self) -> None:
+        self.parts: list[str] = []
+        self.write = self.parts.append
+
+    def flush(self) -> None:
+        pass
+
+
+def measure_latency(lines: list[str], **kw: Any) -> NDArray[np.float64]:
+    """Per-pose latency [µs] of the stream, from line read to line written (written into an
+    in-memory sink and flushed), one value per data row, in input order. ``lines`` are the CSV
+    lines (header first); ``kw`` are `Streamer`'s options (``robot`` required)."""
+    st = Streamer(**kw)
+    sink = _Sink()
+    feed, write, flush = st.feed, sink.write, sink.flush
+    clock = time.perf_counter_ns
+    out = []
+    for line in lines:
+        before = st.rows
+        t0 = clock()
+        text = feed(line)
+        if text is not None:
+            write(text + "\n")
+            flush()
+            t1 = clock()
+            if st.rows > before:
+                out.append(t1 - t0)
+    st.finish()
+    return np.asarray(out, dtype=float) * 1e-3
