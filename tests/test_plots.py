@@ -210,6 +210,15 @@ def test_bad_inputs_name_where(tmp_path: Path) -> None:
     (tmp_path / "joints.csv").write_text("step,t,q1\n0,0,0\n")
     with pytest.raises(InputError, match="header"):
         load_plot_data(tmp_path)
+    write_result(tmp_path, t, q)
+    lines = (tmp_path / "joints.csv").read_text().splitlines()
+    cells = lines[4].split(",")
+    cells[6] = "oops"
+    lines[4] = ",".join(cells)
+    (tmp_path / "joints.csv").write_text("\n".join(lines) + "\n")
+    with pytest.raises(InputError) as e:
+        load_plot_data(tmp_path)
+    assert e.value.where.startswith(f"{tmp_path / 'joints.csv'}:5:7")
 
 
 def test_custom_robot_from_report(tmp_path: Path) -> None:

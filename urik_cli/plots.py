@@ -16,6 +16,7 @@ import math
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -94,10 +95,20 @@ class PlotData:
     def n(self) -> int:
         return int(self.t.shape[0])
 
+    @cached_property
+    def _event_rows(self) -> dict[str, NDArray[np.intp]]:
+        rows: dict[str, list[int]] = {}
+        for r, e in enumerate(self.events):
+            if e:
+                for kind in e.split("|"):
+                    rows.setdefault(kind, []).append(r)
+        return {k: np.array(v, dtype=np.intp) for k, v in rows.items()}
+
     def has_event(self, kind: str) -> NDArray[np.bool_]:
         """(N,) mask of the rows whose event column contains ``kind``."""
-        return np.fromiter((kind in e.split("|") if e else False for e in self.events),
-                           dtype=bool, count=self.n)
+        mask = np.zeros(self.n, dtype=bool)
+        mask[self._event_rows.get(kind, np.zeros(0, dtype=np.intp))] = True
+        return mask
 
 
 # --------------------------------------------------------------------------------------------
@@ -185,32 +196,64 @@ def _tool_from_report(doc: Mapping[str, Any], where: str) -> FloatArray | None:
     return T
 
 
+def _first_bad_cell(path: Path) -> str:
+    """``file:line:column`` of the first cell of joints.csv that is not a number (error path
+    only: a plain line-by-line scan)."""
+    with path.open(encoding="utf-8", errors="replace") as f:
+        next(f, None)
+        for line_no, line in enumerate(f, start=2):
+            if not line.strip():
+                continue
+            cells = line.rstrip("\r\n").split(",")
+            if len(cells) != 15:
+                return f"{path}:{line_no}: {len(cells)} columns, expected 15"
+            for col, cell in enumerate(cells[:14], start=1):
+                try:
+                    float(cell)
+                except ValueError:
+                    return f"{path}:{line_no}:{col}: {cell[:20]!r} is not a number"
+    return str(path)
+
+
 def _read_joints(path: Path) -> tuple[FloatArray, list[str]]:
-    """Numeric columns (N, 14) and the event column (N strings) of joints.csv."""
+    """Columns t..P3 (N, 13) and the event column (N strings) of joints.csv.
+
+    Numbers go through ``np.loadtxt`` on the file (1,000,000 rows in a few seconds); events
+    are found without a per-line Python loop: only lines not ending in ``,`` carry one."""
     try:
-        with path.open(encoding="utf-8", newline="") as f:
-            lines = f.read().splitlines()
+        raw = path.read_bytes()
     except FileNotFoundError:
         raise InputError("joints.csv is missing", where=str(path),
                          fix="plot the folder given to `urik solve ... --out DIR`") from None
     except OSError as e:
         raise InputError(f"cannot read joints.csv: {e.strerror}", where=str(path)) from None
-    if not lines or lines[0].strip() != JOINTS_HEADER:
-        got = lines[0][:80] if lines else "(empty file)"
+    head, _, _ = raw.partition(b"\n")
+    if head.rstrip(b"\r") != JOINTS_HEADER.encode():
+        got = head[:80].decode("utf-8", "replace") if raw else "(empty file)"
         raise InputError(f"unexpected header {got!r}", where=f"{path}:1",
                          fix=f"joints.csv must start with {JOINTS_HEADER}")
-    rows = lines[1:]
-    while rows and not rows[-1].strip():
-        rows.pop()
-    if not rows:
+    body = raw[len(head) + 1:].rstrip(b"\r\n \t")
+    if not body:
         raise InputError("joints.csv has no rows", where=str(path),
                          fix="the solve produced no poses; check the path file")
+    byt = np.frombuffer(body, dtype=np.uint8)
+    ends = np.append(np.flatnonzero(byt == 10), byt.size)  # one past each line's last byte
+    last = ends - 1
+    last = np.where(byt[np.maximum(last, 0)] == 13, last - 1, last)  # CRLF
+    events = [""] * ends.size
+    starts = np.concatenate([[0], ends[:-1] + 1])
+    for r in np.flatnonzero(byt[np.maximum(last, 0)] != ord(",")):
+        line = body[starts[r]:last[r] + 1].decode("utf-8", "replace")
+        events[r] = line[line.rfind(",") + 1:].strip()
     try:
-        num = np.loadtxt(rows, delimiter=",", usecols=range(14), dtype=float, ndmin=2)
-    except ValueError as e:
-        raise InputError(f"a row is not numeric: {e}", where=str(path),
+        num = np.loadtxt(path, delimiter=",", skiprows=1, usecols=range(1, 14), comments=None,
+                         dtype=float, ndmin=2)
+    except ValueError:
+        raise InputError("a row of joints.csv is malformed", where=_first_bad_cell(path),
                          fix="re-run `urik solve` to rewrite joints.csv") from None
-    events = [r.rpartition(",")[2].strip() for r in rows]
+    if num.shape[0] != len(events):
+        raise InputError(f"{num.shape[0]} numeric rows but {len(events)} lines (blank line?)",
+                         where=str(path), fix="re-run `urik solve` to rewrite joints.csv")
     return num, events
 
 
@@ -235,10 +278,10 @@ def load_plot_data(out_dir: str | Path) -> PlotData:
     tool = _tool_from_report(doc, where)
     num, events = _read_joints(out_dir / "joints.csv")
     return PlotData(
-        t=np.ascontiguousarray(num[:, 1]),
-        q=np.ascontiguousarray(num[:, 2:8]),
-        ijk=num[:, 8:11].astype(np.int64),
-        P=np.ascontiguousarray(num[:, 11:14]),
+        t=np.ascontiguousarray(num[:, 0]),
+        q=np.ascontiguousarray(num[:, 1:7]),
+        ijk=num[:, 7:10].astype(np.int64),
+        P=np.ascontiguousarray(num[:, 10:13]),
         events=tuple(events),
         robot=robot,
         strategy=str(doc.get("strategy", "?")),
