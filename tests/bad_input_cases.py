@@ -1,0 +1,506 @@
+"""The bad-input cases of `urik solve`, defined once for `tests/test_bad_inputs.py` (which checks
+them) and `tests/make_bad_inputs_doc.py` (which writes ``docs/bad-inputs.md`` from them).
+
+Every case is a set of small files written into an empty working folder, the arguments after
+``urik``, and what must happen: the exit code, words the one-line error must contain (the place
+and the fix), and whether ``out/joints.csv`` + ``out/report.json`` are written. File names are
+relative and the CLI runs with that folder as cwd, so the printed messages are stable.
+
+`run_cli` calls `urik_cli.cli.main` in-process (the console entry point: it maps `UrikError` to
+exit codes and renders the one-line error; `typer.testing.CliRunner` on ``app`` would instead
+report every `UrikError` as an uncaught exception with exit code 1).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import os
+import re
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from urik_cli.rotations import rotvec_to_matrix
+
+__all__ = ["Case", "Result", "CASES", "SAMPLES", "run_cli", "run_case", "sample_csv", "message",
+           "error_lines", "OUT"]
+
+SAMPLES = Path(__file__).resolve().parents[1] / "samples"
+OUT = "out"
+_ANSI = re.compile(r"\x1b\[[0-9;?]*[A-Za-z]")
+
+
+@dataclass(frozen=True)
+class Result:
+    """One CLI run: exit code (None when main() raised something other than SystemExit), the
+    captured streams (ANSI codes removed), the traceback of such an escape, and the cwd."""
+
+    code: int | None
+    stdout: str
+    stderr: str
+    crash: str | None
+    cwd: Path
+
+    @property
+    def out_dir(self) -> Path:
+        return self.cwd / OUT
+
+    def out_files(self) -> list[str]:
+        """Names in ``out/`` (hidden temp files included), sorted; [] when it does not exist."""
+        return sorted(p.name for p in self.out_dir.iterdir()) if self.out_dir.is_dir() else []
+
+    def report(self) -> dict:
+        return json.loads((self.out_dir / "report.json").read_text(encoding="utf-8"))
+
+
+def run_cli(args: list[str] | tuple[str, ...], cwd: Path) -> Result:
+    """Run ``urik ARGS`` through `urik_cli.cli.main` with cwd = ``cwd``, capturing both streams."""
+    from urik_cli.cli import main
+
+    out, err = io.StringIO(), io.StringIO()
+    code: int | None = None
+    crash = None
+    old = os.getcwd()
+    os.chdir(cwd)
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            try:
+                main(list(args))
+            except SystemExit as e:
+                code = e.code if isinstance(e.code, int) else (0 if e.code is None else 2)
+            except BaseException:  # noqa: BLE001 - an escape is exactly what we look for
+                crash = traceback.format_exc()
+    finally:
+        os.chdir(old)
+    return Result(code, _ANSI.sub("", out.getvalue()), _ANSI.sub("", err.getvalue()), crash,
+                  Path(cwd))
+
+
+# --------------------------------------------------------------------------- inputs
+
+
+def sample_csv(name: str = "wrist_arc.csv", rows: int = 60) -> str:
+    """A sample CSV cut to its comment lines, header and first ``rows`` data rows."""
+    lines = (SAMPLES / name).read_text(encoding="utf-8").splitlines()
+    head = next(i for i, ln in enumerate(lines) if ln.startswith("t,"))
+    return "\n".join(lines[:head + 1 + rows]) + "\n"
+
+
+def _table(text: str) -> tuple[list[str], np.ndarray]:
+    """(header names, data (N, k)) of a CSV text without comments."""
+    rows = [ln for ln in text.splitlines() if ln and not ln.startswith("#")]
+    return rows[0].split(","), np.array([[float(c) for c in r.split(",")] for r in rows[1:]])
+
+
+def _csv(names: list[str], data: np.ndarray) -> str:
+    return ",".join(names) + "\n" + "".join(
+        ",".join(repr(float(v)) for v in row) + "\n" for row in data)
+
+
+BASE = sample_csv()  # 60 poses of the wrist arc (t, x, y, z, rx, ry, rz), reachable
+_NAMES, _DATA = _table(BASE)
+
+
+def _with_cell(row: int, col: str, cell: str) -> str:
+    """BASE without comments, with data row ``row`` (0-based) column ``col`` replaced."""
+    lines = [",".join(_NAMES)] + [",".join(repr(float(v)) for v in r) for r in _DATA]
+    cells = lines[row + 1].split(",")
+    cells[_NAMES.index(col)] = cell
+    lines[row + 1] = ",".join(cells)
+    return "\n".join(lines) + "\n"
+
+
+def _matrix_csv(perturb: float) -> str:
+    """BASE as t,x,y,z,r11..r33 with ``perturb`` added to r11 of data row 4 (0-based)."""
+    R = rotvec_to_matrix(_DATA[:, 4:7]).reshape(-1, 9)
+    R[4, 0] += perturb
+    names = ["t", "x", "y", "z"] + [f"r{i}{j}" for i in (1, 2, 3) for j in (1, 2, 3)]
+    return _csv(names, np.concatenate([_DATA[:, :4], R], axis=1))
+
+
+def _quat_csv() -> str:
+    """BASE as t,x,y,z,qx,qy,qz,qw with an all-zero quaternion on data row 7."""
+    from urik_cli.rotations import matrix_to_quat
+
+    q = matrix_to_quat(rotvec_to_matrix(_DATA[:, 4:7]))
+    q[7] = 0.0
+    return _csv(["t", "x", "y", "z", "qx", "qy", "qz", "qw"],
+                np.concatenate([_DATA[:, :4], q], axis=1))
+
+
+def _scaled(factor: float) -> str:
+    d = _DATA.copy()
+    d[:, 1:4] *= factor
+    return _csv(_NAMES, d)
+
+
+def _partly_out_of_reach() -> str:
+    """BASE with two separate runs of poses moved 3 m away (rows 10-14 and 30-31)."""
+    d = _DATA.copy()
+    d[10:15, 1] = 3.0
+    d[30:32, 1] = 3.0
+    return _csv(_NAMES, d)
+
+
+def _all_far(dist: float) -> str:
+    d = _DATA.copy()
+    d[:, 1] = dist
+    return _csv(_NAMES, d)
+
+
+def _times(row: int, value: float) -> str:
+    """BASE with the time of data row ``row`` set to ``value``."""
+    d = _DATA.copy()
+    d[row, 0] = value
+    return _csv(_NAMES, d)
+
+
+def _spacing(dt: float) -> str:
+    d = _DATA.copy()
+    d[:, 0] = np.arange(d.shape[0]) * dt
+    return _csv(_NAMES, d)
+
+
+# A short YAML spec: the wrist arc of samples/wrist_arc.yaml over 0.1 s (51 samples).
+YAML = """\
+robot: ur5e
+fc: 500
+start: {indices: [1, 1, 1]}
+start_pose:
+  position: [-0.4919, -0.1831, 0.6737561302169301]
+  orientation:
+    matrix:
+      - [0.0, 1.0, 0.0]
+      - [-0.8660254037844386, 0.0, -0.5]
+      - [-0.5, 0.0, 0.8660254037844386]
+segments:
+  - arc:
+      centre: [-0.4919, -0.1333, 0.5875]
+      axis: [-1.0, 0.0, 0.0]
+      angle: -pi/24
+      duration: 0.1
+"""
+
+ROBOT_OK = """\
+name: myarm
+dh: {d1: 0.1625, a2: -0.425, a3: -0.3922, d4: 0.1333, d5: 0.0997, d6: 0.0996}
+"""
+
+
+# --------------------------------------------------------------------------- checks
+
+
+def _no_nan_in_joints(r: Result) -> None:
+    text = (r.out_dir / "joints.csv").read_text(encoding="utf-8")
+    low = text.lower()
+    assert "nan" not in low and "inf" not in low, "non-finite value in joints.csv"
+    rows = [ln.split(",") for ln in text.splitlines()[1:]]
+    vals = np.array([[float(c) for c in row[1:8]] for row in rows])
+    assert np.isfinite(vals).all()
+
+
+def _unreachable_ranges(expected: list[tuple[int, int]]) -> Callable[[Result], None]:
+    def check(r: Result) -> None:
+        _no_nan_in_joints(r)
+        got = [(u["start"], u["end"]) for u in r.report()["unreachable"]]
+        assert got == expected, f"unreachable ranges {got} != {expected}"
+    return check
+
+
+def _report_has(key: str, *words: str) -> Callable[[Result], None]:
+    def check(r: Result) -> None:
+        items = r.report()[key]
+        assert any(all(w in it for w in words) for it in items), \
+            f"no report {key} entry with {words}: {items}"
+    return check
+
+
+def _times_as_given(r: Result) -> None:
+    text = (r.out_dir / "joints.csv").read_text(encoding="utf-8")
+    t = [float(ln.split(",")[1]) for ln in text.splitlines()[1:]]
+    np.testing.assert_allclose(t, _DATA[:, 0], rtol=0, atol=1e-15)
+
+
+def _single_pose(r: Result) -> None:
+    _no_nan_in_joints(r)
+    text = (r.out_dir / "joints.csv").read_text(encoding="utf-8")
+    assert len(text.splitlines()) == 2, "joints.csv must hold the header and one row"
+
+
+# --------------------------------------------------------------------------- the cases
+
+
+@dataclass(frozen=True)
+class Case:
+    """One bad (or awkward) input.
+
+    id: pytest id; title: the table's "input" column; files: name -> text/bytes written in the
+    empty cwd (a value None makes a plain file of that name, e.g. to block a folder); args: after
+    ``urik``; code: expected exit code; words: substrings the printed message must contain
+    (case-sensitive); written: out/joints.csv + out/report.json must exist (else ``out`` must
+    not); check: further assertions on the result; bug: the reason of a strict xfail;
+    show: which line the table quotes for a solved run: "stderr" (default), "verdict", or a
+    report key ("warnings" / "notes") whose entry containing the first word is quoted.
+    """
+
+    id: str
+    title: str
+    files: dict[str, str | bytes | None]
+    args: tuple[str, ...]
+    code: int
+    words: tuple[str, ...] = ()
+    written: bool = False
+    check: Callable[[Result], None] | None = None
+    bug: str | None = None
+    show: str = "stderr"
+    prepare: Callable[[Path], None] | None = field(default=None, compare=False)
+
+
+_NP_REPR = ("paths.parse_csv_text formats the value with !r, so numpy 2 prints "
+            "'np.float64(nan)' / 'np.float64(0.001)' in the message instead of the number")
+_CLICK = ("cli.main imports `click`, which typer 0.29 no longer installs (it vendors "
+          "typer._click): every usage error ends in ModuleNotFoundError, a traceback, exit 1")
+
+
+def _solve(name: str, *extra: str) -> tuple[str, ...]:
+    return ("solve", name, "--out", OUT, "--quiet", *extra)
+
+
+CASES: list[Case] = [
+    # ---- CSV structure
+    Case("empty-file", "empty CSV file", {"p.csv": ""}, _solve("p.csv"), 2,
+         ("p.csv", "empty file", "t,x,y,z,rx,ry,rz")),
+    Case("comments-only", "CSV with only comments and blank lines",
+         {"p.csv": "# nothing here\n\n   \n"}, _solve("p.csv"), 2, ("p.csv", "empty file")),
+    Case("header-only", "CSV header only, no rows", {"p.csv": "t,x,y,z,rx,ry,rz\n"},
+         _solve("p.csv"), 2, ("p.csv:1", "header only", "add one row")),
+    Case("no-header", "CSV without a header line", {"p.csv": BASE.split("t,x,y,z,rx,ry,rz\n")[1]},
+         _solve("p.csv"), 2, ("p.csv:1", "numbers, not column names", "t,x,y,z,rx,ry,rz")),
+    Case("unknown-column", "unknown column `speed`",
+         {"p.csv": "t,x,y,z,rx,ry,rz,speed\n0,0.4,0.1,0.4,3.1,0,0,1\n"}, _solve("p.csv"), 2,
+         ("p.csv:1", "'speed'", "rx,ry,rz", "qx,qy,qz,qw", "roll,pitch,yaw", "r11")),
+    Case("missing-column", "missing column `z`",
+         {"p.csv": "t,x,y,rx,ry,rz\n0,0.4,0.1,3.1,0,0\n"}, _solve("p.csv"), 2,
+         ("p.csv:1", "missing column z", "x,y,z")),
+    Case("missing-orientation-column", "orientation form incomplete (`rz` missing)",
+         {"p.csv": "t,x,y,z,rx,ry\n0,0.4,0.1,0.4,3.1,0\n"}, _solve("p.csv"), 2,
+         ("p.csv:1", "missing column rz")),
+    Case("no-orientation", "no orientation columns at all",
+         {"p.csv": "t,x,y,z\n0,0.4,0.1,0.4\n"}, _solve("p.csv"), 2,
+         ("p.csv:1", "no orientation columns", "rx,ry,rz")),
+    Case("mixed-orientation", "two orientation forms (rotation vector and quaternion)",
+         {"p.csv": "t,x,y,z,rx,ry,rz,qx,qy,qz,qw\n0,0.4,0.1,0.4,3.1,0,0,0,0,0,1\n"},
+         _solve("p.csv"), 2, ("p.csv:1", "more than one orientation form", "keep exactly one")),
+    Case("duplicate-column", "a column named twice",
+         {"p.csv": "t,x,y,z,x,rx,ry,rz\n0,0.4,0.1,0.4,0.4,3.1,0,0\n"}, _solve("p.csv"), 2,
+         ("p.csv:1", "'x' appears twice")),
+    Case("ragged-row", "a row with one cell too few", {"p.csv": _with_cell(3, "rz", "")
+                                                       .replace(",\n", "\n", 1)},
+         _solve("p.csv"), 2, ("p.csv:5", "6 cells but the header has 7 columns")),
+    Case("non-numeric", "non-numeric cell `abc` (row 3, column y)",
+         {"p.csv": _with_cell(2, "y", "abc")}, _solve("p.csv"), 2,
+         ("p.csv:4", "column y", "'abc' is not a number", "decimal separator")),
+    Case("empty-cell", "empty cell", {"p.csv": _with_cell(5, "z", "")}, _solve("p.csv"), 2,
+         ("p.csv:7", "column z", "empty cell")),
+    Case("decimal-comma", "`;`-separated file with decimal commas",
+         {"p.csv": "t;x;y;z;rx;ry;rz\n0;0,4;0,1;0,4;3,1;0;0\n"}, _solve("p.csv"), 2,
+         ("p.csv:2", "decimal comma")),
+    Case("nan-cell", "`nan` in a cell", {"p.csv": _with_cell(4, "x", "nan")}, _solve("p.csv"), 2,
+         ("p.csv:6", "column x", "nan is not a finite number"),
+         bug=_NP_REPR),
+    Case("inf-cell", "`inf` in a cell", {"p.csv": _with_cell(8, "rx", "-inf")},
+         _solve("p.csv"), 2, ("p.csv:10", "column rx", "-inf is not a finite number"),
+         bug=_NP_REPR),
+    Case("huge-rotvec", "rotation vector `rx = 1e200` (overflows to NaN)",
+         {"p.csv": _with_cell(3, "rx", "1e200")}, _solve("p.csv"), 2, ("p.csv:5", "rx"),
+         bug="paths.parse_csv_text accepts a finite rotation vector whose norm overflows: the "
+             "rotation becomes NaN, report.joints_csv_text raises ValueError and the CLI shows a "
+             "traceback (plus numpy RuntimeWarnings)"),
+    Case("not-utf8", "a file that is not UTF-8 (Latin-1 byte)",
+         {"p.csv": BASE.replace("# robot ur5e", "# robot \xe9").encode("latin-1")},
+         _solve("p.csv"), 2, ("p.csv", "not UTF-8", "save the file as UTF-8")),
+    Case("bom", "UTF-8 BOM before the header", {"p.csv": ("\ufeff" + BASE).encode("utf-8")},
+         _solve("p.csv"), 0, written=True, check=_times_as_given, show="verdict"),
+    Case("crlf", "CRLF line ends", {"p.csv": BASE.replace("\n", "\r\n").encode("utf-8")},
+         _solve("p.csv"), 0, written=True, check=_times_as_given, show="verdict"),
+    Case("unknown-suffix", "a path file with an unknown suffix (`.json`)",
+         {"p.json": "{}"}, _solve("p.json"), 2, ("p.json", "unknown path file type", ".csv")),
+    Case("missing-file", "a path file that does not exist", {}, _solve("nope.csv"), 2,
+         ("nope.csv", "file not found")),
+    Case("directory", "a folder given as the path file", {"d.csv/x": ""}, _solve("d.csv"), 2,
+         ("d.csv", "directory")),
+    # ---- orientation values
+    Case("matrix-not-orthonormal", "rotation matrix off by 0.01 (row 5)",
+         {"p.csv": _matrix_csv(1e-2)}, _solve("p.csv"), 2,
+         ("p.csv:6", "r11..r33", "not orthonormal", "0.001")),
+    Case("matrix-reorthonormalised", "rotation matrix off by 1e-5 (within tolerance)",
+         {"p.csv": _matrix_csv(1e-5)}, _solve("p.csv"), 0, ("re-orthonormalised", "line 6"),
+         written=True, check=_report_has("notes", "re-orthonormalised", "line 6"), show="notes"),
+    Case("quaternion-zero", "quaternion of zero norm (row 8)", {"p.csv": _quat_csv()},
+         _solve("p.csv"), 2, ("p.csv:9", "qx,qy,qz,qw", "norm 0", "unit quaternion")),
+    # ---- positions and times
+    Case("millimetres-as-metres", "positions in mm passed as metres",
+         {"p.csv": _scaled(1000.0)}, _solve("p.csv"), 2, ("p.csv", "millimetres", "--units mm")),
+    Case("millimetres-with-units", "the same file with `--units mm`",
+         {"p.csv": _scaled(1000.0)}, _solve("p.csv", "--units", "mm"), 0, written=True,
+         show="verdict"),
+    Case("all-out-of-reach", "every pose 2.5 m away (metres, not mm)",
+         {"p.csv": _all_far(2.5)}, _solve("p.csv"), 2, ("p.csv", "reach"),
+         bug="pipeline._check_all_unreachable tells the user 'positions look like millimetres: "
+             "pass --units mm' for poses 2.5 m away, which cannot be millimetres"),
+    Case("t-decreasing", "time going backwards (row 6)",
+         {"p.csv": _times(row=5, value=0.001)}, _solve("p.csv"), 2,
+         ("p.csv:7", "column t", "decreasing time t = 0.001", "strictly increasing"),
+         bug=_NP_REPR),
+    Case("t-duplicate", "duplicate time (row 2 = row 1)", {"p.csv": _times(row=1, value=0.0)},
+         _solve("p.csv"), 2, ("p.csv:3", "column t", "duplicate time t = 0.0", "strictly increasing"),
+         bug=_NP_REPR),
+    Case("spacing-vs-fc", "samples 4 ms apart solved with `--fc 500`",
+         {"p.csv": _spacing(0.004)}, _solve("p.csv", "--fc", "500"), 0, ("0.004 s apart",),
+         written=True, check=_report_has("warnings", "0.004 s apart", "500 Hz"), show="warnings"),
+    Case("single-pose", "a single pose", {"p.csv": "\n".join(BASE.splitlines()[:5]) + "\n"},
+         _solve("p.csv"), 0, written=True, check=_single_pose, show="verdict"),
+    Case("partly-out-of-reach", "rows 10-14 and 30-31 moved out of reach",
+         {"p.csv": _partly_out_of_reach()}, _solve("p.csv"), 1, written=True,
+         check=_unreachable_ranges([(10, 14), (30, 31)]), show="verdict"),
+    # ---- YAML path specs
+    Case("yaml-ok", "the short YAML spec these cases mutate", {"p.yaml": YAML},
+         _solve("p.yaml"), 0, written=True, show="verdict"),
+    Case("yaml-syntax", "YAML syntax error", {"p.yaml": YAML.replace("fc: 500", "fc: [500")},
+         _solve("p.yaml"), 2, ("p.yaml:", "not valid YAML")),
+    Case("yaml-wrong-type", "YAML `duration: fast` (wrong type)",
+         {"p.yaml": YAML.replace("duration: 0.1", "duration: fast")}, _solve("p.yaml"), 2,
+         ("p.yaml: segments[0].arc.duration", "not of type 'number'", "path.schema.json")),
+    Case("yaml-unknown-key", "YAML unknown key `speed`",
+         {"p.yaml": YAML.replace("      duration: 0.1", "      duration: 0.1\n      speed: 2")},
+         _solve("p.yaml"), 2, ("p.yaml: segments[0].arc", "'speed'")),
+    Case("yaml-missing-field", "YAML arc without `axis`",
+         {"p.yaml": YAML.replace("      axis: [-1.0, 0.0, 0.0]\n", "")}, _solve("p.yaml"), 2,
+         ("p.yaml: segments[0].arc", "'axis'")),
+    Case("yaml-top-list", "YAML whose top level is a list", {"p.yaml": "- 1\n- 2\n"},
+         _solve("p.yaml"), 2, ("p.yaml", "mapping")),
+    Case("yaml-empty", "empty YAML file", {"p.yaml": ""}, _solve("p.yaml"), 2,
+         ("p.yaml", "empty file")),
+    Case("yaml-bad-angle", "YAML angle `two pi`",
+         {"p.yaml": YAML.replace("angle: -pi/24", "angle: two pi")}, _solve("p.yaml"), 2,
+         ("p.yaml: segments[0].arc.angle", "-pi/2"),
+         bug="schemas.validate prints the angle pattern's raw regex ('two pi' does not match "
+             "'^\\s*[-+]?...'); paths._angle's readable message and fix are never reached"),
+    Case("yaml-zero-axis", "YAML arc axis [0, 0, 0]",
+         {"p.yaml": YAML.replace("axis: [-1.0, 0.0, 0.0]", "axis: [0, 0, 0]")},
+         _solve("p.yaml"), 2, ("p.yaml: segments[0].arc.axis", "zero vector")),
+    Case("yaml-nan", "YAML `.nan` in a position",
+         {"p.yaml": YAML.replace("position: [-0.4919,", "position: [.nan,")}, _solve("p.yaml"),
+         2, ("p.yaml: start_pose.position", "finite")),
+    Case("yaml-short-duration", "YAML duration shorter than half a period",
+         {"p.yaml": YAML.replace("duration: 0.1", "duration: 0.0001")}, _solve("p.yaml"), 2,
+         ("p.yaml: segments[0].arc.duration", "shorter than half a control period")),
+    Case("yaml-bad-matrix", "YAML start matrix that is not a rotation",
+         {"p.yaml": YAML.replace("[0.0, 1.0, 0.0]", "[0.0, 2.0, 0.0]")}, _solve("p.yaml"), 2,
+         ("p.yaml: start_pose.orientation.matrix", "not orthonormal")),
+    # ---- robot files
+    Case("robot-a1", "robot file with `a1: 0.05` (not UR-like)",
+         {"p.csv": BASE, "arm.yaml": ROBOT_OK.replace("d1:", "a1: 0.05, d1:")},
+         _solve("p.csv", "--robot-file", "arm.yaml"), 2, ("arm.yaml: dh.a1", "a1 = 0", "UR-like")),
+    Case("robot-alpha", "robot file with a wrong twist `alpha`",
+         {"p.csv": BASE, "arm.yaml": ROBOT_OK.replace("d6: 0.0996}", "d6: 0.0996, alpha: [1.5707963267948966"
+                                         ", 0, 0, 1.5707963267948966, 1.5707963267948966, 0]}")},
+         _solve("p.csv", "--robot-file", "arm.yaml"), 2, ("arm.yaml: dh.alpha[4]", "alpha5")),
+    Case("robot-missing-d4", "robot file without `d4`",
+         {"p.csv": BASE, "arm.yaml": ROBOT_OK.replace(" d4: 0.1333,", "")},
+         _solve("p.csv", "--robot-file", "arm.yaml"), 2, ("arm.yaml: dh", "'d4'")),
+    Case("robot-d6-zero", "robot file with `d6: 0`",
+         {"p.csv": BASE, "arm.yaml": ROBOT_OK.replace("d6: 0.0996", "d6: 0")},
+         _solve("p.csv", "--robot-file", "arm.yaml"), 2, ("arm.yaml: dh.d6", "d6 = 0"),
+         bug="robots.Robot.__post_init__ names the robot ('myarm: d6 = 0 ...'), not the file and "
+             "key (arm.yaml: dh.d6), and gives no fix"),
+    Case("robot-file-missing", "a robot file that does not exist", {"p.csv": BASE},
+         _solve("p.csv", "--robot-file", "nope.yaml"), 2, ("nope.yaml",)),
+    Case("robot-unknown", "unknown robot `--robot ur99`", {"p.csv": BASE},
+         _solve("p.csv", "--robot", "ur99"), 2, ("'ur99'", "ur5e", "--robot-file")),
+    # ---- options
+    Case("fc-zero", "`--fc 0`", {"p.csv": BASE}, _solve("p.csv", "--fc", "0"), 2,
+         ("--fc", "positive")),
+    Case("fc-negative", "`--fc -5`", {"p.csv": BASE}, _solve("p.csv", "--fc", "-5"), 2,
+         ("--fc", "positive")),
+    Case("fc-zero-yaml", "`--fc 0` on a YAML spec", {"p.yaml": YAML},
+         _solve("p.yaml", "--fc", "0"), 2, ("--fc", "positive")),
+    Case("fc-text", "`--fc fast`", {"p.csv": BASE}, _solve("p.csv", "--fc", "fast"), 2,
+         ("--fc",), bug=_CLICK),
+    Case("start-indices-two", "`--start-indices=1,-1` (two values)", {"p.csv": BASE},
+         _solve("p.csv", "--start-indices=1,-1"), 2, ("--start-indices", "3 values", "1,-1,1")),
+    Case("start-indices-zero", "`--start-indices=1,0,1`", {"p.csv": BASE},
+         _solve("p.csv", "--start-indices=1,0,1"), 2, ("--start-indices", "-1/1")),
+    Case("start-indices-text", "`--start-indices=up,down,up`", {"p.csv": BASE},
+         _solve("p.csv", "--start-indices=up,down,up"), 2, ("--start-indices", "numbers")),
+    Case("units-cm", "`--units cm`", {"p.csv": BASE}, _solve("p.csv", "--units", "cm"), 2,
+         ("--units", "m or mm")),
+    Case("angles-grad", "`--angles grad`", {"p.csv": BASE}, _solve("p.csv", "--angles", "grad"),
+         2, ("--angles", "rad or deg")),
+    Case("strategy-unknown", "`--strategy best`", {"p.csv": BASE},
+         _solve("p.csv", "--strategy", "best"), 2, ("'best'", "switch")),
+    Case("tool-two-values", "`--tool 0,0.05`", {"p.csv": BASE}, _solve("p.csv", "--tool", "0,0.05"),
+         2, ("--tool", "3 or 6 values")),
+    Case("unknown-option", "`--frequency 500` (no such option)", {"p.csv": BASE},
+         _solve("p.csv", "--frequency", "500"), 2, ("--frequency",), bug=_CLICK),
+    Case("missing-argument", "`urik solve` without a path file", {}, ("solve",), 2, ("PATHS",),
+         bug=_CLICK),
+    Case("unknown-command", "`urik sovle p.csv` (misspelt command)", {"p.csv": BASE},
+         ("sovle", "p.csv"), 2, ("sovle",), bug=_CLICK),
+    # ---- outputs
+    Case("out-under-file", "`--out` below a regular file (cannot be created)",
+         {"p.csv": BASE, "afile": "x"}, ("solve", "p.csv", "--out", "afile/out", "--quiet"), 2,
+         ("afile/out", "cannot create output folder", "--out")),
+]
+
+
+def error_lines(r: Result) -> list[str]:
+    """The error lines of stderr (``error: ...`` from urik, ``Error: ...`` from the option
+    parser), without Python warnings (whose file paths are not stable); all non-blank lines
+    when there is none."""
+    lines = [ln.strip() for ln in r.stderr.splitlines() if ln.strip()]
+    err = [ln for ln in lines if ln.lower().startswith("error:")]
+    return err or lines
+
+
+def message(case: Case, r: Result) -> str:
+    """The line of a run the table quotes (see `Case.show`)."""
+    if case.show == "stderr" or r.code == 2 or r.crash:
+        if r.crash:
+            return "Traceback: " + r.crash.strip().splitlines()[-1]
+        return " ".join(error_lines(r))
+    if case.show == "verdict":
+        lines = [ln for ln in r.stdout.splitlines() if ln.strip()]
+        return lines[-1].strip() if lines else ""
+    try:
+        items = r.report()[case.show]
+    except (OSError, ValueError, KeyError):
+        return "(no report)"
+    key = case.words[0] if case.words else ""
+    hit = [it for it in items if key in it]
+    return f"report.json {case.show}: " + (hit[0] if hit else "(none)")
+
+
+def prepare(case: Case, cwd: Path) -> None:
+    """Write the case's files into ``cwd``."""
+    for name, data in case.files.items():
+        p = cwd / name
+        p.parent.mkdir(parents=True, exist_ok=True)
+        if isinstance(data, bytes):
+            p.write_bytes(data)
+        else:
+            p.write_bytes((data or "").encode("utf-8"))
+    if case.prepare is not None:
+        case.prepare(cwd)
+
+
+def run_case(case: Case, cwd: Path) -> Result:
+    """Write the case's files into the (empty) folder ``cwd`` and run it there."""
+    prepare(case, cwd)
+    return run_cli(case.args, cwd)
+
