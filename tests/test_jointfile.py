@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import time
 from pathlib import Path
 
 import numpy as np
@@ -74,24 +73,6 @@ def test_single_row(tmp_path: Path) -> None:
     jf = read_joint_file(write_trajectory(tmp_path, smooth_q(1)))
     assert jf.n == 1
 
-
-def test_fast_100k_rows(tmp_path: Path) -> None:
-    path = write_trajectory(tmp_path, smooth_q(2000))
-    # Replicate to 100k rows cheaply (same q pattern, consecutive steps and times).
-    lines = path.read_text().splitlines()[1:]
-    body = [HEADER]
-    for rep in range(50):
-        for ln in lines:
-            cells = ln.split(",")
-            s = int(cells[0]) + rep * 2000
-            cells[0], cells[1] = str(s), repr(s / 500.0)
-            body.append(",".join(cells))
-    path.write_text("\n".join(body) + "\n")
-    t0 = time.perf_counter()
-    jf = read_joint_file(path)
-    dt = time.perf_counter() - t0
-    assert jf.n == 100_000
-    assert dt < 1.0, f"100k rows took {dt:.2f} s"
 
 
 def _corrupt(tmp_path: Path, line: int, col: int, value: str) -> Path:

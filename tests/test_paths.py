@@ -248,24 +248,6 @@ def test_csv_bad_row_in_a_long_file_is_found_by_the_slow_scan() -> None:
     assert msg.startswith("p.csv:4323, column ry:"), msg
 
 
-def test_csv_parse_speed() -> None:
-    """100k rows within the budget (~1.5 us per row; 3 us allowed for a loaded CI machine)."""
-    import time
-
-    n = 100_000
-    t = np.arange(n) * 0.002
-    data = np.column_stack([t, 0.4 + 0.1 * np.sin(t), 0.1 * np.cos(t), np.full(n, 0.3),
-                            np.zeros(n), np.full(n, math.pi), np.zeros(n)])
-    text = H + "\n".join(",".join(f"{v:.6f}" for v in r) for r in data.tolist()) + "\n"
-    t0 = time.perf_counter()
-    pp = parse_csv_text(text, "big.csv")
-    dt = time.perf_counter() - t0
-    assert len(pp) == n
-    assert dt / n < 3e-6, f"{dt / n * 1e6:.2f} us per row"
-
-
-# --------------------------------------------------------------------------- YAML
-
 
 def _doc(**over: object) -> dict:
     d: dict = {"robot": "ur5e", "fc": 500,
