@@ -300,3 +300,28 @@ def test_compare(tmp_path: Path) -> None:
     assert png_size(out)[0] >= 800 * 80 // 110
     with pytest.raises(InputError):
         plot_compare({"bad": (t, q[:10])}, out, "ur5e", "x")
+
+
+def test_real_solve_in_memory_equals_files(tmp_path: Path) -> None:
+    """The solver's own output (samples/wrist_arc.yaml): figures from the in-memory run and
+    from the files it writes show the same thing, byte for byte."""
+    sample = Path(__file__).resolve().parents[1] / "samples" / "wrist_arc.yaml"
+    if not sample.is_file():
+        pytest.skip("samples/wrist_arc.yaml not present")
+    from urik_cli.pipeline import SolveRequest, solve_path, write_run
+    from urik_cli.plots import PlotData
+
+    run = solve_path(sample, SolveRequest())
+    write_run(run, tmp_path / "files")
+    from_files = plot_outputs(tmp_path / "files", dpi=60)
+    mem = tmp_path / "mem"
+    mem.mkdir()
+    from_mem = plot_outputs(mem, data=PlotData.from_run(run), dpi=60)
+    n_switch = sum("branch_switch" in e.split("|") for e in run.analysis.row_events)
+    assert n_switch >= 1  # the arc crosses the wrist singularity
+    for name in FIGS:
+        a, b = from_files[name], from_mem[name]
+        assert (a.n_switch_markers, a.n_fourbar_markers, a.n_shaded_windows) == (
+            b.n_switch_markers, b.n_fourbar_markers, b.n_shaded_windows)
+        assert a.path.read_bytes() == b.path.read_bytes(), name
+    assert from_files["joints"].n_switch_markers == n_switch

@@ -95,6 +95,22 @@ class PlotData:
     def n(self) -> int:
         return int(self.t.shape[0])
 
+    @classmethod
+    def from_run(cls, run: Any) -> PlotData:
+        """The trajectory of an in-memory solve (`urik_cli.pipeline.SolveRun`: ``t``,
+        ``traj.q/indices/P``, ``analysis.row_events``, ``robot``, ``tol``, ``tool``,
+        ``report``), so that ``urik solve --plot`` need not re-read the files it wrote."""
+        robot = replace(run.robot, qdot_max=tuple(float(v) for v in run.tol.qdot_max))
+        src = run.report.get("source") if isinstance(run.report, Mapping) else None
+        return cls(
+            t=np.asarray(run.t, dtype=float), q=np.asarray(run.traj.q, dtype=float),
+            ijk=np.asarray(run.traj.indices, dtype=np.int64),
+            P=np.asarray(run.traj.P, dtype=float), events=tuple(run.analysis.row_events),
+            robot=robot, strategy=str(run.traj.strategy), eps=np.asarray(run.tol.eps, float),
+            tool=None if run.tool is None else np.asarray(run.tool, dtype=float),
+            source=Path(str(src)).name if src else Path(str(run.source)).name,
+        )
+
     @cached_property
     def _event_rows(self) -> dict[str, NDArray[np.intp]]:
         rows: dict[str, list[int]] = {}
