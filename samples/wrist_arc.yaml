@@ -5,8 +5,9 @@
 # Fig. 7(b)) lies halfway.
 #
 # Left open by the paper, chosen here:
-# - the start configuration: q0 = [0, -pi/2, pi/2, -pi/2, pi/3, 0] rad (upper arm vertical,
-#   forearm horizontal). It is far from the other singularities: P1 = s3 = 1 and
+# - the start configuration: q0 = [0, -pi/2, pi/2, -pi/2, pi/3, pi/4] rad (upper arm vertical,
+#   forearm horizontal; q6 = pi/4 rather than 0 so that the arbitrary q6 a solver without a
+#   4-bar step picks at q5 = 0 -- atan2 of rounding noise, 0 or pi -- is visibly not the path's). It is far from the other singularities: P1 = s3 = 1 and
 #   P3 = -1.157, both constant along the arc; only P2 = s5 goes from 0.866 to -0.866.
 #   Its branch (classify) is (i, j, k) = (1, 1, 1).
 # - start_pose = fk(ur5e, q0) (the flange, no tool); arc centre = O5 = [-0.4919, -0.1333, 0.5875]
@@ -22,9 +23,9 @@ start_pose:
   position: [-0.4919, -0.1831, 0.6737561302169301]
   orientation:
     matrix:
-      - [0.0, 1.0, 0.0]
-      - [-0.8660254037844386, 0.0, -0.5]
-      - [-0.5, 0.0, 0.8660254037844386]
+      - [0.7071067811865475, 0.7071067811865476, 0.0]
+      - [-0.6123724356957946, 0.6123724356957945, -0.5]
+      - [-0.3535533905932738, 0.35355339059327384, 0.8660254037844386]
 segments:
   - arc:
       centre: [-0.4919, -0.1333, 0.5875]

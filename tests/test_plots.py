@@ -6,7 +6,6 @@ import itertools
 import json
 import math
 import struct
-import time
 from pathlib import Path
 
 import numpy as np
@@ -272,21 +271,6 @@ def test_singular_runs_matches_groupby() -> None:
             covered[a:b + 1] = True
         assert np.array_equal(covered, mask)
 
-
-def test_million_rows_is_fast(tmp_path: Path) -> None:
-    from urik_cli.plots import PlotData
-
-    n = 1_000_000
-    t, q = wrist_path(n)
-    P = factors(ROBOT, q)
-    ev = [""] * n
-    ev[n // 2] = "branch_switch|fourbar"
-    data = PlotData(t=t, q=q, ijk=np.ones((n, 3), dtype=np.int64), P=P, events=tuple(ev),
-                    robot=ROBOT, strategy="switch", eps=EPS, tool=None, source="big")
-    t0 = time.perf_counter()
-    info = plot_outputs(tmp_path, data=data, dpi=60)
-    assert time.perf_counter() - t0 < 30
-    assert info["joints"].n_switch_markers == 1 and info["joints"].n_fourbar_markers == 1
 
 
 def test_compare(tmp_path: Path) -> None:

@@ -105,7 +105,7 @@ def test_pick_and_place_as_printed_and_corrected() -> None:
 
 def test_wrist_arc_gives_q5_from_pi3_to_minus_pi3() -> None:
     p = read_yaml_path(SAMPLES / "wrist_arc.yaml")
-    q0 = np.array([0, -math.pi / 2, math.pi / 2, -math.pi / 2, math.pi / 3, 0])
+    q0 = np.array([0, -math.pi / 2, math.pi / 2, -math.pi / 2, math.pi / 3, math.pi / 4])
     np.testing.assert_allclose(p.T[0], fk(UR5E, q0), atol=1e-15)
     assert p.start == {"indices": classify(UR5E, q0).tolist()} == {"indices": [1, 1, 1]}
     # O6 stays at distance d6 from O5
@@ -120,7 +120,9 @@ def test_wrist_arc_gives_q5_from_pi3_to_minus_pi3() -> None:
     s = trajgen.law_samples("cubic", 1000, include_start=True)
     np.testing.assert_allclose(q[:, 4], math.pi / 3 - 2 * math.pi / 3 * s, atol=1e-12)
     assert abs(q[half, 4]) < 1e-12  # a sample exactly on the wrist singularity
-    others = q[:, [0, 1, 2, 3, 5]]
+    # every other joint still, except at the exact singular sample, where q6 (and with it
+    # q2..q4 of the 4-bar) is free and eq. (8) returns rounding noise: the 4-bar step's job
+    others = np.delete(q[:, [0, 1, 2, 3, 5]], half, axis=0)
     np.testing.assert_allclose(others, np.broadcast_to(q0[[0, 1, 2, 3, 5]], others.shape),
                                atol=1e-9)
     # keeping j = 1 past the singularity instead makes q2, q3, q4, q6 jump (Fig. 8(c))

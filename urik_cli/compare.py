@@ -1,0 +1,75 @@
+"""`urik compare`: one path solved with every strategy under the same tolerances, measured the
+way the paper's Tables II/III compare methods, on the user's own path."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .outputs import write_files
+from .pipeline import SolveRequest, solve_path
+from .report import report_json_text
+from .solver import STRATEGIES
+
+__all__ = ["compare_path"]
+
+
+def _row(run) -> dict[str, Any]:
+    rep = run.report
+    c = rep["counts"]
+    speed = np.array(rep["max_joint_speed"]) / np.array(rep["joint_speed_limit"])
+    if rep["ok"]:
+        verdict = "continuous"
+    elif rep["unreachable"]:
+        verdict = "unreachable poses"
+    elif c["jump"]:
+        verdict = "jumps"
+    else:
+        verdict = "too fast"
+    return {
+        "strategy": rep["strategy"],
+        "max_joint_step": rep["max_joint_step"],
+        "jumps": c["jump"],
+        "jump_joints": sorted({e["joint"] for e in rep["events"] if e["kind"] == "jump"}),
+        "switches": c["branch_switch"],
+        "fourbar_steps": c["fourbar"],
+        "unreachable": sum(u["count"] for u in rep["unreachable"]),
+        "max_fk_error": rep["max_fk_error"],
+        "max_speed_ratio": float(speed.max()),
+        "midpoint_deviation": rep["midpoint_deviation"]["position"],
+        "us_per_pose": rep["timing"]["us_per_pose"],
+        "end_indices": rep["end_indices"],
+        "ok": rep["ok"],
+        "verdict": verdict,
+    }
+
+
+def compare_path(path: str | Path, req: SolveRequest, out_dir: Path, *, plot: bool = False
+                 ) -> dict[str, Any]:
+    """Solve ``path`` with switch, fixed and nearest (same robot, tolerances and start) and
+    write ``compare.json`` (and ``compare.png`` with ``plot``) into ``out_dir``."""
+    path = Path(path)
+    runs = {s: solve_path(path, replace(req, strategy=s)) for s in STRATEGIES}
+    first = runs["switch"]
+    result = {
+        "source": str(path),
+        "robot": first.robot.name,
+        "steps": first.report["steps"],
+        "fc": first.tol.fc,
+        "eps": list(first.tol.eps),
+        "eps_wrist": first.tol.eps_wrist,
+        "start_indices": first.report["start_indices"],
+        "strategies": [_row(runs[s]) for s in STRATEGIES],
+    }
+    files: dict[Path, str | bytes] = {out_dir / "compare.json": report_json_text(result)}
+    write_files(files)
+    if plot:
+        from .plots import plot_compare
+
+        info = plot_compare({s: (r.t, r.traj.q) for s, r in runs.items()},
+                            out_dir / "compare.png", first.robot.name, f"{path.name}")
+        result["figure"] = str(info.path)
+    return result
