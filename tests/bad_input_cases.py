@@ -350,7 +350,8 @@ CASES: list[Case] = [
          {"p.csv": _scaled(1000.0)}, _solve("p.csv", "--units", "mm"), 0, written=True,
          show="verdict"),
     Case("all-out-of-reach", "every pose 2.5 m away (metres, not mm)",
-         {"p.csv": _all_far(2.5)}, _solve("p.csv"), 2, ("p.csv", "reach"),
+         {"p.csv": _all_far(2.5)}, _solve("p.csv"), 2,
+         ("p.csv", "within the robot's reach", "check the robot model"),
          bug="pipeline._check_all_unreachable tells the user 'positions look like millimetres: "
              "pass --units mm' for poses 2.5 m away, which cannot be millimetres"),
     Case("t-decreasing", "time going backwards (row 6)",
