@@ -201,12 +201,17 @@ def compare_table(console: Console, result: dict, as_json: bool) -> None:
         _json(result)
         return
     t = Table(title=f"Strategies on {escape(result['source'])} ({result['steps']} poses, "
-              f"eps = {', '.join(f'{e:.4g}' for e in result['eps'])})")
-    for c in ("strategy", "max |dq| per step q1..q6 [rad]", "jumps", "switches", "FK err [m]",
-              "max speed/limit", "µs/pose", "verdict"):
-        t.add_column(c)
+              f"eps = {', '.join(f'{e:.4g}' for e in result['eps'])})", box=box.SIMPLE_HEAD)
+    for c in ("strategy", "max dq [rad]", "jumps", "switch", "4bar", "FK err m", "v/vmax",
+              "µs/pose", "verdict"):
+        t.add_column(c, no_wrap=True)
     for s in result["strategies"]:
-        t.add_row(s["strategy"], " ".join(f"{v:.4f}" for v in s["max_joint_step"]),
-                  str(s["jumps"]), str(s["switches"]), f"{s['max_fk_error']['position']:.1e}",
-                  f"{s['max_speed_ratio']:.2f}", f"{s['us_per_pose']:.2f}", s["verdict"])
+        m = s["max_joint_step"]
+        h = max(range(6), key=lambda n: m[n])
+        joints = ",".join(s["jump_joints"])
+        t.add_row(s["strategy"], f"{m[h]:.3f} q{h + 1}",
+                  f"{s['jumps']}" + (f" {joints}" if joints else ""), str(s["switches"]),
+                  str(s["fourbar_steps"]), f"{s['max_fk_error']['position']:.0e}",
+                  f"{s['max_speed_ratio']:.1f}", f"{s['us_per_pose']:.1f}",
+                  ("[green]" if s["ok"] else "[red]") + s["verdict"] + "[/]")
     console.print(t)

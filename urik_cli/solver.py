@@ -110,6 +110,11 @@ def flange_poses(T: ArrayLike, tool: ArrayLike | None) -> NDArray[np.float64]:
     return T if Tt is None else T @ np.linalg.inv(Tt)
 
 
+def _angle_dist(d: NDArray[np.float64]) -> NDArray[np.float64]:
+    """|d| modulo 2 pi per component ([0, pi]); rint is ~5x cheaper than np.mod."""
+    return np.abs(d - _TWO_PI * np.rint(d * (1.0 / _TWO_PI)))
+
+
 def _all_branches(robot: Robot, T06: NDArray[np.float64]):
     return ik_branch(robot, T06[:, None], BRANCHES[:, 0], BRANCHES[:, 1], BRANCHES[:, 2])
 
@@ -308,7 +313,8 @@ def _solve_nearest(robot, T06, start, q_out, ind_out, P_out, reason_out) -> None
         else:
             prevs = np.concatenate([prev_q8[None], q8[:-1]], axis=0)
         # D[n, a, c] = |wrap(q8[n, c] - q8[n-1, a])|
-        D = np.linalg.norm(wrap_to_pi(q8[:, None, :, :] - prevs[:, :, None, :]), axis=-1)
+        diff = _angle_dist(q8[:, None, :, :] - prevs[:, :, None, :])
+        D = np.einsum("nabh,nabh->nab", diff, diff)  # squared: same argmin
         reach = r8 == REASON_OK
         any_reach = reach.any(axis=1)
         D = np.where((reach | ~any_reach[:, None])[:, None, :], D, np.inf)
@@ -411,7 +417,8 @@ def solve_reference(robot: Robot, T: ArrayLike, opts: SolveOptions,
             if n == 0:
                 best = b
             else:
-                d = np.linalg.norm(wrap_to_pi(q8 - q_w[n - 1]), axis=1)
+                diff = _angle_dist(q8 - q_w[n - 1])
+                d = np.einsum("bh,bh->b", diff, diff)
                 if (r8 == REASON_OK).any():
                     d = np.where(r8 == REASON_OK, d, np.inf)
                 best = int(np.argmin(d))
