@@ -13,6 +13,12 @@ from .errors import OutputError
 __all__ = ["ensure_dir", "write_files"]
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def ensure_dir(path: Path) -> Path:
     """Create ``path`` (and parents) or raise OutputError naming it."""
     try:
@@ -29,6 +35,7 @@ def ensure_dir(path: Path) -> Path:
 def write_files(files: dict[Path, str | bytes]) -> list[Path]:
     """Write all ``files`` atomically as a set (temp files, fsync, then os.replace each)."""
     tmps: list[tuple[str, Path]] = []
+    mode = 0o666 & ~_umask()  # what open() would give; mkstemp makes 0600
     try:
         for path, data in files.items():
             ensure_dir(path.parent)
@@ -38,6 +45,7 @@ def write_files(files: dict[Path, str | bytes]) -> list[Path]:
                 f.write(data.encode("utf-8") if isinstance(data, str) else data)
                 f.flush()
                 os.fsync(f.fileno())
+            os.chmod(tmp, mode)
         for tmp, path in tmps:
             os.replace(tmp, path)
     except OSError as e:
