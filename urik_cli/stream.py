@@ -53,8 +53,20 @@ _REACH_TOL_M = 1e-8
 _S5_EXACT = 1e-13
 _QUAT_ZERO = 1e-3
 _ORDER = {k: n for n, k in enumerate(EVENT_KINDS)}
+_NO_JUMP = [False] * 6
+_BRANCH_LIST = [tuple(int(v) for v in b) for b in BRANCHES.tolist()]
 
-_sin, _cos, _atan2, _sqrt, _hypot = math.sin, math.cos, math.atan2, math.sqrt, math.hypot
+_sin, _cos, _atan2, _sqrt = math.sin, math.cos, math.atan2, math.sqrt
+_np_arctan2 = np.arctan2
+#: Below this min |Pn| the joints' sensitivity to 1-ulp differences (~1/(|P1| |P2|) near the
+#: elbow/wrist sets) could exceed 1e-13: the pose is re-solved with numpy's own atan2, which
+#: may differ from libm's by an ulp (SIMD builds), so that rows equal `ik_branch`'s there too.
+_NEAR = 0.05
+
+
+def _atan2_np(y: float, x: float) -> float:
+    """numpy's arctan2 on two floats (bit-equal to the vectorised `ik_branch`)."""
+    return float(_np_arctan2(y, x))
 
 Pose12 = tuple  # (r11, r12, r13, r21, r22, r23, r31, r32, r33, px, py, pz), row-major
 
@@ -72,9 +84,11 @@ def _consts(robot: Robot) -> tuple[float, ...]:
             2.0 * a2 * a3, (a2 + a3) ** 2, (a2 - a3) ** 2, abs(a2))
 
 
-def _ik1(c: tuple[float, ...], m: Pose12, i: int, j: int, k: int, q6: float | None = None):
-    """Scalar eqs. (1)-(12) on one branch; None when q6 is free (exact wrist singularity with
-    the noise q6 out of the elbow's reach: the caller defers to `ik_branch`'s grid)."""
+def _ik1(c: tuple[float, ...], m: Pose12, i: int, j: int, k: int, q6: float | None = None,
+         _atan2=_atan2):
+    """Scalar eqs. (1)-(12) on one branch; None at the exact wrist singularity (|s5| < 1e-13,
+    q6 free: eq. (8) is rounding noise and `ik_branch` may take q6 from its grid), where the
+    caller defers to `ik_branch` so that both give the same answer on the same pose."""
     a2, a3, d1, d4, d5, d6, sh_tol, tol_el, two_a2a3, apa2, ama2, abs_a2 = c
     xx, yx, zx, xy, yy, zy, xz, yz, zz, px, py, pz = m
     p5x = px - d6 * zx  # eq. (1)
@@ -87,15 +101,15 @@ def _ik1(c: tuple[float, ...], m: Pose12, i: int, j: int, k: int, q6: float | No
     B = s1 * yx - c1 * yy
     C = s1 * zx - c1 * zy
     w6 = (px * s1 - py * c1 - d4) / d6  # eq. (6) argument, checked only
-    hAB = _hypot(A, B)
+    hAB = abs(complex(A, B))  # C hypot, as np.hypot (math.hypot rounds differently)
     q5 = j * _atan2(hAB, C)  # eq. (6), atan2 form
     s5, c5 = _sin(q5), _cos(q5)
     if q6 is None:
+        if hAB < _S5_EXACT:
+            return None  # exact wrist singularity: q6 of eq. (8) is rounding noise
         q6 = _atan2(-j * B, j * A)  # eq. (8)
-        exact = hAB < _S5_EXACT
     else:
         q6 = q6 + 0.0 * q5
-        exact = False
     s6, c6 = _sin(q6), _cos(q6)
     o4x = p5x + d5 * (s6 * xx + c6 * yx)
     o4y = p5y + d5 * (s6 * xy + c6 * yy)
@@ -115,8 +129,6 @@ def _ik1(c: tuple[float, ...], m: Pose12, i: int, j: int, k: int, q6: float | No
         reason = 2
     elif omc < -tol_el or opc < -tol_el:
         reason = 3
-        if exact:
-            return None
     else:
         reason = 0
     omc = 0.0 if omc < 0.0 else (2.0 if omc > 2.0 else omc)
@@ -155,8 +167,13 @@ def ik_scalar(robot: Robot, T06: Any, i: int, j: int, k: int, q6: float | None =
     (~20x faster than `ik_branch` on one pose, equal to it to rounding). With ``q6`` given,
     q6 is imposed (Solve4Bar). Returns ``(q (6,) [rad] in (-pi, pi], (P1, P2, P3), reason)``."""
     m = _pose12(T06)
-    out = _ik1(_consts(robot), m, int(i), int(j), int(k), None if q6 is None else float(q6))
-    return out if out is not None else _ik_numpy(robot, m, int(i), int(j), int(k))
+    i, j, k = int(i), int(j), int(k)
+    c = _consts(robot)
+    q6f = None if q6 is None else float(q6)
+    out = _ik1(c, m, i, j, k, q6f)
+    if out is not None and min(abs(v) for v in out[1]) < _NEAR:
+        out = _ik1(c, m, i, j, k, q6f, _atan2_np)
+    return out if out is not None else _ik_numpy(robot, m, i, j, k)  # (q6 is None here)
 
 
 class OnlineSolver:
@@ -184,8 +201,10 @@ class OnlineSolver:
         self._cur: tuple[int, int, int] = (1, 1, 1)
         self.n = 0
 
-    def _ik(self, m: Pose12, i: int, j: int, k: int):
-        out = _ik1(self._c, m, i, j, k)
+    def _ik(self, m: Pose12, i: int, j: int, k: int, exact: bool = False):
+        out = None if exact else _ik1(self._c, m, i, j, k)
+        if out is None or min(abs(out[1][0]), abs(out[1][1]), abs(out[1][2])) < _NEAR:
+            out = _ik1(self._c, m, i, j, k, None, _atan2_np)
         return out if out is not None else _ik_numpy(self.robot, m, i, j, k)
 
     def step(self, m: Pose12):
@@ -218,7 +237,7 @@ class OnlineSolver:
             if qf is not None:
                 return (tuple(qf.tolist()), tuple(Pf.tolist()), REASON_OK,
                         (cur[0], cur[1], kf), True)
-        sols = [self._ik(m, int(b[0]), int(b[1]), int(b[2])) for b in BRANCHES.tolist()]
+        sols = [self._ik(m, b[0], b[1], b[2], True) for b in _BRANCH_LIST]
         q8 = np.array([s[0] for s in sols])
         P8 = np.array([s[1] for s in sols])
         r8 = np.array([s[2] for s in sols], dtype=np.int8)
@@ -272,9 +291,9 @@ class Streamer:
         self._S = [0.0] * 6
         self._q_prev: list[float] = []
         self._dq_prev: list[float] = []
-        self._jump_prev = [False] * 6
+        self._jump_prev = _NO_JUMP
         self._out_prev = [False] * 6
-        self._sing_prev = [False] * 3
+        self._sing_prev = (False, False, False)
         self._ind_prev: tuple[int, int, int] | None = None
         self._t_prev: float | None = None
 
@@ -323,7 +342,7 @@ class Streamer:
                 fix=f"give one value per column ({self.delim.join(self.header)}), "
                     f"separated by '{self.delim}'")
         try:
-            vals = [float(c) for c in cells]
+            vals = list(map(float, cells))
         except ValueError:
             vals = self._slow_cells(cells)
         if not math.isfinite(sum(vals)):
@@ -420,15 +439,14 @@ class Streamer:
     def _emit(self, n: int, t: float, qw, ind, P, reason: int, fb: bool) -> str:
         ev: list[str] = []
         # singular windows (report: runs of |Pn| < eps_n)
-        e = self._eps
-        sp = self._sing_prev
-        for f in range(3):
-            inside = abs(P[f]) < e[f]
-            if inside and not sp[f]:
-                ev.append("singular_enter")
-            elif sp[f] and not inside:
-                ev.append("singular_leave")
-            sp[f] = inside
+        e1, e2, e3 = self._eps
+        i1, i2, i3 = abs(P[0]) < e1, abs(P[1]) < e2, abs(P[2]) < e3
+        s1, s2, s3 = self._sing_prev
+        if (i1 and not s1) or (i2 and not s2) or (i3 and not s3):
+            ev.append("singular_enter")
+        if (s1 and not i1) or (s2 and not i2) or (s3 and not i3):
+            ev.append("singular_leave")
+        self._sing_prev = (i1, i2, i3)
         if n and ind != self._ind_prev:
             ev.append("branch_switch")
         self._ind_prev = ind
@@ -436,62 +454,53 @@ class Streamer:
             ev.append("fourbar")
         if reason != REASON_OK:
             ev.append("unreachable")
-        # unwrapping (solver.unwrap_joints without the limit shift)
+        # unwrapping (solver.unwrap_joints without the limit shift): q = qw + 2 pi turns
+        pi, tp = _PI, _TWO_PI
         if n == 0:
             sq = self._start_q
-            first = list(qw) if sq is None else [sq[h] + _wrap(qw[h] - sq[h]) for h in range(6)]
+            first = list(qw) if sq is None else [
+                s + (pi - (pi - (w - s)) % tp) for w, s in zip(qw, sq)]
             self._first = first
-            q = [qw[h] + _TWO_PI * round((first[h] - qw[h]) / _TWO_PI) for h in range(6)]
+            self._S = [0.0] * 6
+            q = [w + tp * round((f - w) / tp) for w, f in zip(qw, first)]
         else:
-            S, first, qp = self._S, self._first, self._qw_prev
-            q = []
-            for h in range(6):
-                S[h] = S[h] + _wrap(qw[h] - qp[h]) if n > 1 else _wrap(qw[h] - qp[h])
-                q.append(qw[h] + _TWO_PI * round((first[h] + S[h] - qw[h]) / _TWO_PI))
+            # S = cumulative sum of the wrapped steps, exactly as np.cumsum accumulates it
+            S = [s + (pi - (pi - (w - p)) % tp) for s, w, p in zip(self._S, qw, self._qw_prev)]
+            self._S = S
+            q = [w + tp * round((f + s - w) / tp)
+                 for w, f, s in zip(qw, self._first, S)]
         self._qw_prev = qw
-        # continuity at f_c (report.analyse: jump / speed_limit) and joint limits
-        lo, hi, op = self._lo, self._hi, self._out_prev
-        limit = False
-        for h in range(6):
-            out = q[h] < lo[h] or q[h] > hi[h]
-            if out and not op[h]:
-                limit = True
-            op[h] = out
+        # joint limits: first row of a run outside [q_min, q_max]
+        outs = [x < lo or x > hi for x, lo, hi in zip(q, self._lo, self._hi)]
+        op = self._out_prev
+        limit = any(o and not p for o, p in zip(outs, op))
+        self._out_prev = outs
+        # continuity at f_c (report.analyse): over = |dq| > bound; jump = over and
+        # |dq - dq_prev| > bound (first step of a run); speed_limit = the other overs
         if n:
-            bound, qprev, jp = self._bound, self._q_prev, self._jump_prev
-            dqp = self._dq_prev
-            jump = speed = False
-            dq = []
-            for h in range(6):
-                d = q[h] - qprev[h]
-                dq.append(d)
-                ad = abs(d)
-                is_jump = False
-                if ad > bound[h]:
-                    acc = abs(d - dqp[h]) if n > 1 else ad
-                    if acc > bound[h]:
-                        is_jump = True
-                        if not jp[h]:
-                            jump = True
-                    else:
-                        speed = True
-                jp[h] = is_jump
+            dq = [a - b for a, b in zip(q, self._q_prev)]
+            bound = self._bound
+            if any(abs(d) > b for d, b in zip(dq, bound)):
+                dqp = self._dq_prev if n > 1 else [0.0] * 6
+                jumps = [abs(d) > b and abs(d - p) > b for d, p, b in zip(dq, dqp, bound)]
+                if any(j and not p for j, p in zip(jumps, self._jump_prev)):
+                    ev.append("jump")
+                if any(abs(d) > b and not j for d, b, j in zip(dq, bound, jumps)):
+                    ev.append("speed_limit")
+                self._jump_prev = jumps
+            else:
+                self._jump_prev = _NO_JUMP
             self._dq_prev = dq
-            if jump:
-                ev.append("jump")
-            if speed:
-                ev.append("speed_limit")
         if limit:
             ev.append("joint_limit")
         self._q_prev = q
         if len(ev) > 1:
             ev = sorted(set(ev), key=_ORDER.__getitem__)
         r = float.__repr__
-        vals = q + list(P)
-        if not math.isfinite(sum(vals)):
+        if not math.isfinite(sum(q) + sum(P)):
             raise ValueError("non-finite value in a trajectory row: refusing to write it")
-        return (f"{n},{r(t)},{r(q[0])},{r(q[1])},{r(q[2])},{r(q[3])},{r(q[4])},{r(q[5])},"
-                f"{ind[0]},{ind[1]},{ind[2]},{r(P[0])},{r(P[1])},{r(P[2])},{'|'.join(ev)}")
+        return (f"{n},{r(t)},{','.join(map(r, q))},{ind[0]},{ind[1]},{ind[2]},"
+                f"{','.join(map(r, P))},{'|'.join(ev)}")
 
 
 def _rotvec(x: float, y: float, z: float) -> list[float]:

@@ -1,0 +1,380 @@
+"""`urik stream`: the scalar IK equals `ik_branch`; rows equal `solve`'s (strategy switch) on the
+samples and on random CSV paths through singular sets, events equal the report's event column;
+one row is written per line read; errors name the input line and column; CLI wiring."""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from urik_cli.cli import app
+from urik_cli.errors import InputError, PathFileError
+from urik_cli.kinematics import BRANCHES, classify, fk, ik_branch, tool_matrix, wrap_to_pi
+from urik_cli.paths import parse_csv_text, pose_rows
+from urik_cli.report import JOINTS_HEADER, analyse
+from urik_cli.robots import BUILTIN, get_robot
+from urik_cli.rotations import matrix_to_quat, matrix_to_rpy
+from urik_cli.solver import SolveOptions, solve
+from urik_cli.stream import Streamer, ik_scalar, measure_latency, run_stream
+from urik_cli.tolerances import epsilon
+
+UR5E = get_robot("ur5e")
+FC = 500.0
+SAMPLES = Path(__file__).resolve().parents[1] / "samples"
+
+
+# ------------------------------------------------------------------ helpers
+def _stream(text: str, robot=UR5E, **kw) -> str:
+    args = dict(fc=FC, start_indices=None, start_q=None, tool=None, units="m", angles="rad",
+                select="predicted")
+    args.update(kw)
+    out = io.StringIO()
+    run_stream(io.StringIO(text), out, robot=robot, **args)
+    return out.getvalue()
+
+
+def _parse(out: str):
+    lines = out.splitlines()
+    assert lines[0] == JOINTS_HEADER
+    rows = [ln.split(",") for ln in lines[1:]]
+    assert all(len(r) == 15 for r in rows)
+    num = np.array([r[:14] for r in rows], dtype=float)
+    return num, [r[14] for r in rows]
+
+
+def _solve_like_cli(text: str, robot=UR5E, *, start_indices=None, start_q=None, tool=None,
+                    units="m", angles="rad", select="predicted"):
+    pp = parse_csv_text(text, "<test>", units=units, angles=angles, fc=FC)
+    tol = epsilon(robot, FC)
+    opts = SolveOptions(tol=tol, select=select, start_indices=start_indices,
+                        start_q=start_q)
+    Tt = tool_matrix(None if tool is None else np.asarray(tool, dtype=float))
+    traj = solve(robot, pp.T, opts, Tt)
+    an = analyse(robot, pp.T, pp.t, traj, tol, Tt)
+    return pp, traj, an
+
+
+def _assert_same_as_solve(text: str, robot=UR5E, **kw):
+    out = _stream(text, robot, **kw)
+    num, events = _parse(out)
+    pp, traj, an = _solve_like_cli(text, robot, **kw)
+    assert num.shape[0] == traj.q.shape[0]
+    np.testing.assert_array_equal(num[:, 0], np.arange(num.shape[0]))
+    np.testing.assert_array_equal(num[:, 1], pp.t)
+    np.testing.assert_allclose(num[:, 2:8], traj.q, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(num[:, 8:11], traj.indices)
+    np.testing.assert_allclose(num[:, 11:14], traj.P, rtol=0, atol=1e-12)
+    assert events == an.row_events
+    return num, events, traj
+
+
+def _csv(T: np.ndarray, t: np.ndarray | None = None, form: str = "rotvec", delim: str = ",",
+         mm: bool = False, deg: bool = False) -> str:
+    """A CSV pose table of poses T (N, 4, 4) in one of the orientation forms."""
+    p = T[:, :3, 3] * (1e3 if mm else 1.0)
+    a = 180.0 / math.pi if deg else 1.0
+    if form == "rotvec":
+        names, o = ["rx", "ry", "rz"], pose_rows(T)[:, 3:] * a
+    elif form == "rpy":
+        names, o = ["roll", "pitch", "yaw"], matrix_to_rpy(T[:, :3, :3]) * a
+    elif form == "quat":
+        names, o = ["qx", "qy", "qz", "qw"], matrix_to_quat(T[:, :3, :3])
+    else:
+        names, o = [f"r{i}{j}" for i in (1, 2, 3) for j in (1, 2, 3)], T[:, :3, :3].reshape(-1, 9)
+    cols = ["x", "y", "z"] + names
+    data = np.concatenate([p, o], axis=1)
+    if t is not None:
+        cols, data = ["t"] + cols, np.concatenate([t[:, None], data], axis=1)
+    body = "\n".join(delim.join(repr(float(v)) for v in row) for row in data)
+    return "# a comment line\n" + delim.join(cols) + "\n\n" + body + "\n"
+
+
+def _crossing_joints(rng, n: int = 300, cross: str = "2") -> np.ndarray:
+    """Smooth joint path (n, 6) at 500 Hz (speeds < 1 rad/s) crossing q3 = 0 ("1") and/or
+    q5 = 0 ("2") between two samples, at a random fraction of the step."""
+    t = (np.arange(n) - (n // 2 + rng.uniform(0.05, 0.95))) / FC
+    q = rng.uniform(-2.5, 2.5, 6)[None] + rng.uniform(-0.5, 0.5, 6)[None] * t[:, None]
+    q[:, 1] = -1.2 + 0.3 * t
+    if "1" in cross:
+        q[:, 2] = rng.choice([-1, 1]) * rng.uniform(0.4, 0.9) * t
+    else:
+        q[:, 2] = rng.choice([-1, 1]) * 1.3 + 0.2 * t
+    if "2" in cross:
+        q[:, 4] = rng.choice([-1, 1]) * rng.uniform(0.4, 0.9) * t
+    return q
+
+
+def _start(q0) -> tuple[int, int, int]:
+    idx = tuple(int(v) for v in classify(UR5E, q0[None])[0])
+    assert 0 not in idx
+    return idx
+
+
+# ------------------------------------------------------------------ scalar IK
+def test_scalar_ik_equals_ik_branch_on_random_poses_and_branches(rng):
+    robots = [UR5E, get_robot("ur10e"), get_robot("ur3")]
+    n_unreach = 0
+    for robot in robots:
+        q = rng.uniform(-math.pi, math.pi, (60, 6))
+        T = fk(robot, q)
+        # random poses in a box larger than the reach: many unreachable (all reason codes)
+        Tr = T.copy()
+        Tr[:30, :3, 3] = rng.uniform(-1.6, 1.6, (30, 3))
+        Tr[30:40, :3, 3] = rng.uniform(-0.05, 0.05, (10, 3))  # near the base axis (shoulder)
+        for Tk in Tr:
+            for b in range(8):
+                i, j, k = (int(v) for v in BRANCHES[b])
+                qn, Pn, rn = ik_branch(robot, Tk, i, j, k)
+                qs, Ps, rs = ik_scalar(robot, Tk, i, j, k)
+                assert rs == int(rn)
+                n_unreach += rs != 0
+                np.testing.assert_allclose(qs, qn, rtol=0, atol=1e-12)
+                np.testing.assert_allclose(Ps, Pn, rtol=0, atol=1e-12)
+                q6 = float(rng.uniform(-math.pi, math.pi))  # Solve4Bar: q6 imposed
+                qn, Pn, rn = ik_branch(robot, Tk, i, j, k, q6=q6)
+                qs, Ps, rs = ik_scalar(robot, Tk, i, j, k, q6=q6)
+                assert rs == int(rn)
+                np.testing.assert_allclose(qs, qn, rtol=0, atol=1e-12)
+                np.testing.assert_allclose(Ps, Pn, rtol=0, atol=1e-12)
+    assert n_unreach > 100  # the unreachable (clamped) branches were exercised
+
+
+def test_scalar_ik_at_the_exact_wrist_singularity_takes_ik_branchs_free_q6(rng):
+    for _ in range(20):
+        q = rng.uniform(-math.pi, math.pi, 6)
+        q[4] = 0.0  # exactly singular wrist: q6 free, eq. (8) is noise
+        T = fk(UR5E, q)
+        for b in range(8):
+            i, j, k = (int(v) for v in BRANCHES[b])
+            qn, Pn, rn = ik_branch(UR5E, T, i, j, k)
+            qs, Ps, rs = ik_scalar(UR5E, T, i, j, k)
+            assert rs == int(rn)
+            np.testing.assert_allclose(wrap_to_pi(np.subtract(qs, qn)), 0.0, atol=1e-12)
+            np.testing.assert_allclose(Ps, Pn, atol=1e-12)
+
+
+# ------------------------------------------------------------------ equal to solve
+@pytest.mark.parametrize("name, kw", [
+    ("wrist_arc.csv", {"start_indices": (1, 1, 1)}),
+    ("peg_in_hole.csv", {"start_indices": (1, -1, 1), "tool": (0.0, 0.0, 0.051)}),
+    ("pick_and_place_corrected.csv", {"start_indices": (-1, 1, 1)}),
+    ("pick_and_place_corrected.csv", {}),  # nearest home, as solve
+])
+def test_samples_stream_equals_solve_row_for_row(name, kw):
+    path = SAMPLES / name
+    if not path.is_file():
+        pytest.skip(f"{path} not present")
+    num, events, traj = _assert_same_as_solve(path.read_text(encoding="utf-8"), **kw)
+    # the samples cross singular sets: the window code ran
+    assert any("singular_enter" in e for e in events)
+    assert any("branch_switch" in e for e in events)
+    if name == "wrist_arc.csv":
+        assert traj.fourbar.any() and any("fourbar" in e for e in events)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_random_crossing_paths_stream_equals_solve(seed):
+    rng = np.random.default_rng(seed)
+    cross = ["1", "2", "12"][seed % 3]
+    q = _crossing_joints(rng, cross=cross)
+    tool = (0.0, 0.0, 0.1) if seed % 2 else None
+    Tt = tool_matrix(None if tool is None else np.asarray(tool))
+    T = fk(UR5E, q, Tt)
+    select = "previous" if seed == 4 else "predicted"
+    num, events, _ = _assert_same_as_solve(_csv(T), start_indices=_start(q[0]), tool=tool,
+                                           select=select)
+    assert any("singular_enter" in e for e in events)
+
+
+@pytest.mark.parametrize("form, delim, mm, deg", [
+    ("rpy", ";", True, True), ("quat", ",", False, False), ("matrix", ",", True, False),
+    ("rotvec", ";", False, True)])
+def test_every_csv_form_and_unit_streams_like_solve(form, delim, mm, deg, rng):
+    q = _crossing_joints(rng, n=120, cross="2")
+    T = fk(UR5E, q)
+    t = 0.01 + np.arange(q.shape[0]) * 0.002
+    text = _csv(T, t=t, form=form, delim=delim, mm=mm, deg=deg)
+    _assert_same_as_solve(text, start_indices=_start(q[0]), units="mm" if mm else "m",
+                          angles="deg" if deg else "rad")
+
+
+def test_start_q_unwraps_within_pi_of_the_measured_joints(rng):
+    q = _crossing_joints(rng, n=80, cross="1")
+    sq = tuple(float(v) for v in q[0] + 2 * math.pi * np.array([1, 0, -1, 0, 1, 0]))
+    num, _, traj = _assert_same_as_solve(_csv(fk(UR5E, q)), start_q=sq)
+    assert np.all(np.abs(num[0, 2:8] - np.array(sq)) <= math.pi)
+    np.testing.assert_allclose(num[:, 2:8], q + (np.array(sq) - q[0]), atol=1e-9)
+
+
+def test_no_start_given_picks_the_branch_nearest_home():
+    q = np.array([0.1, -1.4, 1.2, -1.3, -1.4, 0.2])
+    q = q[None] + np.linspace(0, 0.05, 30)[:, None]
+    num, _, traj = _assert_same_as_solve(_csv(fk(UR5E, q)))
+    assert tuple(num[0, 8:11].astype(int)) == tuple(traj.start_indices)
+
+
+def test_jump_and_speed_limit_events_equal_the_reports(rng):
+    q = np.array([0.3, -1.2, 1.3, -1.0, 1.1, 0.4])[None] + np.zeros((40, 1))
+    q[:, 0] += np.concatenate([np.zeros(10), np.full(30, 0.5)])  # a jump of q1 at step 10
+    q[20:, 5] += np.cumsum(np.full(20, 0.01))  # 5 rad/s on q6 from step 20 (over 3.14)
+    num, events, _ = _assert_same_as_solve(_csv(fk(UR5E, q)), start_indices=_start(q[0]))
+    assert events[10] == "jump"
+    assert all(events[n] == "speed_limit" for n in range(21, 40))
+
+
+def test_joint_limit_event_when_a_joint_leaves_its_limits():
+    narrow = dataclasses.replace(UR5E, q_min=(-1.0,) * 6, q_max=(1.0,) * 6)
+    q = np.array([0.3, -0.8, 0.9, -0.7, 0.6, 0.95])[None] + np.zeros((30, 1))
+    q[:, 5] += np.linspace(0.0, 0.1, 30)  # q6 crosses +1.0
+    text = _csv(fk(narrow, q))
+    num, events = _parse(_stream(text, narrow, start_q=tuple(q[0])))
+    pp, traj, an = _solve_like_cli(text, narrow, start_q=tuple(q[0]))
+    first_out = int(np.argmax(num[:, 7] > 1.0))
+    assert first_out > 0 and "joint_limit" in events[first_out]
+    assert sum("joint_limit" in e for e in events) == 1
+    assert events == an.row_events
+
+
+def test_output_is_deterministic():
+    q = _crossing_joints(np.random.default_rng(3), n=100, cross="12")
+    text = _csv(fk(UR5E, q))
+    assert _stream(text, start_indices=_start(q[0])) == _stream(text, start_indices=_start(q[0]))
+
+
+# ------------------------------------------------------------------ online behaviour
+class _Recorder(io.StringIO):
+    """stdin that notes how many output lines were flushed before each line was read."""
+
+    def __init__(self, text: str, out: "_FlushCount") -> None:
+        super().__init__(text)
+        self.out = out
+        self.seen: list[int] = []
+
+    def readline(self, *a):
+        self.seen.append(self.out.flushed_lines)
+        return super().readline(*a)
+
+
+class _FlushCount(io.StringIO):
+    flushed_lines = 0
+
+    def flush(self) -> None:
+        self.flushed_lines = self.getvalue().count("\n")
+
+
+def test_each_row_is_written_and_flushed_before_the_next_line_is_read():
+    q = np.array([0.3, -1.2, 1.3, -1.0, 1.1, 0.4])[None] + np.linspace(0, 0.02, 12)[:, None]
+    text = "t,x,y,z,rx,ry,rz\n" + "\n".join(
+        ",".join(repr(float(v)) for v in [0.002 * n, *row])
+        for n, row in enumerate(pose_rows(fk(UR5E, q)))) + "\n"
+    out = _FlushCount()
+    stdin = _Recorder(text, out)
+    run_stream(stdin, out, robot=UR5E, fc=FC, start_indices=_start(q[0]), start_q=None,
+               tool=None, units="m", angles="rad", select="predicted")
+    # before reading line L (1-based) the header and the rows of lines 2..L-1 are out
+    assert stdin.seen[:14] == list(range(14))
+
+
+def test_malformed_line_names_line_and_column_and_keeps_earlier_rows():
+    q = np.array([0.3, -1.2, 1.3, -1.0, 1.1, 0.4])[None] + np.linspace(0, 0.02, 5)[:, None]
+    lines = _csv(fk(UR5E, q)).splitlines()  # comment, header, blank, 5 rows
+    cells = lines[5].split(",")
+    cells[4] = "abc"
+    lines[5] = ",".join(cells)
+    out = io.StringIO()
+    with pytest.raises(PathFileError) as e:
+        run_stream(io.StringIO("\n".join(lines) + "\n"), out, robot=UR5E, fc=FC,
+                   start_indices=_start(q[0]), start_q=None, tool=None, units="m",
+                   angles="rad", select="predicted")
+    assert e.value.where == "<stdin>:6, column ry"
+    assert "'abc' is not a number" in e.value.what
+    assert out.getvalue().splitlines()[0] == JOINTS_HEADER
+    assert len(out.getvalue().splitlines()) == 1 + 2  # the two rows before line 6
+
+
+@pytest.mark.parametrize("text, where, what", [
+    ("", "<stdin>", "no header"),
+    ("# only a comment\n\n", "<stdin>", "no header"),
+    ("x,y,z,rx,ry\n", "<stdin>:1", "missing column"),
+    ("x,y,z,rx,ry,rz\n", "<stdin>", "no data rows"),
+    ("x,y,z,rx,ry,rz\n0.4,0.1,0.3,3.1,0,0\n0.4,0.1,0.3,3.1\n", "<stdin>:3", "4 cells"),
+    ("x,y,z,rx,ry,rz\n0.4,0.1,0.3,3.1,nan,0\n", "<stdin>:2, column ry", "not a finite"),
+    ("t,x,y,z,rx,ry,rz\n0,0.4,0.1,0.3,3.1,0,0\n0,0.4,0.1,0.3,3.1,0,0\n", "<stdin>:3, column t",
+     "duplicate time"),
+    ("x;y;z;rx;ry;rz\n0,4;0.1;0.3;3.1;0;0\n", "<stdin>:2, column x", "decimal comma"),
+    ("x,y,z,rx,ry,rz\n400,100,300,3.1,0,0\n", "<stdin>:2, column x,y,z", "millimetres"),
+    ("x,y,z,qx,qy,qz,qw\n0.4,0.1,0.3,0,0,0,0\n", "<stdin>:2, column qx,qy,qz,qw", "quaternion"),
+])
+def test_input_errors(text, where, what):
+    with pytest.raises(PathFileError) as e:
+        _stream(text, start_indices=(1, 1, 1))
+    assert e.value.where == where
+    assert what in e.value.what
+    assert e.value.exit_code == 2 and e.value.fix
+
+
+def test_unreachable_rows_are_flagged_and_finite():
+    text = "x,y,z,rx,ry,rz\n0.4,0.1,0.3,3.1,0,0\n1.5,0.1,0.3,3.1,0,0\n0.4,0.1,0.3,3.1,0,0\n"
+    num, events = _parse(_stream(text, start_indices=(1, 1, 1)))
+    assert np.isfinite(num).all()
+    assert "unreachable" in events[1] and "unreachable" not in events[0] + events[2]
+
+
+# ------------------------------------------------------------------ latency helper
+def test_measure_latency_gives_one_positive_value_per_pose():
+    q = np.array([0.3, -1.2, 1.3, -1.0, 1.1, 0.4])[None] + np.linspace(0, 0.05, 200)[:, None]
+    lines = _csv(fk(UR5E, q)).splitlines(keepends=True)
+    lat = measure_latency(lines, robot=UR5E, fc=FC, start_indices=_start(q[0]))
+    assert lat.shape == (200,)
+    assert np.all(lat > 0) and np.isfinite(lat).all()
+    # generous: the scalar hot path, not ~100 us numpy calls per pose (CI machines are shared)
+    assert float(np.median(lat)) < 500.0
+
+
+# ------------------------------------------------------------------ CLI
+def test_cli_stream_through_typer_runner():
+    q = _crossing_joints(np.random.default_rng(11), n=120, cross="2")
+    text = _csv(fk(UR5E, q, tool_matrix(np.array([0.0, 0.0, 0.05]))))
+    idx = _start(q[0])
+    res = CliRunner().invoke(app, ["stream", "--robot", "ur5e", "--tool", "0,0,0.05",
+                                   f"--start-indices={idx[0]},{idx[1]},{idx[2]}"], input=text)
+    assert res.exit_code == 0, res.output
+    num, events = _parse(res.stdout)
+    pp, traj, an = _solve_like_cli(text, start_indices=idx, tool=(0.0, 0.0, 0.05))
+    np.testing.assert_allclose(num[:, 2:8], traj.q, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(num[:, 8:11], traj.indices)
+    assert events == an.row_events
+    # and the library raises the project's error for bad input through the runner too
+    res = CliRunner().invoke(app, ["stream"], input="x,y,z,rx,ry,rz\n0.4,zz,0.3,3.1,0,0\n")
+    assert isinstance(res.exception, InputError)
+    assert "<stdin>:2, column y" in str(res.exception)
+
+
+def test_cli_exit_code_2_and_one_stderr_line_on_bad_input():
+    text = "x,y,z,rx,ry,rz\n0.4,0.1,0.3,3.1,0,0\n0.4,0.1,0.3,3.1,0,\n"
+    p = subprocess.run([sys.executable, "-m", "urik_cli", "stream", "--start-indices=1,1,1"],
+                       input=text, capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2
+    err = [ln for ln in p.stderr.splitlines() if ln.strip()]
+    assert len(err) == 1 and "<stdin>:3, column rz" in err[0] and "empty cell" in err[0]
+    out = p.stdout.splitlines()
+    assert out[0] == JOINTS_HEADER and len(out) == 2  # the good row stays written
+    p = subprocess.run([sys.executable, "-m", "urik_cli", "stream"], input="",
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2 and "no header" in p.stderr and p.stdout == ""
+
+
+def test_every_builtin_robot_streams_like_solve():
+    for name in ("ur3", "ur10e", "ur30"):
+        robot = BUILTIN[name]
+        q = _crossing_joints(np.random.default_rng(5), n=60, cross="12")
+        idx = tuple(int(v) for v in classify(robot, q[:1])[0])
+        _assert_same_as_solve(_csv(fk(robot, q)), robot, start_indices=idx)
