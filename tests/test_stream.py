@@ -23,7 +23,7 @@ from urik_cli.report import JOINTS_HEADER, analyse
 from urik_cli.robots import BUILTIN, get_robot
 from urik_cli.rotations import matrix_to_quat, matrix_to_rpy
 from urik_cli.solver import SolveOptions, solve
-from urik_cli.stream import Streamer, ik_scalar, measure_latency, run_stream
+from urik_cli.stream import ik_scalar, measure_latency, run_stream
 from urik_cli.tolerances import epsilon
 
 UR5E = get_robot("ur5e")
@@ -253,7 +253,7 @@ def test_output_is_deterministic():
 class _Recorder(io.StringIO):
     """stdin that notes how many output lines were flushed before each line was read."""
 
-    def __init__(self, text: str, out: "_FlushCount") -> None:
+    def __init__(self, text: str, out: _FlushCount) -> None:
         super().__init__(text)
         self.out = out
         self.seen: list[int] = []

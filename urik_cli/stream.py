@@ -27,7 +27,8 @@ from __future__ import annotations
 
 import math
 import time
-from typing import Any, Iterable, TextIO
+from collections.abc import Iterable
+from typing import Any, TextIO
 
 import numpy as np
 from numpy.typing import NDArray
@@ -459,33 +460,35 @@ class Streamer:
         if n == 0:
             sq = self._start_q
             first = list(qw) if sq is None else [
-                s + (pi - (pi - (w - s)) % tp) for w, s in zip(qw, sq)]
+                s + (pi - (pi - (w - s)) % tp) for w, s in zip(qw, sq, strict=False)]
             self._first = first
             self._S = [0.0] * 6
-            q = [w + tp * round((f - w) / tp) for w, f in zip(qw, first)]
+            q = [w + tp * round((f - w) / tp) for w, f in zip(qw, first, strict=False)]
         else:
             # S = cumulative sum of the wrapped steps, exactly as np.cumsum accumulates it
-            S = [s + (pi - (pi - (w - p)) % tp) for s, w, p in zip(self._S, qw, self._qw_prev)]
+            S = [s + (pi - (pi - (w - p)) % tp)
+                 for s, w, p in zip(self._S, qw, self._qw_prev, strict=False)]
             self._S = S
             q = [w + tp * round((f + s - w) / tp)
-                 for w, f, s in zip(qw, self._first, S)]
+                 for w, f, s in zip(qw, self._first, S, strict=False)]
         self._qw_prev = qw
         # joint limits: first row of a run outside [q_min, q_max]
-        outs = [x < lo or x > hi for x, lo, hi in zip(q, self._lo, self._hi)]
+        outs = [x < lo or x > hi for x, lo, hi in zip(q, self._lo, self._hi, strict=False)]
         op = self._out_prev
-        limit = any(o and not p for o, p in zip(outs, op))
+        limit = any(o and not p for o, p in zip(outs, op, strict=False))
         self._out_prev = outs
         # continuity at f_c (report.analyse): over = |dq| > bound; jump = over and
         # |dq - dq_prev| > bound (first step of a run); speed_limit = the other overs
         if n:
-            dq = [a - b for a, b in zip(q, self._q_prev)]
+            dq = [a - b for a, b in zip(q, self._q_prev, strict=False)]
             bound = self._bound
-            if any(abs(d) > b for d, b in zip(dq, bound)):
+            if any(abs(d) > b for d, b in zip(dq, bound, strict=False)):
                 dqp = self._dq_prev if n > 1 else [0.0] * 6
-                jumps = [abs(d) > b and abs(d - p) > b for d, p, b in zip(dq, dqp, bound)]
-                if any(j and not p for j, p in zip(jumps, self._jump_prev)):
+                jumps = [abs(d) > b and abs(d - p) > b
+                         for d, p, b in zip(dq, dqp, bound, strict=False)]
+                if any(j and not p for j, p in zip(jumps, self._jump_prev, strict=False)):
                     ev.append("jump")
-                if any(abs(d) > b and not j for d, b, j in zip(dq, bound, jumps)):
+                if any(abs(d) > b and not j for d, b, j in zip(dq, bound, jumps, strict=False)):
                     ev.append("speed_limit")
                 self._jump_prev = jumps
             else:
