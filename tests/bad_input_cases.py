@@ -401,6 +401,12 @@ CASES: list[Case] = [
     Case("yaml-short-duration", "YAML duration shorter than half a period",
          {"p.yaml": YAML.replace("duration: 0.1", "duration: 0.0001")}, _solve("p.yaml"), 2,
          ("p.yaml: segments[0].arc.duration", "shorter than half a control period")),
+    Case("yaml-huge-duration", "YAML duration of 1e15 s (5e17 samples)",
+         {"p.yaml": YAML.replace("duration: 0.1", "duration: 1000000000000000.0")},
+         _solve("p.yaml"), 2, ("p.yaml: segments[0].arc.duration",),
+         bug="paths.read_yaml_path puts no bound on the sample count: numpy raises "
+             "MemoryError (3.47 EiB) and the CLI shows a traceback; a merely large duration "
+             "would exhaust the machine's memory"),
     Case("yaml-bad-matrix", "YAML start matrix that is not a rotation",
          {"p.yaml": YAML.replace("[0.0, 1.0, 0.0]", "[0.0, 2.0, 0.0]")}, _solve("p.yaml"), 2,
          ("p.yaml: start_pose.orientation.matrix", "not orthonormal")),
