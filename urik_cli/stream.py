@@ -5,7 +5,8 @@ Each row is decided from past samples only, as on a controller. The hot path is 
 formulas, atan2 forms, clamping and reason codes as `kinematics.ik_branch`); the 8 branches,
 the candidate set and the 4-bar step (Alg. 1 lines 9-24) run only inside singular windows,
 through the solver's own `_candidate_set` / `_Walker`, so rows equal `solver.solve` (strategy
-``switch``) row for row.
+``switch``) row for row. Where min |Pn| < 0.05 (ill-conditioned joints) the scalar IK uses
+numpy's arctan2, which on SIMD builds differs from libm's by an ulp, so rows match there too.
 
 What differs from ``urik solve`` (it cannot be done online):
 
