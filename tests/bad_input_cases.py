@@ -478,8 +478,11 @@ def error_lines(r: Result) -> list[str]:
 def message(case: Case, r: Result) -> str:
     """The line of a run the table quotes (see `Case.show`)."""
     if case.show == "stderr" or r.code == 2 or r.crash:
-        if r.crash:
-            return "Traceback: " + r.crash.strip().splitlines()[-1]
+        if r.crash:  # the first exception of the chain and the one that escaped
+            exc = [ln for ln in r.crash.splitlines() if re.match(r"^[A-Za-z_][\w.]*: ", ln)]
+            first = exc[0].split(": ", 1)[0].rsplit(".", 1)[-1] + ": " + exc[0].split(": ", 1)[1]
+            return "Traceback: " + (exc[-1] if len(exc) < 2 else f"{exc[-1]} (while handling "
+                                    f"{first})")
         return " ".join(error_lines(r))
     if case.show == "verdict":
         lines = [ln for ln in r.stdout.splitlines() if ln.strip()]
