@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+import ast
+import base64
 import dataclasses
+import importlib.util
 import math
 import subprocess
 import sys
+import types
 from pathlib import Path
 
 import numpy as np
@@ -216,25 +220,228 @@ def test_rtde_program_stops_when_stream_stalls(tmp_path: Path) -> None:
     assert all(s[0] == jf.q[29].tolist() for s in servo[30:])
 
 
-def test_streamer_compiles_and_checks_its_data(tmp_path: Path) -> None:
-    jf = _jf(tmp_path, 250)
-    res = export_program(jf, ExportOptions(layout="rtde", decimate=3))
-    assert res.streamer is not None
-    compile(res.streamer, "program_stream.py", "exec")
-    assert "import rtde" not in res.streamer and "import ur_rtde" not in res.streamer
+def _streamer_file(tmp_path: Path, n: int = 60, **kw) -> tuple[Path, object]:
+    jf = _jf(tmp_path, n)
+    res = export_program(jf, ExportOptions(layout="rtde", **kw))
     files = write_program(res, tmp_path / "program.script")
-    assert [f.name for f in files] == ["program.script", "program_stream.py"]
-    out = subprocess.run([sys.executable, str(files[1]), "--check"], capture_output=True,
-                         text=True, timeout=30)
+    return files[1], res
+
+
+def _load(path: Path, name: str = "program_stream_under_test"):
+    spec = importlib.util.spec_from_file_location(name, path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)  # type: ignore[union-attr]
+    return mod
+
+
+def _run_check(path: Path) -> subprocess.CompletedProcess:
+    """``program_stream.py --check`` with every ur_rtde module made unimportable."""
+    code = ("import runpy, sys; [sys.modules.__setitem__(m, None) for m in "
+            "('rtde_control', 'rtde_receive', 'rtde_io')]; "
+            f"sys.argv = [{str(path)!r}, '--check']; runpy.run_path(sys.argv[0], "
+            "run_name='__main__')")
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=30)
+
+
+def test_streamer_compiles_and_checks_its_data(tmp_path: Path) -> None:
+    path, res = _streamer_file(tmp_path, 250, decimate=3)
+    text = path.read_text()
+    tree = ast.parse(text)  # compiles
+    top = {a.name for node in tree.body if isinstance(node, (ast.Import, ast.ImportFrom))
+           for a in node.names}
+    assert top <= {"argparse", "base64", "hashlib", "socket", "struct", "sys", "time"}
+    inner = {a.name for node in ast.walk(tree) if isinstance(node, ast.Import)
+             for a in node.names} - top
+    assert inner == {"rtde_control", "rtde_receive"}  # only inside _import_ur_rtde
+    out = _run_check(path)  # works without ur_rtde
     assert out.returncode == 0, out.stderr
     assert out.stdout.startswith(f"{res.n_servo} rows, sha256[:16] {res.checksum}")
     # corrupt one base64 character: the streamer refuses before any network use
-    text = files[1].read_text()
     i = text.index('DATA = """\n') + 20
-    files[1].write_text(text[:i] + ("A" if text[i] != "A" else "B") + text[i + 1:])
-    bad = subprocess.run([sys.executable, str(files[1]), "--check"], capture_output=True,
-                         text=True, timeout=30)
+    path.write_text(text[:i] + ("A" if text[i] != "A" else "B") + text[i + 1:])
+    bad = _run_check(path)
     assert bad.returncode != 0 and "checksum" in bad.stderr
+
+
+def test_streamer_help_explains_both_modes(tmp_path: Path, capsys) -> None:
+    mod = _load(_streamer_file(tmp_path)[0])
+    with pytest.raises(SystemExit) as e:
+        mod.main(["--help"])
+    assert e.value.code == 0
+    text = capsys.readouterr().out
+    for needle in ("--via {ur_rtde,raw}", "ur_rtde (default", "raw (EXPERIMENTAL",
+                   "servoStop", "stopScript", "program.script", "100 %", "--check"):
+        assert needle in text
+
+
+class FakeURRtde:
+    """``rtde_control`` / ``rtde_receive`` stand-ins recording every call in ``log``.
+
+    fail: (servoJ call index, action) with action "raise", "false" or "ctrl-c" (the
+    KeyboardInterrupt comes from the waitPeriod after that servoJ)."""
+
+    def __init__(self, speed: float = 1.0, arrival_off: float = 0.0,
+                 fail: tuple[int, str] | None = None) -> None:
+        self.log: list[tuple] = []
+        self.speed, self.arrival_off, self.fail = speed, arrival_off, fail
+        self.q = [0.0] * 6
+        self.n_servo = 0
+
+    def install(self, monkeypatch) -> None:
+        fake = self
+        ctl, rcv = types.ModuleType("rtde_control"), types.ModuleType("rtde_receive")
+
+        class RTDEControlInterface:
+            def __init__(self, hostname, frequency=-1.0):
+                fake.log.append(("RTDEControlInterface", hostname, frequency))
+
+            def moveJ(self, q, speed=1.05, acceleration=1.4, asynchronous=False):
+                fake.log.append(("moveJ", list(q), speed, acceleration))
+                fake.q = list(q)
+                return True
+
+            def initPeriod(self):
+                token = object()
+                fake.log.append(("initPeriod", token))
+                return token
+
+            def servoJ(self, q, speed, acceleration, time, lookahead_time, gain):
+                fake.log.append(("servoJ", list(q), speed, acceleration, time, lookahead_time,
+                                 gain))
+                fake.n_servo += 1
+                if fake.fail and fake.fail[0] == fake.n_servo - 1:
+                    if fake.fail[1] == "raise":
+                        raise RuntimeError("RTDE connection lost")
+                    if fake.fail[1] == "false":
+                        return False
+                return True
+
+            def waitPeriod(self, t_cycle_start):
+                fake.log.append(("waitPeriod", t_cycle_start))
+                if fake.fail == (fake.n_servo - 1, "ctrl-c"):
+                    raise KeyboardInterrupt
+
+            def servoStop(self, a=10.0):
+                fake.log.append(("servoStop",))
+                return True
+
+            def stopScript(self):
+                fake.log.append(("stopScript",))
+
+        class RTDEReceiveInterface:
+            def __init__(self, hostname, frequency=-1.0):
+                fake.log.append(("RTDEReceiveInterface", hostname))
+
+            def getTargetSpeedFraction(self):
+                fake.log.append(("getTargetSpeedFraction",))
+                return fake.speed
+
+            def getActualQ(self):
+                fake.log.append(("getActualQ",))
+                return [v + fake.arrival_off for v in fake.q]
+
+        ctl.RTDEControlInterface = RTDEControlInterface  # type: ignore[attr-defined]
+        rcv.RTDEReceiveInterface = RTDEReceiveInterface  # type: ignore[attr-defined]
+        monkeypatch.setitem(sys.modules, "rtde_control", ctl)
+        monkeypatch.setitem(sys.modules, "rtde_receive", rcv)
+
+    def names(self) -> list[str]:
+        return [e[0] for e in self.log]
+
+    def servoed(self) -> list[list[float]]:
+        return [e[1] for e in self.log if e[0] == "servoJ"]
+
+
+def test_ur_rtde_mode_servos_every_row(tmp_path: Path, monkeypatch) -> None:
+    jf = _jf(tmp_path, 101)
+    opts = ExportOptions(layout="rtde", decimate=2, lookahead=0.1, gain=500,
+                         approach_speed=0.3, approach_accel=0.7)
+    res = export_program(jf, opts)
+    path = write_program(res, tmp_path / "program.script")[1]
+    fake = FakeURRtde()
+    fake.install(monkeypatch)
+    _load(path).main(["10.0.0.7"])
+    rows = jf.q[::2]  # 0, 2, ..., 100 (the last row is on the grid)
+    assert len(rows) == res.n_servo == 51
+    names = fake.names()
+    assert names[:5] == ["RTDEReceiveInterface", "getTargetSpeedFraction",
+                         "RTDEControlInterface", "moveJ", "getActualQ"]
+    assert fake.log[2] == ("RTDEControlInterface", "10.0.0.7", 250.0)  # waitPeriod: 1/250 s
+    assert fake.log[3] == ("moveJ", jf.q[0].tolist(), 0.3, 0.7)
+    body = fake.log[5:-2]
+    assert [e[0] for e in body] == ["initPeriod", "servoJ", "waitPeriod"] * (51 + res.hold)
+    for k in range(0, len(body), 3):  # waitPeriod gets the initPeriod of its own cycle
+        assert body[k + 2][1] is body[k][1]
+    servo = [e for e in body if e[0] == "servoJ"]
+    np.testing.assert_array_equal(np.array([e[1] for e in servo[:51]]), rows)  # exact
+    assert all(e[1] == jf.q[-1].tolist() for e in servo[51:])
+    assert res.hold * 0.004 >= 0.1
+    assert all(e[2:] == (0.0, 0.0, 0.004, 0.1, 500.0) for e in servo)
+    assert names[-2:] == ["servoStop", "stopScript"]
+
+
+def test_ur_rtde_mode_stops_on_a_jumping_row(tmp_path: Path, monkeypatch) -> None:
+    mod = _load(_streamer_file(tmp_path)[0])
+    rows = mod.load_rows()
+    rows[25] = tuple(v + (0.1 if h == 3 else 0.0) for h, v in enumerate(rows[25]))
+    fake = FakeURRtde()
+    fake.install(monkeypatch)
+    with pytest.raises(mod.Refused, match="row 25: q4 steps"):
+        mod.stream_ur_rtde("h", rows)
+    assert fake.servoed() == [list(r) for r in rows[:25]]  # the jump is never sent
+    assert fake.names()[-2:] == ["servoStop", "stopScript"]
+
+
+def test_jumping_data_refused_before_connecting(tmp_path: Path, monkeypatch) -> None:
+    path, res = _streamer_file(tmp_path)
+    q = np.frombuffer(base64.b64decode("".join(
+        path.read_text().split('DATA = """\n')[1].split('"""')[0].split())), "<f8")
+    q = q.reshape(-1, 6).copy()
+    q[30:, 1] += 0.05  # a consistent file (checksum recomputed) with a jump at row 30
+    text = path.read_text()
+    old_data = text.split('DATA = """\n')[1].split('\n"""')[0]
+    new_data = base64.b64encode(q.astype("<f8").tobytes()).decode()
+    text = text.replace(old_data, new_data).replace(res.checksum, q_checksum(q))
+    path.write_text(text)
+    fake = FakeURRtde()
+    fake.install(monkeypatch)
+    with pytest.raises(SystemExit, match="row 30: q2 steps"):
+        _load(path).main(["h"])
+    assert fake.log == []  # nothing connected, nothing moved
+    assert _run_check(path).returncode != 0
+
+
+@pytest.mark.parametrize("fail, exc, message", [
+    ((7, "raise"), RuntimeError, "connection lost"),
+    ((7, "false"), SystemExit, "servoJ was refused"),
+    ((7, "ctrl-c"), SystemExit, "interrupted: servoStop \\+ stopScript sent"),
+])
+def test_ur_rtde_mode_stops_the_arm_on_errors(tmp_path: Path, monkeypatch, fail, exc,
+                                              message) -> None:
+    mod = _load(_streamer_file(tmp_path)[0])
+    fake = FakeURRtde(fail=fail)
+    fake.install(monkeypatch)
+    with pytest.raises(exc, match=message):
+        mod.main(["h"])
+    assert fake.n_servo == 8 and fake.names()[-2:] == ["servoStop", "stopScript"]
+
+
+def test_ur_rtde_mode_refuses_before_servoing(tmp_path: Path, monkeypatch) -> None:
+    mod = _load(_streamer_file(tmp_path)[0])
+    slow = FakeURRtde(speed=0.3)
+    slow.install(monkeypatch)
+    with pytest.raises(SystemExit, match="speed slider is at 30 %"):
+        mod.main(["h"])
+    assert slow.names() == ["RTDEReceiveInterface", "getTargetSpeedFraction"]  # no upload
+    off = FakeURRtde(arrival_off=2 * ARRIVAL_TOL)
+    off.install(monkeypatch)
+    with pytest.raises(SystemExit, match="after moveJ q1"):
+        mod.main(["h"])
+    assert off.n_servo == 0 and off.names()[-2:] == ["servoStop", "stopScript"]
+    monkeypatch.setitem(sys.modules, "rtde_control", None)  # ur_rtde not installed
+    with pytest.raises(SystemExit, match="pip install ur-rtde"):
+        mod.main(["h"])
 
 
 def test_urik_never_imports_rtde_libraries() -> None:

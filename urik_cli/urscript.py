@@ -5,8 +5,10 @@ Two layouts (see ``ExportOptions.layout``):
 * ``embedded``: one self-contained program; the joint data sit in flat list literals of
   ``CHUNK_ROWS`` rows (index ``6*n + h``) handed to a nested ``urik_play`` loop, so the program
   grows by about one line per ``CHUNK_ROWS`` samples instead of one motion line per sample.
-* ``rtde``: a small resident loop fed by a PC through RTDE input registers (what the paper ran,
-  Sec. V: RTDE + servoj, lookahead 0.2 s, gain 2000); the PC side is :mod:`urik_cli.rtde_stream`.
+* ``rtde``: RTDE + servoj from a PC (what the paper ran, Sec. V: lookahead 0.2 s, gain 2000):
+  ``program_stream.py`` drives the arm through ur_rtde's control script (default ``--via
+  ur_rtde``) or, experimentally, feeds the small resident program written here through RTDE
+  input registers (``--via raw``); see :mod:`urik_cli.rtde_stream`.
 """
 
 from __future__ import annotations
@@ -310,13 +312,22 @@ def export_program(jf: JointFile, opts: ExportOptions) -> ExportResult:
         script = _embedded(dj, opts, servo_t, hold, header)
     else:
         from .rtde_stream import render_program, render_streamer
+        # the bound check_safe applied to these rows (fc / N), bit for bit
+        bound = robot.speeds / (fc / N) * (1.0 + margin)
         script = render_program(dj.q, name=opts.program_name, header=header,
                                 servo_t=servo_t, lookahead=opts.lookahead, gain=opts.gain,
                                 approach=(opts.approach_accel, opts.approach_speed),
-                                hold=hold, step_bound=robot.speeds * servo_t * (1 + margin),
+                                hold=hold, step_bound=bound,
                                 arrival_tol=ARRIVAL_TOL, stop_accel=STOP_ACCEL)
         streamer = render_streamer(dj.q, fc=fc / N, checksum=checksum,
-                                   source=jf.path.name, program=opts.program_name)
+                                   source=jf.path.name, program=opts.program_name,
+                                   robot=robot.name, lookahead=float(opts.lookahead),
+                                   gain=float(opts.gain),
+                                   approach=(float(opts.approach_accel),
+                                             float(opts.approach_speed)),
+                                   hold=hold, step_bound=bound, q_min=robot.lower,
+                                   q_max=robot.upper, qdot_max=robot.speeds,
+                                   arrival_tol=ARRIVAL_TOL)
     size = len(script.encode("ascii"))
     warnings = list(notes)
     if opts.layout == "embedded" and (dj.n > WARN_SAMPLES or size > WARN_BYTES):
@@ -347,6 +358,9 @@ def _header(jf: JointFile, dj: JointFile, opts: ExportOptions, robot: Robot, fc:
         f"{dj.n} servo samples), then {hold} holds of the last target",
         f"data sha256[:16] = {checksum}: of the servoed q ({dj.n} x 6) as little-endian float64",
     ]
+    if opts.layout == "rtde":
+        text.append("run only with program_stream.py --via raw (experimental); the default "
+                    "--via ur_rtde runs ur_rtde's own control script, not this program")
     # Header text comes from files: keep it to printable ASCII so the program stays valid.
     return ["".join(c if " " <= c <= "~" else "?" for c in s) for s in text]
 
