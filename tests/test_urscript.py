@@ -247,6 +247,10 @@ def _run_check(path: Path) -> subprocess.CompletedProcess:
 def test_streamer_compiles_and_checks_its_data(tmp_path: Path) -> None:
     path, res = _streamer_file(tmp_path, 250, decimate=3)
     text = path.read_text()
+    again = export_program(read_joint_file(tmp_path / "joints.csv"),
+                           ExportOptions(layout="rtde", decimate=3))
+    assert again.streamer == res.streamer == text  # deterministic
+    assert f"T = {0.006!r}\n" in text and f"FC = {500 / 3!r}\n" in text
     tree = ast.parse(text)  # compiles
     top = {a.name for node in tree.body if isinstance(node, (ast.Import, ast.ImportFrom))
            for a in node.names}

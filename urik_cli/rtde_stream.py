@@ -461,14 +461,16 @@ def _tuple(values: np.ndarray) -> str:
     return "(" + ", ".join(_py(v) for v in np.asarray(values, dtype=float).ravel()) + ")"
 
 
-def render_streamer(q: np.ndarray, *, fc: float, checksum: str, source: str, program: str,
-                    robot: str, lookahead: float, gain: float, approach: tuple[float, float],
-                    hold: int, step_bound: np.ndarray, q_min: np.ndarray, q_max: np.ndarray,
-                    qdot_max: np.ndarray, arrival_tol: float) -> str:
+def render_streamer(q: np.ndarray, *, fc: float, servo_t: float, checksum: str, source: str,
+                    program: str, robot: str, lookahead: float, gain: float,
+                    approach: tuple[float, float], hold: int, step_bound: np.ndarray,
+                    q_min: np.ndarray, q_max: np.ndarray, qdot_max: np.ndarray,
+                    arrival_tol: float) -> str:
     """Standalone ``program_stream.py`` (see the module docstring for its two modes).
 
     q: (N, 6) servoed rows [rad], embedded as base64 of little-endian float64 (exact; checked
-    against ``checksum`` before anything is sent). fc: servo rate [Hz] (servoJ t = 1/fc).
+    against ``checksum`` before anything is sent). fc: servo rate [Hz] (ur_rtde's period);
+    servo_t: servoJ t [s], the program's (``N / f_c``, equal to 1/fc up to rounding).
     approach: movej (a [rad/s^2], v [rad/s]). hold: periods the last row is held.
     step_bound, q_min, q_max, qdot_max: (6,) [rad], [rad], [rad], [rad/s]: the same per-row
     checks as :func:`urik_cli.urscript.check_safe`. Standard library only, plus ``ur_rtde``
@@ -484,7 +486,7 @@ def render_streamer(q: np.ndarray, *, fc: float, checksum: str, source: str, pro
         return "".join(c if " " <= c <= "~" and c not in '"\\@' else "?" for c in text)
 
     subs = {
-        "N": str(int(q.shape[0])), "FC": _py(fc), "T": _py(1.0 / fc), "LA": _py(lookahead),
+        "N": str(int(q.shape[0])), "FC": _py(fc), "T": _py(servo_t), "LA": _py(lookahead),
         "GAIN": _py(gain), "V": _py(approach[1]), "A": _py(approach[0]), "HOLD": str(int(hold)),
         "ARRIVAL": _py(arrival_tol), "MIN_SPEED": _py(MIN_SPEED_FRACTION),
         "Q_MIN": _tuple(q_min), "Q_MAX": _tuple(q_max), "QDOT_MAX": _tuple(qdot_max),

@@ -319,7 +319,7 @@ def export_program(jf: JointFile, opts: ExportOptions) -> ExportResult:
                                 approach=(opts.approach_accel, opts.approach_speed),
                                 hold=hold, step_bound=bound,
                                 arrival_tol=ARRIVAL_TOL, stop_accel=STOP_ACCEL)
-        streamer = render_streamer(dj.q, fc=fc / N, checksum=checksum,
+        streamer = render_streamer(dj.q, fc=fc / N, servo_t=servo_t, checksum=checksum,
                                    source=jf.path.name, program=opts.program_name,
                                    robot=robot.name, lookahead=float(opts.lookahead),
                                    gain=float(opts.gain),
