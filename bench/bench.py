@@ -366,12 +366,15 @@ def bench_long(n: int, repeat: int, tmp: Path) -> dict[str, float]:
 
 # --------------------------------------------------------------------------- peers
 class Peer:
-    """A peer IK library: ``solve(T06 (4,4)) -> (k, 6) array`` for the UR5e, inputs prepared
-    per pose by ``prepare`` outside the timed loop (in the peer's favour)."""
+    """A peer IK library for the UR5e: ``prepare(T06 (4,4))`` builds its per-pose input (done
+    outside the timed loop, in the peer's favour), ``solve(input)`` is its IK call, ``exact(raw)``
+    keeps the exact solutions as a (k, 6) array (eaik and ik-geo also return least-squares
+    ones, flagged), ``fk(q (6,)) -> (4, 4)``."""
 
     def __init__(self, name: str, prepare: Callable[[np.ndarray], object],
-                 solve: Callable[[object], object], fk: Callable[[np.ndarray], np.ndarray]):
-        self.name, self.prepare, self.solve, self.fk = name, prepare, solve, fk
+                 solve: Callable[[object], object], exact: Callable[[object], np.ndarray],
+                 fk: Callable[[np.ndarray], np.ndarray]):
+        self.name, self.prepare, self.solve, self.exact, self.fk = name, prepare, solve, exact, fk
 
 
 def make_peers(robot: Robot) -> tuple[list[Peer], list[str]]:
@@ -381,16 +384,18 @@ def make_peers(robot: Robot) -> tuple[list[Peer], list[str]]:
         import ur_analytic_ik as uai
 
         mod = uai.ur5e
-        peers.append(Peer("ur-analytic-ik", lambda T: np.ascontiguousarray(T),
-                          mod.inverse_kinematics, lambda q: np.asarray(mod.forward_kinematics(*q))))
+        peers.append(Peer("ur-analytic-ik", np.ascontiguousarray, mod.inverse_kinematics,
+                          lambda raw: np.asarray(raw, dtype=float).reshape(-1, 6),
+                          lambda q: np.asarray(mod.forward_kinematics(*q))))
     except ImportError:
         skipped.append("ur-analytic-ik not installed (pip install 'urik[bench]')")
     try:
         from eaik.IK_DH import DhRobot
 
         er = DhRobot(robot.dh_alpha, robot.dh_a, robot.dh_d)
-        peers.append(Peer("eaik", lambda T: np.ascontiguousarray(T),
-                          lambda T: er.IK(T).Q, lambda q: np.asarray(er.fwdKin(q))))
+        peers.append(Peer("eaik", np.ascontiguousarray, er.IK,
+                          lambda raw: np.asarray(raw.Q, dtype=float)[~np.asarray(raw.is_LS)],
+                          lambda q: np.asarray(er.fwdKin(q))))
     except ImportError:
         skipped.append("eaik not installed (pip install eaik)")
     try:
@@ -421,57 +426,83 @@ def make_peers(robot: Robot) -> tuple[list[Peer], list[str]]:
         def geo_prep(T: np.ndarray) -> tuple[list, list]:
             return (T[:3, :3] @ R0.T).T.tolist(), T[:3, 3].tolist()
 
-        peers.append(Peer("ik-geo", geo_prep,
-                          lambda a: [s for s, _ in gr.get_ik(a[0], a[1])], geo_fk))
+        peers.append(Peer("ik-geo", geo_prep, lambda a: gr.get_ik(a[0], a[1]),
+                          lambda raw: np.asarray([q for q, ls in raw if not ls],
+                                                 dtype=float).reshape(-1, 6),
+                          geo_fk))
     except ImportError:
         skipped.append("ik-geo not installed (pip install ik-geo)")
     return peers, skipped
 
 
-def check_peer(peer: Peer, robot: Robot, rng: np.random.Generator) -> str | None:
-    """None if the peer's FK equals urik's (1e-9) and its IK reproduces urik's 8 solutions on
-    random regular poses; else what differs."""
-    q = rng.uniform(-math.pi, math.pi, (20, 6))
+class _Quiet:
+    """Silence file descriptor 1 (ur-analytic-ik prints a warning from C++ per filtered
+    solution near singularities; printing would also be timed)."""
+
+    def __enter__(self) -> None:
+        sys.stdout.flush()
+        self._fd = os.dup(1)
+        null = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(null, 1)
+        os.close(null)
+
+    def __exit__(self, *exc: object) -> None:
+        os.dup2(self._fd, 1)
+        os.close(self._fd)
+
+
+def check_peer(peer: Peer, robot: Robot, rng: np.random.Generator, n: int = 50
+               ) -> tuple[str | None, str]:
+    """(None, completeness note) if the peer models urik's robot: its FK equals urik's (1e-9)
+    and every exact IK solution it returns on ``n`` random poses reproduces the pose (1e-8) and
+    is one of urik's branches; else (what differs, "")."""
+    q = rng.uniform(-math.pi, math.pi, (n, 6))
     T = fk(robot, q)
     fk_err = max(float(np.abs(peer.fk(qq) - TT).max()) for qq, TT in zip(q, T, strict=True))
     if fk_err > 1e-9:
-        return f"FK differs from urik's by {fk_err:.2e}"
+        return f"FK differs from urik's by {fk_err:.2e}", ""
     ours = ik(robot, T)
-    for n in range(T.shape[0]):
-        Q = np.asarray(peer.solve(peer.prepare(T[n])), dtype=float).reshape(-1, 6)
+    complete = 0
+    with _Quiet():
+        sols = [peer.exact(peer.solve(peer.prepare(x))) for x in T]
+    for k, Q in enumerate(sols):
         if Q.shape[0] == 0:
-            return f"no IK solution for a reachable pose (q = {q[n].round(3).tolist()})"
-        err = float(np.abs(fk(robot, Q) - T[n]).max())
-        if err > 1e-9:
-            return f"IK solution off the pose by {err:.2e}"
-        mine = ours.q[n][ours.valid[n]]
+            continue
+        err = float(np.abs(fk(robot, Q) - T[k]).max())
+        if err > 1e-8:
+            return f"an exact IK solution is off the pose by {err:.2e}", ""
+        mine = ours.q[k][ours.valid[k]]
         d = Q[:, None] - mine[None]
         d = np.abs(d - TWO_PI * np.rint(d / TWO_PI)).max(axis=2)
-        if d.min(axis=1).max() > 1e-7 or d.min(axis=0).max() > 1e-7:
-            return "IK solution set differs from urik's 8 branches"
-    return None
+        if d.min(axis=1).max() > 1e-6:
+            return "an IK solution is none of urik's 8 branches", ""
+        complete += bool(d.min(axis=0).max() <= 1e-6)
+    return None, f"same solution set as urik's reachable branches on {complete}/{n} random poses"
 
 
 def peer_nearest(peer: Peer, inputs: list, q0: np.ndarray) -> tuple[np.ndarray, float, float]:
-    """Per-pose loop as a user writes it: IK, then the solution nearest the previous one
-    (wrapped distance). Returns (q (N, 6) wrapped, total [s], IK-only [s])."""
-    solve_ = peer.solve
-    t0 = time.perf_counter()
-    for a in inputs:
-        solve_(a)
-    ik_only = time.perf_counter() - t0
+    """Per-pose loop as a user writes it: IK, keep the exact solutions, take the one nearest the
+    previous (wrapped distance; hold the previous when there is none). Returns
+    (q (N, 6) wrapped, total [s], IK call alone [s])."""
+    solve_, exact = peer.solve, peer.exact
     out = np.empty((len(inputs), 6))
     prev = q0
-    rint, asarray, argmin = np.rint, np.asarray, np.argmin
-    t0 = time.perf_counter()
-    for n, a in enumerate(inputs):
-        Q = asarray(solve_(a), dtype=float).reshape(-1, 6)
-        if Q.shape[0]:
-            d = Q - prev
-            d -= TWO_PI * rint(d / TWO_PI)
-            prev = Q[argmin((d * d).sum(axis=1))]
-        out[n] = prev
-    return out, time.perf_counter() - t0, ik_only
+    rint, argmin = np.rint, np.argmin
+    with _Quiet():
+        t0 = time.perf_counter()
+        for a in inputs:
+            solve_(a)
+        ik_only = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        for n, a in enumerate(inputs):
+            Q = exact(solve_(a))
+            if Q.shape[0]:
+                d = Q - prev
+                d -= TWO_PI * rint(d / TWO_PI)
+                prev = Q[argmin((d * d).sum(axis=1))]
+            out[n] = prev
+        total = time.perf_counter() - t0
+    return out, total, ik_only
 
 
 def bench_peers(repeat: int, n_poses: int) -> None:
@@ -497,7 +528,7 @@ def bench_peers(repeat: int, n_poses: int) -> None:
     rng = np.random.default_rng(7)
     fastest: tuple[str, float] | None = None
     for p in peers:
-        bad = check_peer(p, robot, rng)
+        bad, completeness = check_peer(p, robot, rng)
         if bad is not None:
             print(f"  skip: {p.name}: {bad} (it would measure a different robot)")
             continue
@@ -508,7 +539,7 @@ def bench_peers(repeat: int, n_poses: int) -> None:
         iko = min(r[2] for r in runs) / len(T) * 1e6
         d = runs[0][0] - q_near
         agree = float(np.abs(d - TWO_PI * np.rint(d / TWO_PI)).max())
-        print(f"  {p.name} (FK/IK checked against urik on 20 random poses: equal to 1e-9)")
+        print(f"  {p.name}: FK = urik's to 1e-9; {completeness}")
         line("    IK call only", iko, "us/pose")
         line("    IK + nearest selection", tot, "us/pose", None,
              f"max |q - urik nearest| {agree:.1e} rad")
