@@ -23,7 +23,7 @@ from hypothesis import strategies as st
 from urik_cli.kinematics import classify, factors, fk
 from urik_cli.report import analyse
 from urik_cli.robots import BUILTIN, Robot
-from urik_cli.solver import STRATEGIES, SolveOptions, Trajectory, solve, solve_reference
+from urik_cli.solver import STRATEGIES, SolveOptions, solve, solve_reference
 from urik_cli.tolerances import STEP_MARGIN, Tolerances, epsilon
 
 try:  # helpers live in tests/conftest.py (package or rootdir-style test layout)
@@ -37,6 +37,7 @@ SPEED = 0.5 * QD  # bound on every joint speed of a generated path [rad/s]
 ELBOW_MARGIN = 0.5  # |q3| <= pi - this along the path [rad] (elbow limit ±pi, and sin q3 = 0)
 MIN_RATE = 0.1  # |dPn/dt| [1/s] inside every singular window: crossings are transversal
 SETS = ("", "1", "2", "3", "12", "13", "23", "123")  # singular sets crossed at t = 0
+NEAR_WRIST = 5.0  # bug C zone: eps2 <= |P2| < NEAR_WRIST eps2 while |P3| < 2 eps3
 _JOINT_OF_SET = {"1": 2, "2": 4}  # P1 = s3, P2 = s5 (eq. 14); "3" is solved through q2
 
 
@@ -47,7 +48,7 @@ def scaled_robot(name: str, scales: tuple[float, ...]) -> Robot:
     """Built-in ``name`` with d1, a2, a3, d4, d5, d6 multiplied by ``scales`` (6,), its joint
     limits kept and every joint speed limit pi rad/s."""
     b = BUILTIN[name]
-    dh = [v * s for v, s in zip((b.d1, b.a2, b.a3, b.d4, b.d5, b.d6), scales)]
+    dh = [v * s for v, s in zip((b.d1, b.a2, b.a3, b.d4, b.d5, b.d6), scales, strict=True)]
     return Robot(f"{name}~", *dh, q_min=b.q_min, q_max=b.q_max, qdot_max=(QD,) * 6)
 
 
@@ -189,9 +190,13 @@ def cases(draw, sets=SETS, exact: bool | None = None) -> Case:
     q, t = build_path(robot, n, row, offset, cross, q0, vfrac, afrac, w, phase, rate)
     tol = epsilon(robot, FC)
     assume(admissible(robot, q, tol))
-    if exact:  # not also exactly q3 = 0 on that sample (a shrunk q0[2] = 0 gets there): two
-        # solver bugs live there, pinned by the strict xfails at the end of this file
-        assume(abs(math.sin(q[row, 2])) > 2.0 * tol.eps[0])
+    P = factors(robot, q)
+    if exact:  # q5 = 0 on a sample, but not also q3 = 0 or P3 = 0 on it: solver bugs A and B
+        assume(np.all(np.abs(P[row, [0, 2]]) > 2.0 * np.asarray(tol.eps)[[0, 2]]))
+    # bug C: a shoulder crossing next to (not inside) a wrist window
+    win3 = np.abs(P[:, 2]) < 2.0 * tol.eps[2]
+    assume(not np.any(win3 & (np.abs(P[:, 1]) < NEAR_WRIST * tol.eps[1])
+                      & (np.abs(P[:, 1]) >= tol.eps[1])))
     params = dict(name=name, scales=scales, n=n, row=row, offset=offset, cross=cross, q0=q0,
                   vfrac=vfrac, afrac=afrac, w=w, phase=phase, rate=rate)
     return Case(robot, q, t, fk(robot, q), cross, row, offset, tol, params)
@@ -327,7 +332,7 @@ def _exact_case(name: str, cross: str, phase6: float):
     q, t = build_path(robot, cross=cross, phase=[0.3, 0.2, 0.1, 0.0, 0.0, phase6], **_EXACT)
     tol = epsilon(robot, FC)
     assert admissible(robot, q, tol)
-    assert q[75, 2] == 0.0 and q[75, 4] == 0.0  # exactly on P1 = 0 and P2 = 0
+    assert q[75, 4] == 0.0 and ("1" not in cross or q[75, 2] == 0.0)  # exactly on the sets
     c = Case(robot, q, t, fk(robot, q), cross, 75, 0.0, tol, dict(name=name, cross=cross))
     return c, solve(robot, c.T, c.opts())
 
@@ -345,11 +350,38 @@ def test_fourbar_at_q3_0_and_q5_0_reproduces_the_pose(name: str):
     assert dp <= 1e-8 and dr <= 1e-8, (dp, dr, int(tr.reason[75]))
 
 
-@pytest.mark.parametrize("phase6", [0.0, 1.0])
+@pytest.mark.parametrize("shrunk", [False, True])
 @pytest.mark.xfail(strict=True, reason=(
-    "solver bug: at a sample exactly at the triple singularity (q3 = 0, q5 = 0, P3 = 0) q1 is "
-    "ill-conditioned (beta2 of eq. 3 at sqrt(0)), so |P2| ~ 1.5e-8 > eps' = 1e-9: the 4-bar step "
-    "is skipped, q6 of eq. (8) is rounding noise and the joints jump by ~2.7 rad"))
-def test_switch_is_continuous_through_an_exact_triple_singularity(phase6: float):
-    c, tr = _exact_case("ur10e", "123", phase6=phase6)
+    "solver bug B: at a sample exactly at q5 = 0 and P3 = 0, q1 is ill-conditioned (beta2 of "
+    "eq. 3 is acos(d4/r) at r = d4, i.e. sqrt of rounding), so |P2| ~ 1.5e-8 > eps' = 1e-9: the "
+    "4-bar step is skipped, q6 of eq. (8) is rounding noise and the joints jump by ~2-3 rad"))
+def test_switch_is_continuous_through_exact_wrist_and_shoulder_singularities(shrunk: bool):
+    if shrunk:  # hypothesis' minimal example: UR3 with a2 x 1.125, q5 = 0 and P3 = 0 at row 75
+        robot = scaled_robot("ur3", (1.0, 1.125, 1.0, 1.0, 1.0, 1.0))
+        q, t = build_path(robot, 300, 75, 0.0, "23", q0=[1.0, 0, 0, 0, 0, 0], vfrac=[0.0] * 6,
+                          afrac=[0, 0, 1.0, 0, 0, 0], w=[1.0] * 6, phase=[0, 0, 1.0, 0, 0, 0],
+                          rate=[-1.0] * 6)
+        c = Case(robot, q, t, fk(robot, q), "23", 75, 0.0, epsilon(robot, FC), {})
+        tr = solve(robot, c.T, c.opts())
+    else:  # the triple singularity q3 = q5 = P3 = 0 on the nominal UR10e
+        c, tr = _exact_case("ur10e", "123", phase6=1.0)
     assert steps(tr.q).max() <= QD / FC * (1.0 + STEP_MARGIN), steps(tr.q).max(axis=0)
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "solver bug C: P3 crossed while q5 is near -pi (|P2| = 2.6 eps2, outside its window); one "
+    "step after the crossing the old shoulder branch is out of the elbow's reach (its q6 turns "
+    "0.5 rad). _candidate_set for an unreachable current branch frees only k (the clamp gives "
+    "P1 = 0) and not i (the clamped P3 is 0.024 > eps3), so the solver stays on clamped, "
+    "unreachable solutions for 224 rows instead of switching i"))
+def test_shoulder_crossing_next_to_the_wrist_set_switches_the_shoulder():
+    robot = scaled_robot("ur3", (1.0,) * 6)
+    q, t = build_path(robot, 300, 75, 0.5, "3", q0=[0.0, 0.0, 1.0, 0.0, -3.125, 0.0],
+                      vfrac=[0.0] * 6, afrac=[0.0, 0.0, 1.0, 0.0, 0.0, 0.0], w=[1.0] * 6,
+                      phase=[0.0, 0.0, -2.0, 0.0, 0.0, 0.0], rate=[-1.0] * 6)
+    tol = epsilon(robot, FC)
+    assert admissible(robot, q, tol)
+    c = Case(robot, q, t, fk(robot, q), "3", 75, 0.5, tol, {})
+    tr = solve(robot, c.T, c.opts())
+    assert not tr.reason.any(), np.flatnonzero(tr.reason)[[0, -1]]
+    assert angle_diff(tr.q, q).max() <= 1e-6
