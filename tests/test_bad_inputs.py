@@ -80,12 +80,15 @@ def test_solved_output_is_deterministic(tmp_path: Path) -> None:
     assert ra == rb
 
 
-@pytest.mark.xfail(strict=True, reason="report.build_report puts wall-clock timing "
-                   "(timing.solve_seconds, us_per_pose) into report.json, so the same input "
-                   "gives different bytes")
-def test_report_bytes_are_deterministic(tmp_path: Path) -> None:
+def test_report_is_deterministic_but_for_its_timing(tmp_path: Path) -> None:
+    """report.json carries the measured solve time (issue contract: timing.us_per_pose); every
+    other byte is the same run to run."""
+    import json
+
     a, b = _two_runs(tmp_path)
-    assert (a / "report.json").read_bytes() == (b / "report.json").read_bytes()
+    ra, rb = (json.loads((d / "report.json").read_text()) for d in (a, b))
+    assert set(ra.pop("timing")) == set(rb.pop("timing")) == {"solve_seconds", "us_per_pose"}
+    assert json.dumps(ra) == json.dumps(rb)
 
 
 # --------------------------------------------------------------------------- atomic outputs
@@ -139,9 +142,6 @@ def test_write_failure_leaves_previous_output(tmp_path: Path, monkeypatch) -> No
     _same_as(tmp_path, before)
 
 
-@pytest.mark.xfail(strict=True, reason="outputs.write_files renames the files one by one: when "
-                   "the second os.replace fails, joints.csv is already the new one and "
-                   "report.json the old one (a mixed set, not 'either the previous files or none')")
 def test_rename_failure_leaves_a_consistent_set(tmp_path: Path, monkeypatch) -> None:
     import urik_cli.outputs as outputs
 
@@ -165,9 +165,6 @@ def test_rename_failure_leaves_a_consistent_set(tmp_path: Path, monkeypatch) -> 
 # --------------------------------------------------------------------------- several inputs
 
 
-@pytest.mark.xfail(strict=True, reason="cli._error_line (several inputs) prints e.render() as "
-                   "rich markup without escape(): a column named '[bold]' vanishes from the "
-                   "message")
 def test_batch_error_line_is_not_markup(tmp_path: Path) -> None:
     (tmp_path / "a.csv").write_text("t,x,y,z,rx,ry,rz,[bold]\n0,0.4,0.1,0.4,3.1,0,0,1\n",
                                     encoding="utf-8")
@@ -217,8 +214,6 @@ def test_subprocess_no_traceback(case_id: str, tmp_path: Path) -> None:
         assert len(p.stderr.strip().splitlines()) <= 2
 
 
-@pytest.mark.xfail(strict=True, reason="cli.main: `import click` fails under typer 0.29 (usage "
-                   "errors end in a traceback)")
 def test_subprocess_usage_error_no_traceback(tmp_path: Path) -> None:
     (tmp_path / "p.csv").write_text(BASE, encoding="utf-8")
     p = _subprocess(["solve", "p.csv", "--fc", "fast"], tmp_path)

@@ -286,9 +286,11 @@ def test_yaml_fields(tmp_path: Path) -> None:
                                                   [0, 0, 0, 1.0]]))
 
 
-def test_yaml_fc_file_wins_argument_is_fallback(tmp_path: Path) -> None:
-    pp = read_yaml_path(_write(tmp_path, _doc()), fc=125.0)
-    assert len(pp) == 501 and pp.fc == 500.0
+def test_yaml_fc_argument_resamples_file_fc_is_default(tmp_path: Path) -> None:
+    pp = read_yaml_path(_write(tmp_path, _doc()), fc=125.0)  # --fc resamples the path
+    assert len(pp) == 126 and pp.fc == 500.0
+    assert any("--fc 125" in n for n in pp.notes)
+    assert len(read_yaml_path(_write(tmp_path, _doc()))) == 501
     d = _doc()
     del d["fc"]
     f = _write(tmp_path, d)

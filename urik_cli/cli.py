@@ -365,7 +365,23 @@ def stream(
 
 # ---------------------------------------------------------------- entry point
 def _error_line(e: UrikError) -> None:
-    _console(stderr=True).print(f"[bold red]error:[/] {e.render()}", markup=True)
+    from rich.markup import escape
+
+    _console(stderr=True).print(f"[bold red]error:[/] {escape(e.render())}")
+
+
+def _parser_exceptions() -> tuple[type, type]:
+    """The option parser's usage-error and abort types: typer >= 0.26 vendors click as
+    typer._click, older typer uses the click package."""
+    try:
+        from typer._click.exceptions import ClickException
+    except ImportError:  # pragma: no cover - older typer
+        from click.exceptions import ClickException
+    try:
+        from typer.exceptions import Abort
+    except ImportError:  # pragma: no cover - older typer
+        from click.exceptions import Abort
+    return ClickException, Abort
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -384,13 +400,12 @@ def main(argv: list[str] | None = None) -> None:
         sys.exit(e.exit_code)
     except KeyboardInterrupt:
         sys.exit(130)
-    except Exception as e:  # click usage errors and the like
-        import click
-
-        if isinstance(e, click.exceptions.ClickException):
+    except Exception as e:  # usage errors of the option parser
+        ClickException, Abort = _parser_exceptions()
+        if isinstance(e, ClickException):
             e.show()
             sys.exit(EXIT_BAD_INPUT)
-        if isinstance(e, click.exceptions.Abort):
+        if isinstance(e, Abort):
             sys.exit(130)
         raise
     sys.exit(rc if isinstance(rc, int) else 0)

@@ -33,8 +33,12 @@ def ensure_dir(path: Path) -> Path:
 
 
 def write_files(files: dict[Path, str | bytes]) -> list[Path]:
-    """Write all ``files`` atomically as a set (temp files, fsync, then os.replace each)."""
+    """Write all ``files`` as one set: each goes to a temporary file (fsync'ed), then every
+    temporary replaces its target. If a replace fails, the targets already replaced get their
+    previous content back (kept as hard links until the end), so the folder holds either the
+    previous set or the new one."""
     tmps: list[tuple[str, Path]] = []
+    backups: list[tuple[str | None, Path]] = []
     mode = 0o666 & ~_umask()  # what open() would give; mkstemp makes 0600
     try:
         for path, data in files.items():
@@ -46,22 +50,45 @@ def write_files(files: dict[Path, str | bytes]) -> list[Path]:
                 f.flush()
                 os.fsync(f.fileno())
             os.chmod(tmp, mode)
-        for tmp, path in tmps:
-            os.replace(tmp, path)
+        for _, path in tmps:
+            if path.exists():
+                bak = f"{path.parent / ('.' + path.name)}.{os.getpid()}.bak"
+                if os.path.exists(bak):
+                    os.unlink(bak)
+                os.link(path, bak)
+                backups.append((bak, path))
+            else:
+                backups.append((None, path))
+        done: list[tuple[str | None, Path]] = []
+        try:
+            for (tmp, path), bk in zip(tmps, backups):
+                os.replace(tmp, path)
+                done.append(bk)
+        except OSError:
+            for bak, path in done:  # roll back to the previous set
+                try:
+                    if bak is None:
+                        os.unlink(path)
+                    else:
+                        os.replace(bak, path)
+                except OSError:
+                    pass
+            raise
     except OSError as e:
-        for tmp, _ in tmps:
-            try:
-                os.unlink(tmp)
-            except OSError:
-                pass
+        _cleanup([t for t, _ in tmps] + [b for b, _ in backups if b])
         raise OutputError(f"cannot write output: {e.strerror}",
                           where=str(getattr(e, "filename", "") or ""),
                           fix="check the folder's permissions and free space") from None
     except BaseException:
-        for tmp, _ in tmps:
-            try:
-                os.unlink(tmp)
-            except OSError:
-                pass
+        _cleanup([t for t, _ in tmps] + [b for b, _ in backups if b])
         raise
+    _cleanup([b for b, _ in backups if b])
     return [p for _, p in tmps]
+
+
+def _cleanup(paths: list[str]) -> None:
+    for p in paths:
+        try:
+            os.unlink(p)
+        except OSError:
+            pass

@@ -47,6 +47,10 @@ __all__ = [
 ]
 
 F = NDArray[np.float64]
+#: Largest YAML path urik generates (1e7 samples = 5.6 h at 500 Hz, ~1.3 GB of poses).
+MAX_SAMPLES = 10_000_000
+#: Largest rotation-vector norm accepted [rad] (~160 turns): beyond it a value is not an angle.
+MAX_ROTVEC = 1000.0
 
 #: CSV orientation forms and their columns (exactly one form per file).
 ORIENTATION_COLUMNS: dict[str, tuple[str, ...]] = {
@@ -357,7 +361,7 @@ def parse_csv_text(text: str, source: str, *, units: str = "m", angles: str = "r
     bad = ~np.isfinite(data)
     if bad.any():
         r, c = np.argwhere(bad)[0]
-        raise PathFileError(f"{data[r, c]!r} is not a finite number",
+        raise PathFileError(f"{float(data[r, c])!r} is not a finite number",
                             where=f"{source}:{lines[int(r)]}, column {names[c]}",
                             fix="every cell must be a finite number")
 
@@ -369,6 +373,17 @@ def parse_csv_text(text: str, source: str, *, units: str = "m", angles: str = "r
     ang = math.pi / 180.0 if angles == "deg" else 1.0
     cols = data[:, [idx[k] for k in ORIENTATION_COLUMNS[form]]]
     if form == "rotvec":
+        with np.errstate(over="ignore", invalid="ignore"):
+            norm = np.sqrt(np.sum((cols * ang) ** 2, axis=1))
+        big = ~(norm <= MAX_ROTVEC)
+        if big.any():
+            r = int(np.argmax(big))
+            c = int(np.argmax(np.abs(cols[r])))
+            raise PathFileError(f"rotation vector of norm {float(norm[r]):g} rad is not a "
+                                "rotation angle", where=f"{source}:{lines[r]}, column "
+                                f"{ORIENTATION_COLUMNS[form][c]}",
+                                fix="rx, ry, rz are axis * angle in radians (--angles deg for "
+                                    "degrees)")
         R = rotvec_to_matrix(cols * ang)
     elif form == "rpy":
         R = rpy_to_matrix(cols * ang)
@@ -384,7 +399,7 @@ def parse_csv_text(text: str, source: str, *, units: str = "m", angles: str = "r
             r = int(np.argmax(dt <= 0)) + 1
             what = "duplicate" if dt[r - 1] == 0 else "decreasing"
             raise PathFileError(
-                f"{what} time t = {t[r]!r} (previous row t = {t[r - 1]!r})",
+                f"{what} time t = {float(t[r])!r} (previous row t = {float(t[r - 1])!r})",
                 where=f"{source}:{lines[r]}, column t",
                 fix="times must be strictly increasing")
         t_given = True
@@ -472,7 +487,7 @@ def _angle(v: Any, ctx: _Ctx, key: str) -> float:
         return sign * k * math.pi / d
     x = float(v) * ctx.angle
     if not math.isfinite(x):
-        raise PathFileError(f"{v!r} is not a finite number", where=ctx.where(key))
+        raise PathFileError(f"{v} is not a finite number", where=ctx.where(key))
     return x
 
 
@@ -584,11 +599,17 @@ def read_yaml_path(path: str | Path, *, fc: float | None = None) -> PosePath:
     u = doc.get("units", {})
     ctx = _Ctx(src, 1e-3 if u.get("length") == "mm" else 1.0,
                math.pi / 180.0 if u.get("angles") == "deg" else 1.0)
-    rate = float(doc["fc"]) if "fc" in doc else float(500.0 if fc is None else fc)
+    # --fc (the ``fc`` argument) resamples the path; otherwise the file's fc, else 500 Hz
+    rate = float(fc) if fc is not None else float(doc.get("fc", 500.0))
     if not (math.isfinite(rate) and rate > 0):
-        raise OptionError(f"fc must be a positive rate in Hz, got {fc!r}", where="--fc")
+        raise OptionError(f"fc must be a positive rate in Hz, got {float(rate):g}", where="--fc")
+    if fc is not None and "fc" in doc and float(doc["fc"]) != rate:
+        notes_fc = [f"{src}: sampled at --fc {rate:g} Hz, not the file's fc {float(doc['fc']):g} Hz"]
+    else:
+        notes_fc = []
+    total = 0
     repeated = doc.get("boundaries", "shared") == "repeated"
-    notes: list[str] = []
+    notes: list[str] = list(notes_fc)
 
     tool = None
     if "tool" in doc:
@@ -627,7 +648,13 @@ def read_yaml_path(path: str | Path, *, fc: float | None = None) -> PosePath:
         kind, spec = next(iter(seg.items()))
         key = f"segments[{i}].{kind}"
         D = float(spec["duration"])
-        nstep = trajgen.steps(D, rate)
+        nstep = trajgen.steps(D, rate) if math.isfinite(D * rate) else -1
+        total += max(nstep, 0)
+        if nstep < 0 or total > MAX_SAMPLES:
+            raise PathFileError(f"the path would have more than {MAX_SAMPLES:,} samples "
+                                f"(duration {D:g} s at {rate:g} Hz)",
+                                where=ctx.where(f"{key}.duration"),
+                                fix="check the duration's unit (seconds) or split the path")
         if nstep < 1:
             raise PathFileError(f"duration {D:g} s is shorter than half a control period "
                                 f"(1/fc = {1.0 / rate:g} s)", where=ctx.where(f"{key}.duration"),

@@ -122,10 +122,9 @@ def solve_path(path: str | Path, req: SolveRequest) -> SolveRun:
 
 def _check_all_unreachable(path: Path, traj: Trajectory, req: SolveRequest) -> None:
     if traj.reason.size and np.all(traj.reason != 0):
-        hint = ("positions look like millimetres: pass --units mm"
-                if req.units == "m" else "check the robot model and the tool offset")
         raise InputError("no pose of the path is within the robot's reach", where=str(path),
-                         fix=hint)
+                         fix="check the robot model (--robot), the tool offset (--tool) and the "
+                             "position units (--units mm for millimetres)")
 
 
 def default_out_dir(path: Path) -> Path:

@@ -44,23 +44,28 @@ class Robot:
         for key in ("d1", "a2", "a3", "d4", "d5", "d6"):
             v = getattr(self, key)
             if not math.isfinite(v):
-                raise RobotError(f"{key} = {v} is not a finite number", where=self.name)
+                raise RobotError(f"{key} = {v} is not a finite number",
+                                 where=f"{self.name}: dh.{key}")
         if self.a2 * self.a3 == 0.0:
             raise RobotError(
                 "a2·a3 = 0: the closed form needs two non-zero link lengths",
-                where=self.name,
+                where=f"{self.name}: dh.{'a2' if self.a2 == 0 else 'a3'}",
                 fix="set a2 and a3 to the upper-arm and forearm lengths",
             )
         if self.d6 == 0.0:
-            raise RobotError("d6 = 0 makes q5 undefined in eq. (6)", where=self.name)
+            raise RobotError("d6 = 0 makes q5 undefined in eq. (6)", where=f"{self.name}: dh.d6",
+                             fix="d6 is the flange offset along z5 (UR5e: 0.0996 m)")
         for key in ("q_min", "q_max", "qdot_max"):
             v = getattr(self, key)
             if len(v) != 6:
-                raise RobotError(f"{key} needs 6 values, got {len(v)}", where=self.name)
+                raise RobotError(f"{key} needs 6 values, got {len(v)}",
+                                 where=f"{self.name}: limits.{key}")
         if any(not (lo < hi) for lo, hi in zip(self.q_min, self.q_max)):
-            raise RobotError("every joint needs q_min < q_max", where=self.name)
+            raise RobotError("every joint needs q_min < q_max", where=f"{self.name}: limits.q_min",
+                             fix="give q_min below q_max for each joint")
         if any(not (s > 0 and math.isfinite(s)) for s in self.qdot_max):
-            raise RobotError("every joint speed limit must be > 0 and finite", where=self.name)
+            raise RobotError("every joint speed limit must be > 0 and finite",
+                             where=f"{self.name}: limits.qdot_max", fix="e.g. qdot_max: 3.14")
 
     @property
     def dh_a(self) -> np.ndarray:
@@ -242,9 +247,13 @@ def load_robot_file(path: str | Path) -> Robot:
     if isinstance(speeds, (int, float)):
         speeds = [speeds] * 6
     qdot = tuple(conv(v) for v in speeds)
-    return Robot(
-        str(doc.get("name", p.stem)),
-        float(dh["d1"]), float(dh["a2"]), float(dh["a3"]),
-        float(dh["d4"]), float(dh["d5"]), float(dh["d6"]),
-        q_min, q_max, qdot, source=str(p),
-    )
+    try:
+        return Robot(
+            str(doc.get("name", p.stem)),
+            float(dh["d1"]), float(dh["a2"]), float(dh["a3"]),
+            float(dh["d4"]), float(dh["d5"]), float(dh["d6"]),
+            q_min, q_max, qdot, source=str(p),
+        )
+    except RobotError as e:  # name the file and key, not the robot
+        key = (e.where or "").split(": ", 1)[-1] if e.where and ": " in e.where else ""
+        raise RobotError(e.what, where=f"{p}: {key}" if key else str(p), fix=e.fix) from None

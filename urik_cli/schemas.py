@@ -47,6 +47,10 @@ def validate(doc: Any, name: str, where: str, error: type[UrikError] = InputErro
     best = jsonschema.exceptions.best_match(errors)
     key = _key_path(best.absolute_path)
     msg = best.message
+    desc = best.schema.get("description") if isinstance(best.schema, dict) else None
+    if best.validator in ("pattern", "oneOf", "anyOf") and desc:
+        # a regex or "is not valid under any of the given schemas" tells a user nothing
+        msg = f"{best.instance!r} is not {desc}"
     if len(msg) > 160:
         msg = msg[:157] + "..."
     raise error(msg, where=f"{where}: {key}", fix=f"see schemas/{name}.schema.json")
