@@ -37,7 +37,6 @@ SPEED = 0.5 * QD  # bound on every joint speed of a generated path [rad/s]
 ELBOW_MARGIN = 0.5  # |q3| <= pi - this along the path [rad] (elbow limit ±pi, and sin q3 = 0)
 MIN_RATE = 0.1  # |dPn/dt| [1/s] inside every singular window: crossings are transversal
 SETS = ("", "1", "2", "3", "12", "13", "23", "123")  # singular sets crossed at t = 0
-NEAR_WRIST = 5.0  # bug C zone: eps2 <= |P2| < NEAR_WRIST eps2 while |P3| < 2 eps3
 _JOINT_OF_SET = {"1": 2, "2": 4}  # P1 = s3, P2 = s5 (eq. 14); "3" is solved through q2
 
 
@@ -177,8 +176,8 @@ def cases(draw, sets=SETS, exact: bool | None = None) -> Case:
     cross = draw(st.sampled_from(sets))
     n = draw(st.integers(300, 600))
     row = draw(st.integers(n // 4, (3 * n) // 4))
-    if exact is None:  # q5 = 0 on a sample; not with q3 = 0 on it too (test_fourbar_at_q3_0...)
-        exact = draw(st.booleans()) if "2" in cross and "1" not in cross else False
+    if exact is None:  # q5 = 0 exactly on a sample (4-bar step), possibly with q3 = 0 / P3 = 0
+        exact = draw(st.booleans()) if "2" in cross else False
     offset = 0.0 if exact else draw(st.floats(0.05, 0.95))
     unit = st.floats(-1.0, 1.0)
     q0 = [draw(st.floats(-math.pi + 0.01, math.pi - 0.01)) for _ in range(6)]
@@ -190,13 +189,6 @@ def cases(draw, sets=SETS, exact: bool | None = None) -> Case:
     q, t = build_path(robot, n, row, offset, cross, q0, vfrac, afrac, w, phase, rate)
     tol = epsilon(robot, FC)
     assume(admissible(robot, q, tol))
-    P = factors(robot, q)
-    if exact:  # q5 = 0 on a sample, but not also q3 = 0 or P3 = 0 on it: solver bugs A and B
-        assume(np.all(np.abs(P[row, [0, 2]]) > 2.0 * np.asarray(tol.eps)[[0, 2]]))
-    # bug C: a shoulder crossing next to (not inside) a wrist window
-    win3 = np.abs(P[:, 2]) < 2.0 * tol.eps[2]
-    assume(not np.any(win3 & (np.abs(P[:, 1]) < NEAR_WRIST * tol.eps[1])
-                      & (np.abs(P[:, 1]) >= tol.eps[1])))
     params = dict(name=name, scales=scales, n=n, row=row, offset=offset, cross=cross, q0=q0,
                   vfrac=vfrac, afrac=afrac, w=w, phase=phase, rate=rate)
     return Case(robot, q, t, fk(robot, q), cross, row, offset, tol, params)
@@ -250,10 +242,12 @@ def test_switch_gives_the_joint_path_back_within_the_step_bound(c: Case):
 @given(cases())
 def test_fk_of_every_row_reproduces_the_pose(c: Case):
     """Property 2: FK of every output row gives the requested pose back, to 1e-9 m and 1e-9 in
-    the rotation matrix entries; 1e-8 on 4-bar rows (q2..q4 from the linkage closure)."""
+    the rotation matrix entries; 1e-7 on 4-bar rows: the linkage closure assumes q5 = 0 while
+    the pose's |s5| is up to eps' (1e-9, or 1e-7 where P3 is in its window too, see
+    solver._Walker.wrist_eps), a residual of ~|s5| x the arm's reach."""
     tr = solve(c.robot, c.T, c.opts())
     dp, dr = pose_error(fk(c.robot, tr.q), c.T)
-    lim = np.where(tr.fourbar, 1e-8, 1e-9)
+    lim = np.where(tr.fourbar, 1e-7, 1e-9)
     assert np.all(dp <= lim), (_stats(c), dp.max(), int(np.argmax(dp / lim)))
     assert np.all(dr <= lim), (_stats(c), dr.max(), int(np.argmax(dr / lim)))
 
@@ -262,12 +256,12 @@ def test_fk_of_every_row_reproduces_the_pose(c: Case):
 @given(cases(exact=True, sets=("2", "23")))
 def test_fk_on_rows_exactly_at_the_wrist_singularity(c: Case):
     """Property 2 on paths with a sample exactly at q5 = 0 (measure zero in random paths, built
-    here on purpose): that row is a 4-bar step, its FK within 1e-8, every other row within
+    here on purpose): that row is a 4-bar step, its FK within 1e-7, every other row within
     1e-9, and the path is continuous within the bound."""
     tr = solve(c.robot, c.T, c.opts())
     assert tr.fourbar[c.row], _stats(c)
     dp, dr = pose_error(fk(c.robot, tr.q), c.T)
-    lim = np.where(tr.fourbar, 1e-8, 1e-9)
+    lim = np.where(tr.fourbar, 1e-7, 1e-9)
     assert np.all(dp <= lim) and np.all(dr <= lim), (_stats(c), dp.max(), dr.max())
     assert steps(tr.q).max() <= QD / FC * (1.0 + STEP_MARGIN), _stats(c)
 
@@ -319,7 +313,7 @@ def test_analyse_finds_no_jump_on_the_switch_result(c: Case):
     assert an.fk_position <= 1e-9
 
 
-# -- solver bugs found by the properties above (strict xfails: they pass once fixed) ------------
+# -- regression tests: solver bugs the properties above found (fixed in urik_cli/solver.py) ----
 
 #: The shrunk falsifying path, on the nominal UR3/UR10e (scales 1): q3 and q5 pass 0 at
 #: t = 0, exactly on sample 75; q4 = 2 rad; q6 = A sin(t + phase6), the rest constant or slow.
@@ -338,11 +332,6 @@ def _exact_case(name: str, cross: str, phase6: float):
 
 
 @pytest.mark.parametrize("name", ["ur3", "ur5e", "ur10e"])
-@pytest.mark.xfail(strict=True, reason=(
-    "solver bug: at a sample exactly at q3 = 0 and q5 = 0 the 4-bar step (Alg. 1 lines 10-13) "
-    "imposes the extrapolated q6, which puts O4 out of the stretched arm's reach; ik_branch "
-    "clamps and returns REASON_ELBOW, but _Walker.fourbar ignores the reason and the row is "
-    "stored as reached with ~1e-7 m FK error"))
 def test_fourbar_at_q3_0_and_q5_0_reproduces_the_pose(name: str):
     c, tr = _exact_case(name, "12", phase6=1.0)
     assert tr.fourbar[75]
@@ -351,10 +340,6 @@ def test_fourbar_at_q3_0_and_q5_0_reproduces_the_pose(name: str):
 
 
 @pytest.mark.parametrize("shrunk", [False, True])
-@pytest.mark.xfail(strict=True, reason=(
-    "solver bug B: at a sample exactly at q5 = 0 and P3 = 0, q1 is ill-conditioned (beta2 of "
-    "eq. 3 is acos(d4/r) at r = d4, i.e. sqrt of rounding), so |P2| ~ 1.5e-8 > eps' = 1e-9: the "
-    "4-bar step is skipped, q6 of eq. (8) is rounding noise and the joints jump by ~2-3 rad"))
 def test_switch_is_continuous_through_exact_wrist_and_shoulder_singularities(shrunk: bool):
     if shrunk:  # hypothesis' minimal example: UR3 with a2 x 1.125, q5 = 0 and P3 = 0 at row 75
         robot = scaled_robot("ur3", (1.0, 1.125, 1.0, 1.0, 1.0, 1.0))
@@ -368,12 +353,6 @@ def test_switch_is_continuous_through_exact_wrist_and_shoulder_singularities(shr
     assert steps(tr.q).max() <= QD / FC * (1.0 + STEP_MARGIN), steps(tr.q).max(axis=0)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "solver bug C: P3 crossed while q5 is near -pi (|P2| = 2.6 eps2, outside its window); one "
-    "step after the crossing the old shoulder branch is out of the elbow's reach (its q6 turns "
-    "0.5 rad). _candidate_set for an unreachable current branch frees only k (the clamp gives "
-    "P1 = 0) and not i (the clamped P3 is 0.024 > eps3), so the solver stays on clamped, "
-    "unreachable solutions for 224 rows instead of switching i"))
 def test_shoulder_crossing_next_to_the_wrist_set_switches_the_shoulder():
     robot = scaled_robot("ur3", (1.0,) * 6)
     q, t = build_path(robot, 300, 75, 0.5, "3", q0=[0.0, 0.0, 1.0, 0.0, -3.125, 0.0],

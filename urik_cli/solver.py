@@ -46,6 +46,7 @@ SELECTIONS = ("predicted", "previous")
 _TWO_PI = 2.0 * math.pi
 _CHUNK = 8192  # poses per vectorised pass (bounds memory on long paths)
 _BLOCK = 64  # poses per all-branch block inside a singular window
+_WRIST_EPS_SHOULDER = 1e-7  # eps' next to the shoulder singularity (see _Walker.wrist_eps)
 
 
 @dataclass(frozen=True)
@@ -173,6 +174,18 @@ def _candidate_set(ind: tuple[int, int, int], P8: NDArray[np.float64], eps: NDAr
     return sorted(seen)
 
 
+def _rows_for(ind: tuple[int, int, int], P8: NDArray[np.float64], r8: NDArray[np.int8],
+              eps: NDArray[np.float64]) -> list[int]:
+    """`_candidate_set`, widened to every branch when none of its candidates reaches the pose
+    while another branch does (a crossing next to a second singular set can leave the current
+    branch out of reach one step before its own factor enters its window)."""
+    b = 4 * (ind[0] < 0) + 2 * (ind[1] < 0) + (ind[2] < 0)
+    rows = _candidate_set(ind, P8, eps, bool(r8[b] == REASON_OK))
+    if not any(r8[c] == REASON_OK for c in rows) and bool((r8 == REASON_OK).any()):
+        return list(range(8))
+    return rows
+
+
 def _extrapolate(hist: NDArray[np.float64]) -> NDArray[np.float64]:
     """Next value of the last M samples (M, ...) by the polynomial of degree M-1 through them
     (M = 2: linear), computed on unwrapped differences."""
@@ -196,6 +209,14 @@ class _Walker:
         self.eps_w = float(opts.tol.eps_wrist)
         self.q_out = q_out
         self.predicted = opts.select == "predicted"
+
+    def wrist_eps(self, P: np.ndarray) -> float:
+        """eps' of Alg. 1 line 10. Where P3 is in its window too, q1 is ill-conditioned
+        (beta2 = acos(d4/r) at r ~ d4 is the square root of a rounding error) and s5 carries an
+        error of ~sqrt(machine eps): the wrist counts as exactly singular below 1e-7 there."""
+        if abs(P[2]) < self.eps[2]:
+            return max(self.eps_w, _WRIST_EPS_SHOULDER)
+        return self.eps_w
 
     def reference(self, n: int) -> np.ndarray | None:
         if n == 0:
@@ -228,10 +249,45 @@ class _Walker:
         i, j, _ = ind
         ks = np.array([1.0, -1.0])
         q, P, r = ik_branch(self.robot, T06[None], i, j, ks, q6=q6)
+        if not (r == REASON_OK).any():
+            # the linkage does not close for this q6: take the nearest q6 that closes it
+            q6c = _closing_q6(self.robot, T06, q[0, 0], float(q6))
+            if q6c is None:
+                return None, None, -1
+            q, P, r = ik_branch(self.robot, T06[None], i, j, ks, q6=q6c)
+            if not (r == REASON_OK).any():
+                return None, None, -1
         ref = self.reference(n)
         d = np.linalg.norm(wrap_to_pi(q - ref), axis=1)
+        d = np.where(r == REASON_OK, d, np.inf) if (r == REASON_OK).any() else d
         b = int(np.argmin(d))
         return q[b], P[b], int(ks[b])
+
+
+def _closing_q6(robot: Robot, T06: np.ndarray, q1: float, q6_est: float) -> float | None:
+    """At q5 = 0 the wrist point O4 = O5 + d5 (s6 x6 + c6 y6) moves on a circle as q6 turns;
+    the planar 2R of eq. (10) closes while |O4 - O1|^2 - d4^2 lies in [(a2-a3)^2, (a2+a3)^2].
+    Return the q6 nearest ``q6_est`` on the boundary that was crossed (alpha s6 + beta c6 =
+    gamma, solved in closed form), or None."""
+    x6, y6, z6, p = T06[:3, 0], T06[:3, 1], T06[:3, 2], T06[:3, 3]
+    c = p - robot.d6 * z6 - np.array([0.0, 0.0, robot.d1])
+    d5, d4 = robot.d5, robot.d4
+    al, be = float(c @ x6), float(c @ y6)
+    rho = math.hypot(al, be)
+    if rho < 1e-15:
+        return None
+    base = float(c @ c) + d5 * d5 - d4 * d4
+    best = None
+    for L in (abs(robot.a2 + robot.a3), abs(robot.a2 - robot.a3)):
+        g = (L * L - base) / (2.0 * d5)
+        ratio = max(-1.0, min(1.0, g / rho))
+        phi = math.atan2(al, be)
+        for sgn in (1.0, -1.0):
+            cand = phi + sgn * math.acos(ratio)
+            d = abs(math.remainder(cand - q6_est, 2 * math.pi))
+            if best is None or d < best[0]:
+                best = (d, cand)
+    return None if best is None else float(wrap_to_pi(best[1]))
 
 
 def _regular_mask(P: np.ndarray, reason: np.ndarray, eps: np.ndarray) -> np.ndarray:
@@ -270,7 +326,7 @@ def _solve_switch(robot: Robot, T06: np.ndarray, start: tuple[int, int, int], op
                     left = True
                     break
                 row = n + s
-                if r8[s, b] == REASON_OK and abs(Pi[1]) < walker.eps_w:
+                if abs(Pi[1]) < walker.wrist_eps(Pi):
                     qf, Pf, kf = walker.fourbar(row, T06[row], cur)
                     if qf is not None:
                         q_out[row], P_out[row] = qf, Pf
@@ -279,7 +335,7 @@ def _solve_switch(robot: Robot, T06: np.ndarray, start: tuple[int, int, int], op
                         cur = (cur[0], cur[1], kf)
                         ind_out[row] = cur
                         continue
-                rows = _candidate_set(cur, P8[s], eps, bool(r8[s, b] == REASON_OK))
+                rows = _rows_for(cur, P8[s], r8[s], eps)
                 best = walker.pick(row, rows, q8[s], r8[s])
                 q_out[row], P_out[row], reason_out[row] = q8[s, best], P8[s, best], r8[s, best]
                 cur = tuple(int(v) for v in BRANCHES[best])
@@ -428,14 +484,14 @@ def solve_reference(robot: Robot, T: ArrayLike, opts: SolveOptions,
                 best = b
             else:
                 best = None
-                if r8[b] == REASON_OK and abs(Pi[1]) < walker.eps_w:
+                if abs(Pi[1]) < walker.wrist_eps(Pi):
                     qf, Pf, kf = walker.fourbar(n, T06[n], cur)
                     if qf is not None:
                         q_w[n], P[n], reason[n], fb[n] = qf, Pf, REASON_OK, True
                         cur = (cur[0], cur[1], kf)
                         ind[n] = cur
                         continue
-                rows = _candidate_set(cur, P8, eps, bool(r8[b] == REASON_OK))
+                rows = _rows_for(cur, P8, r8, eps)
                 best = walker.pick(n, rows, q8, r8)
         q_w[n], P[n], reason[n] = q8[best], P8[best], r8[best]
         cur = tuple(int(v) for v in BRANCHES[best])
