@@ -19,9 +19,9 @@ import json
 import os
 import re
 import traceback
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
@@ -351,7 +351,8 @@ CASES: list[Case] = [
          {"p.csv": _times(row=5, value=0.001)}, _solve("p.csv"), 2,
          ("p.csv:7", "column t", "decreasing time t = 0.001", "strictly increasing")),
     Case("t-duplicate", "duplicate time (row 2 = row 1)", {"p.csv": _times(row=1, value=0.0)},
-         _solve("p.csv"), 2, ("p.csv:3", "column t", "duplicate time t = 0.0", "strictly increasing")),
+         _solve("p.csv"), 2,
+         ("p.csv:3", "column t", "duplicate time t = 0.0", "strictly increasing")),
     Case("spacing-vs-fc", "samples 4 ms apart solved with `--fc 500`",
          {"p.csv": _spacing(0.004)}, _solve("p.csv", "--fc", "500"), 0, ("0.004 s apart",),
          written=True, check=_report_has("warnings", "0.004 s apart", "500 Hz"), show="warnings"),
@@ -401,8 +402,9 @@ CASES: list[Case] = [
          {"p.csv": BASE, "arm.yaml": ROBOT_OK.replace("d1:", "a1: 0.05, d1:")},
          _solve("p.csv", "--robot-file", "arm.yaml"), 2, ("arm.yaml: dh.a1", "a1 = 0", "UR-like")),
     Case("robot-alpha", "robot file with a wrong twist `alpha`",
-         {"p.csv": BASE, "arm.yaml": ROBOT_OK.replace("d6: 0.0996}", "d6: 0.0996, alpha: [1.5707963267948966"
-                                         ", 0, 0, 1.5707963267948966, 1.5707963267948966, 0]}")},
+         {"p.csv": BASE,
+          "arm.yaml": ROBOT_OK.replace("d6: 0.0996}", "d6: 0.0996, alpha: [1.5707963267948966"
+                                       ", 0, 0, 1.5707963267948966, 1.5707963267948966, 0]}")},
          _solve("p.csv", "--robot-file", "arm.yaml"), 2, ("arm.yaml: dh.alpha[4]", "alpha5")),
     Case("robot-missing-d4", "robot file without `d4`",
          {"p.csv": BASE, "arm.yaml": ROBOT_OK.replace(" d4: 0.1333,", "")},

@@ -11,9 +11,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
-
 import make_bad_inputs_doc
+import pytest
 from bad_input_cases import BASE, CASES, OUT, YAML, Case, Result, error_lines, run_case, run_cli
 
 REPO = Path(__file__).resolve().parents[1]

@@ -8,12 +8,12 @@ from __future__ import annotations
 
 import copy
 import random
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import pytest
 import yaml
-
 from bad_input_cases import SAMPLES, run_cli, sample_csv
 
 SEED = 20260417

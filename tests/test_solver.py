@@ -50,7 +50,9 @@ def _crossing_path(cross: str, n: int = 401, offset: float = 0.5, rng=None) -> n
 def _q2_for_p3_zero(q3: float, q4: float) -> float:
     """q2 with a2 c2 + a3 c23 + d5 s234 = 0 (P3 = 0), by bisection on a sign change."""
     r = UR5E
-    f = lambda q2: r.a2 * math.cos(q2) + r.a3 * math.cos(q2 + q3) + r.d5 * math.sin(q2 + q3 + q4)
+    def f(q2):
+        return r.a2 * math.cos(q2) + r.a3 * math.cos(q2 + q3) + r.d5 * math.sin(q2 + q3 + q4)
+
     grid = np.linspace(-math.pi, math.pi, 721)
     vals = np.array([f(g) for g in grid])
     k = int(np.flatnonzero(np.sign(vals[:-1]) != np.sign(vals[1:]))[0])

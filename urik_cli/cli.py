@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 import sys
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 
@@ -32,7 +32,7 @@ def _version(value: bool) -> None:
 
 @app.callback()
 def _root(
-    version: Annotated[Optional[bool], typer.Option("--version", callback=_version,
+    version: Annotated[bool | None, typer.Option("--version", callback=_version,
                                                     is_eager=True, help="Show the version.")] = None,
     debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks (for bug reports).")] = False,
 ) -> None:
@@ -82,18 +82,18 @@ def _console(stderr: bool = False):
     return Console(stderr=stderr, highlight=False, soft_wrap=True)
 
 
-RobotOpt = Annotated[Optional[str], typer.Option("--robot", "-r", help="Built-in robot (urik robots).")]
-RobotFileOpt = Annotated[Optional[Path], typer.Option("--robot-file",
+RobotOpt = Annotated[str | None, typer.Option("--robot", "-r", help="Built-in robot (urik robots).")]
+RobotFileOpt = Annotated[Path | None, typer.Option("--robot-file",
                                                       help="Custom UR-like robot YAML.")]
 JsonOpt = Annotated[bool, typer.Option("--json", help="Machine-readable output.")]
-ToolOpt = Annotated[Optional[str], typer.Option(
+ToolOpt = Annotated[str | None, typer.Option(
     "--tool", help="TCP offset from the flange: x,y,z [m] or x,y,z,rx,ry,rz.")]
 
 
 # ---------------------------------------------------------------- robots
 @app.command()
 def robots(
-    name: Annotated[Optional[str], typer.Argument(help="Show one robot.")] = None,
+    name: Annotated[str | None, typer.Argument(help="Show one robot.")] = None,
     robot_file: RobotFileOpt = None,
     as_json: JsonOpt = False,
 ) -> None:
@@ -122,7 +122,8 @@ def fk(
     import numpy as np
 
     from . import render
-    from .kinematics import factors, fk as fk_, tool_matrix
+    from .kinematics import factors, tool_matrix
+    from .kinematics import fk as fk_
 
     r = _robot(robot, robot_file)
     qv = np.array(_floats(q, "--q", 6, "0,-1.5708,1.5708,-1.5708,-1.5708,0"))
@@ -146,7 +147,9 @@ def ik(
     import numpy as np
 
     from . import render
-    from .kinematics import fk as fk_, ik as ik_, tool_matrix
+    from .kinematics import fk as fk_
+    from .kinematics import ik as ik_
+    from .kinematics import tool_matrix
     from .rotations import rotvec_to_matrix
     from .tolerances import epsilon
 
@@ -168,13 +171,14 @@ def epsilon(
     fc: Annotated[float, typer.Option("--fc", help="Control rate f_c [Hz].")] = 500.0,
     robot: RobotOpt = "ur5e",
     robot_file: RobotFileOpt = None,
-    qdot_max: Annotated[Optional[str], typer.Option(
+    qdot_max: Annotated[str | None, typer.Option(
         "--qdot-max", help="Max joint speed [rad/s]: one value or six (default: the robot's).")] = None,
     as_json: JsonOpt = False,
 ) -> None:
     """Switching tolerances eps1..eps3 of eq. (17) from q̇max and f_c."""
     from . import render
-    from .tolerances import epsilon as eps_, factor_gradient_bounds
+    from .tolerances import epsilon as eps_
+    from .tolerances import factor_gradient_bounds
 
     r = _robot(robot, robot_file)
     tol = eps_(r, fc, _floats(qdot_max, "--qdot-max", (1, 6), "3.1416"))
@@ -185,7 +189,7 @@ def epsilon(
 @app.command()
 def solve(
     paths: Annotated[list[Path], typer.Argument(help="Pose path files (.csv, .yaml).")],
-    out: Annotated[Optional[Path], typer.Option(
+    out: Annotated[Path | None, typer.Option(
         "--out", "-o", help="Output folder (default urik-out/<stem>/; with several inputs, "
         "one sub-folder per input).")] = None,
     strategy: Annotated[str, typer.Option(help="switch (Algorithm 1), fixed (ref. [1]) or "
@@ -194,13 +198,13 @@ def solve(
                                         "(differentiability-aware) or previous (the paper's).")] = "predicted",
     robot: RobotOpt = None,
     robot_file: RobotFileOpt = None,
-    fc: Annotated[Optional[float], typer.Option("--fc", help="Control rate f_c [Hz] (default: "
+    fc: Annotated[float | None, typer.Option("--fc", help="Control rate f_c [Hz] (default: "
                                                 "the file's, else 500).")] = None,
-    qdot_max: Annotated[Optional[str], typer.Option("--qdot-max", help="Max joint speed [rad/s], one or six values.")] = None,
-    eps: Annotated[Optional[str], typer.Option("--eps", help="Override e1,e2,e3.")] = None,
-    eps_wrist: Annotated[Optional[float], typer.Option("--eps-wrist", help="eps' (default 1e-9).")] = None,
-    start_indices: Annotated[Optional[str], typer.Option("--start-indices", help="i,j,k e.g. --start-indices=1,-1,1")] = None,
-    start_q: Annotated[Optional[str], typer.Option("--start-q", help="The robot's measured joints q1..q6 [rad].")] = None,
+    qdot_max: Annotated[str | None, typer.Option("--qdot-max", help="Max joint speed [rad/s], one or six values.")] = None,
+    eps: Annotated[str | None, typer.Option("--eps", help="Override e1,e2,e3.")] = None,
+    eps_wrist: Annotated[float | None, typer.Option("--eps-wrist", help="eps' (default 1e-9).")] = None,
+    start_indices: Annotated[str | None, typer.Option("--start-indices", help="i,j,k e.g. --start-indices=1,-1,1")] = None,
+    start_q: Annotated[str | None, typer.Option("--start-q", help="The robot's measured joints q1..q6 [rad].")] = None,
     tool: ToolOpt = None,
     units: Annotated[str, typer.Option(help="Length unit of CSV positions: m or mm.")] = "m",
     angles: Annotated[str, typer.Option(help="Angle unit of CSV orientations: rad or deg.")] = "rad",
@@ -211,7 +215,7 @@ def solve(
 ) -> None:
     """Solve pose paths into joint trajectories: joints.csv, report.json (+ program.script)."""
     from . import render
-    from .pipeline import SolveRequest, default_out_dir, solve_path, write_run
+    from .pipeline import SolveRequest
 
     if units not in ("m", "mm"):
         raise OptionError(f"--units must be m or mm, got '{units}'")
@@ -229,37 +233,51 @@ def solve(
     console = _console()
     worst = 0
     summary = []
-    for p in paths:
-        target = (out / p.stem if len(paths) > 1 else out) if out else default_out_dir(p)
-        try:
-            run = solve_path(p, req)
-            written = write_run(run, target)
-            code = run.exit_code
-            if urscript:
-                written += _urscript_for(target / "joints.csv", target / "program.script",
-                                         run, console, quiet)
-            if plot:
-                from .plots import plot_outputs
-
-                figs = plot_outputs(target)
-                written += [f.path for f in figs.values()]
-            if not quiet:
-                render.solve_summary(console, run, target)
-            render.verdict(console, run, target)
-            summary.append((str(p), code, run.report["steps"], target, run.analysis.violations))
-        except UrikError as e:
-            if len(paths) == 1:
-                raise
-            _error_line(e)
-            code = e.exit_code
-            summary.append((str(p), code, 0, target, [e.render()]))
-        worst = max(worst, code)
+    stages = 4 + urscript + plot
+    with render.progress(console, stages * len(paths), "urik solve", not quiet) as step:
+        for p in paths:
+            code = _solve_one(p, paths, out, req, urscript, plot, quiet, console, step, summary)
+            worst = max(worst, code)
     if len(paths) > 1:
         render.batch_summary(console, summary)
     raise typer.Exit(worst)
 
 
-def _urscript_for(joints: Path, out: Path, run, console, quiet: bool) -> list[Path]:
+def _solve_one(p: Path, paths: list[Path], out: Path | None, req, urscript: bool, plot: bool,
+               quiet: bool, console, step, summary: list) -> int:
+    """Solve one input of `urik solve` and render it; returns its exit code. With several
+    inputs a bad one is reported and the batch goes on."""
+    from . import render
+    from .pipeline import default_out_dir, solve_path, write_run
+
+    target = (out / p.stem if len(paths) > 1 else out) if out else default_out_dir(p)
+    try:
+        run = solve_path(p, req, stage=lambda s: step(f"{p.name} {s}"))
+        write_run(run, target)
+        step(f"{p.name} written")
+        if urscript:
+            _urscript_for(target / "joints.csv", target / "program.script", run, console)
+            step(f"{p.name} program")
+        if plot:
+            from .plots import PlotData, plot_outputs
+
+            plot_outputs(target, data=PlotData.from_run(run))
+            step(f"{p.name} figures")
+        if not quiet:
+            render.solve_summary(console, run, target)
+        render.verdict(console, run, target)
+        summary.append((str(p), run.exit_code, run.report["steps"], target,
+                        run.analysis.violations))
+        return run.exit_code
+    except UrikError as e:
+        if len(paths) == 1:
+            raise
+        _error_line(e)
+        summary.append((str(p), e.exit_code, 0, target, [e.render()]))
+        return e.exit_code
+
+
+def _urscript_for(joints: Path, out: Path, run, console) -> list[Path]:
     from .jointfile import read_joint_file
     from .urscript import ExportOptions, export_program, write_program
 
@@ -274,13 +292,14 @@ def _urscript_for(joints: Path, out: Path, run, console, quiet: bool) -> list[Pa
 @app.command("export-urscript")
 def export_urscript(
     joints: Annotated[Path, typer.Argument(help="joints.csv written by urik solve.")],
-    output: Annotated[Optional[Path], typer.Option("-o", "--output", help="Program file (default: program.script beside joints.csv).")] = None,
-    fc: Annotated[Optional[float], typer.Option("--fc", help="Control rate [Hz] (default: the report's, else 500).")] = None,
+    output: Annotated[Path | None, typer.Option("-o", "--output", help="Program file (default: program.script beside joints.csv).")] = None,
+    fc: Annotated[float | None, typer.Option("--fc", help="Control rate [Hz] (default: the report's, else 500).")] = None,
     lookahead: Annotated[float, typer.Option(help="servoj lookahead_time [s], 0.03-0.2.")] = 0.2,
     gain: Annotated[float, typer.Option(help="servoj gain, 100-2000.")] = 2000.0,
     robot: RobotOpt = None,
     robot_file: RobotFileOpt = None,
-    layout: Annotated[str, typer.Option(help="embedded (self-contained) or rtde (resident loop + streamer).")] = "embedded",
+    layout: Annotated[str, typer.Option(help="embedded (self-contained program) or rtde (program_stream.py: ur_rtde by default, "
+                     "or --via raw feeding a resident loop).")] = "embedded",
     decimate: Annotated[int, typer.Option(help="Keep every N-th sample.")] = 1,
     approach_speed: Annotated[float, typer.Option(help="movej speed to the first configuration [rad/s].")] = 0.5,
     approach_accel: Annotated[float, typer.Option(help="movej acceleration [rad/s^2].")] = 0.5,
@@ -310,18 +329,18 @@ def plot(out_dir: Annotated[Path, typer.Argument(help="A folder written by urik 
     from .plots import plot_outputs
 
     console = _console()
-    for name, info in plot_outputs(out_dir).items():
+    for info in plot_outputs(out_dir).values():
         console.print(f"wrote {info.path}")
 
 
 @app.command()
 def compare(
     path: Annotated[Path, typer.Argument(help="Pose path file (.csv, .yaml).")],
-    out: Annotated[Optional[Path], typer.Option("--out", "-o")] = None,
+    out: Annotated[Path | None, typer.Option("--out", "-o")] = None,
     robot: RobotOpt = None,
     robot_file: RobotFileOpt = None,
-    fc: Annotated[Optional[float], typer.Option("--fc")] = None,
-    start_indices: Annotated[Optional[str], typer.Option("--start-indices")] = None,
+    fc: Annotated[float | None, typer.Option("--fc")] = None,
+    start_indices: Annotated[str | None, typer.Option("--start-indices")] = None,
     tool: ToolOpt = None,
     units: Annotated[str, typer.Option()] = "m",
     angles: Annotated[str, typer.Option()] = "rad",
@@ -347,8 +366,8 @@ def stream(
     robot: RobotOpt = None,
     robot_file: RobotFileOpt = None,
     fc: Annotated[float, typer.Option("--fc")] = 500.0,
-    start_indices: Annotated[Optional[str], typer.Option("--start-indices")] = None,
-    start_q: Annotated[Optional[str], typer.Option("--start-q")] = None,
+    start_indices: Annotated[str | None, typer.Option("--start-indices")] = None,
+    start_q: Annotated[str | None, typer.Option("--start-q")] = None,
     tool: ToolOpt = None,
     units: Annotated[str, typer.Option()] = "m",
     angles: Annotated[str, typer.Option()] = "rad",

@@ -312,9 +312,8 @@ def factors(robot: Robot, q: ArrayLike) -> FloatArray:
     q2, q3, q4 = q[..., 1], q[..., 2], q[..., 3]
     P1 = np.sin(q3)
     P2 = np.sin(q[..., 4])
-    P3 = (robot.a2 * np.cos(q2) + robot.a3 * np.cos(q2 + q3) + robot.d5 * np.sin(q2 + q3 + q4)) / abs(
-        robot.a2
-    )
+    P3 = (robot.a2 * np.cos(q2) + robot.a3 * np.cos(q2 + q3)
+          + robot.d5 * np.sin(q2 + q3 + q4)) / abs(robot.a2)
     return np.stack([P1, P2, P3], axis=-1)
 
 

@@ -604,7 +604,8 @@ def read_yaml_path(path: str | Path, *, fc: float | None = None) -> PosePath:
     if not (math.isfinite(rate) and rate > 0):
         raise OptionError(f"fc must be a positive rate in Hz, got {float(rate):g}", where="--fc")
     if fc is not None and "fc" in doc and float(doc["fc"]) != rate:
-        notes_fc = [f"{src}: sampled at --fc {rate:g} Hz, not the file's fc {float(doc['fc']):g} Hz"]
+        notes_fc = [f"{src}: sampled at --fc {rate:g} Hz, not the file's "
+                    f"fc {float(doc['fc']):g} Hz"]
     else:
         notes_fc = []
     total = 0

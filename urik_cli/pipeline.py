@@ -3,6 +3,7 @@ solve, analyse, and write ``joints.csv`` + ``report.json`` (atomically)."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -83,10 +84,14 @@ def _load(path: Path, req: SolveRequest):
                            fc=req.fc if req.fc is not None else 500.0)
 
 
-def solve_path(path: str | Path, req: SolveRequest) -> SolveRun:
-    """Read ``path`` (CSV or YAML), solve it as ``req`` says, and analyse the result."""
+def solve_path(path: str | Path, req: SolveRequest,
+               stage: Callable[[str], None] | None = None) -> SolveRun:
+    """Read ``path`` (CSV or YAML), solve it as ``req`` says, and analyse the result.
+    ``stage(label)`` is called as each stage ends (for progress display)."""
     path = Path(path)
+    stage = stage or (lambda label: None)
     pp = _load(path, req)
+    stage("read")
     notes = list(pp.notes)
     robot, how = resolve_robot(req.robot, req.robot_file, pp.robot)
     notes.append(f"robot {robot.name} {how}")
@@ -113,8 +118,10 @@ def solve_path(path: str | Path, req: SolveRequest) -> SolveRun:
     if T.shape[0] == 0:
         raise InputError("the path has no poses", where=str(path))
     traj = solve(robot, T, opts, tool)
+    stage("solved")
     _check_all_unreachable(path, traj, req)
     an = analyse(robot, T, t, traj, tol, tool)
+    stage("analysed")
     report = build_report(robot, traj, an, tol, source=str(path), t=t, tool=tool,
                           notes=tuple(notes))
     return SolveRun(path, robot, tol, T, t, tool, traj, an, report, tuple(notes))

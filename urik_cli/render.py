@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import json
 import math
+import threading
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -98,7 +101,8 @@ def ik_table(r: Robot, T: np.ndarray, sol, Tb: np.ndarray, tol, as_json: bool) -
               "(one column per branch i,j,k)", box=box.SIMPLE_HEAD, padding=(0, 1))
     t.add_column("", style="bold", no_wrap=True)
     for row in rows:
-        t.add_column(f"{row['i']:+d}{row['j']:+d}{row['k']:+d}", justify="right", no_wrap=True, min_width=7)
+        t.add_column(f"{row['i']:+d}{row['j']:+d}{row['k']:+d}", justify="right", no_wrap=True,
+                     min_width=7)
     abbrev = {"left": "L", "right": "R", "up": "up", "down": "dn", "undefined": "?"}
     t.add_row("sh/wr/el", *("/".join(abbrev[v] for v in row["posture"].values()) for row in rows))
     for h in range(6):
@@ -215,3 +219,32 @@ def compare_table(console: Console, result: dict, as_json: bool) -> None:
                   f"{s['max_speed_ratio']:.1f}", f"{s['us_per_pose']:.1f}",
                   ("[green]" if s["ok"] else "[red]") + s["verdict"] + "[/]")
     console.print(t)
+
+
+@contextmanager
+def progress(console: Console, total: int, what: str, enabled: bool = True
+             ) -> Iterator[Callable[[str], None]]:
+    """A transient rich progress bar on a terminal, shown only once the work has lasted 0.5 s
+    (nothing at all when piped, under --quiet, or for quick work). Yields ``step(label)``,
+    called at each stage boundary."""
+    if not enabled or not console.is_terminal:
+        yield lambda label: None
+        return
+    from rich.progress import BarColumn, Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
+
+    bar = Progress(SpinnerColumn(), TextColumn("{task.description}"), BarColumn(),
+                   TextColumn("{task.completed}/{task.total}"), TimeElapsedColumn(),
+                   console=console, transient=True)
+    task = bar.add_task(what, total=total)
+    timer = threading.Timer(0.5, bar.start)
+    timer.daemon = True
+    timer.start()
+
+    def step(label: str) -> None:
+        bar.update(task, advance=1, description=f"{what}: {label}")
+
+    try:
+        yield step
+    finally:
+        timer.cancel()
+        bar.stop()

@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import __version__
-from .kinematics import REASON_OK, REASON_TEXT, fk, wrap_to_pi
+from .kinematics import REASON_OK, REASON_TEXT, fk
 from .robots import Robot
 from .rotations import matrix_to_rotvec, rotation_angle, rotvec_to_matrix
 from .solver import Trajectory

@@ -1,9 +1,10 @@
-"""JSON schemas shipped with urik (``schemas/`` in the source tree, ``urik_cli/schemas`` in a wheel)."""
+"""JSON schemas shipped with urik (``schemas/`` in a source tree, ``urik_cli/schemas`` in a
+wheel)."""
 
 from __future__ import annotations
 
 import json
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 from typing import Any
 
@@ -22,7 +23,7 @@ def schema_path(name: str) -> Path:
     raise FileNotFoundError(f"schema {fname} is missing from the urik installation")
 
 
-@lru_cache(maxsize=None)
+@cache
 def load_schema(name: str) -> dict[str, Any]:
     return json.loads(schema_path(name).read_text(encoding="utf-8"))
 

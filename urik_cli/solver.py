@@ -146,7 +146,8 @@ def choose_start(robot: Robot, T0: NDArray[np.float64], opts: SolveOptions
     if opts.start_q is not None:
         cls = classify(robot, ref[None])[0]
         if np.all(cls != 0) and tuple(int(v) for v in cls) != idx:
-            what += f" (the start joints classify as {tuple(int(v) for v in cls)}, but their pose " \
+            what += f" (the start joints classify as {tuple(int(v) for v in cls)}, but their " \
+                    "pose " \
                     "is not the path's first pose)"
     return idx, what
 
@@ -238,7 +239,8 @@ class _Walker:
             d = np.where(reach, d, np.inf)
         return rows[int(np.argmin(d))]
 
-    def fourbar(self, n: int, T06: np.ndarray, ind: tuple[int, int, int]) -> tuple[np.ndarray, np.ndarray, int]:
+    def fourbar(self, n: int, T06: np.ndarray, ind: tuple[int, int, int]
+                ) -> tuple[np.ndarray | None, np.ndarray | None, int]:
         """Alg. 1 lines 10-13: q6 extrapolated from the last M samples, q2, q3, q4 from the
         closure of the 4-bar (both elbow solutions), the one nearest the reference kept."""
         M = self.opts.history
