@@ -245,3 +245,38 @@ def test_batch_keeps_going_and_exits_with_the_worst(tmp_path, capsys):
     assert not (tmp_path / "b/bad").exists()
     assert "Batch summary" in out
     assert load_path(SAMPLES / "wrist_arc.csv").T.shape[0] == 1001
+
+
+def test_compare_wrist_arc_reproduces_the_papers_qualitative_result(tmp_path, capsys):
+    code, out, _ = run(["compare", SAMPLES / "wrist_arc.yaml", "--out", tmp_path, "--json"],
+                       capsys)
+    assert code == 0
+    doc = json.loads(out)
+    assert doc == json.loads((tmp_path / "compare.json").read_text())
+    by = {s["strategy"]: s for s in doc["strategies"]}
+    assert by["fixed"]["jump_joints"] == ["q2", "q3", "q4", "q6"] and not by["fixed"]["ok"]
+    assert by["switch"]["ok"] and by["switch"]["jumps"] == 0 and by["switch"]["fourbar_steps"] == 1
+    # nearest has no 4-bar step: it jumps where a sample lands exactly on q5 = 0, only there
+    assert by["nearest"]["fourbar_steps"] == 0 and by["nearest"]["jumps"] > 0
+    rep_n = solve_report(tmp_path, "nearest")
+    steps = {e["step"] for e in rep_n["events"] if e["kind"] == "jump"}
+    assert steps <= {500, 501}
+
+
+def solve_report(tmp_path, strategy):
+    with pytest.raises(SystemExit):
+        main(["solve", str(SAMPLES / "wrist_arc.yaml"), "--strategy", strategy, "--out",
+              str(tmp_path / strategy), "-q"])
+    return _report(tmp_path / strategy)
+
+
+def test_compare_plot_and_plot_command(tmp_path, capsys):
+    pytest.importorskip("matplotlib")
+    code, out, _ = run(["compare", SAMPLES / "wrist_arc.yaml", "--out", tmp_path, "--plot"],
+                       capsys)
+    assert code == 0 and (tmp_path / "compare.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    run(["solve", SAMPLES / "wrist_arc.yaml", "--out", tmp_path / "s", "-q"], capsys)
+    code, out, _ = run(["plot", tmp_path / "s"], capsys)
+    assert code == 0
+    for name in ("joints", "factors", "speeds", "tcp_path"):
+        assert (tmp_path / "s" / f"{name}.png").is_file()
