@@ -39,6 +39,7 @@ __all__ = [
     "REASON_TEXT",
     "IKSolution",
     "fk",
+    "fk_chain",
     "ik",
     "ik_branch",
     "factors",
@@ -134,16 +135,58 @@ def _dh(q: FloatArray, a: float, d: float, alpha: float) -> FloatArray:
     return T
 
 
-def fk(robot: Robot, q: ArrayLike, tool: ArrayLike | None = None) -> FloatArray:
-    """Forward kinematics: joints (..., 6) [rad] -> T06 (..., 4, 4), or the TCP pose
-    ``T06 @ tool`` when a tool offset is given (see `tool_matrix`)."""
+def fk_chain(robot: Robot, q: ArrayLike) -> FloatArray:
+    """T06 as the literal product of the six DH transforms of Table I (reference for `fk`)."""
     q = np.asarray(q, dtype=float)
-    if q.shape[-1] != 6:
-        raise ValueError(f"q must have 6 joints in its last axis, got shape {q.shape}")
     a, d, al = robot.dh_a, robot.dh_d, robot.dh_alpha
     T = _dh(q[..., 0], a[0], d[0], al[0])
     for t in range(1, 6):
         T = T @ _dh(q[..., t], a[t], d[t], al[t])
+    return T
+
+
+def fk(robot: Robot, q: ArrayLike, tool: ArrayLike | None = None) -> FloatArray:
+    """Forward kinematics: joints (..., 6) [rad] -> T06 (..., 4, 4), or the TCP pose
+    ``T06 @ tool`` when a tool offset is given (see `tool_matrix`).
+
+    Closed form of the Table I chain (equal to `fk_chain` to rounding): in frame 1 the arm is
+    the planar 3R (q2, q3, q4) plus d4 along z1; frames 4..6 follow from q234, q5, q6."""
+    q = np.asarray(q, dtype=float)
+    if q.shape[-1] != 6:
+        raise ValueError(f"q must have 6 joints in its last axis, got shape {q.shape}")
+    a2, a3, d1, d4, d5, d6 = robot.a2, robot.a3, robot.d1, robot.d4, robot.d5, robot.d6
+    q1, q2, q3, q4, q5, q6 = (q[..., h] for h in range(6))
+    c1, s1 = np.cos(q1), np.sin(q1)
+    q23 = q2 + q3
+    q234 = q23 + q4
+    c234, s234 = np.cos(q234), np.sin(q234)
+    c5, s5 = np.cos(q5), np.sin(q5)
+    c6, s6 = np.cos(q6), np.sin(q6)
+    # frame-1 coordinates (x1, y1, z1): x4 = [c234, s234, 0], y4 = [0, 0, 1], z4 = [s234, -c234, 0]
+    ox = a2 * np.cos(q2) + a3 * np.cos(q23) + d5 * s234
+    oy = a2 * np.sin(q2) + a3 * np.sin(q23) - d5 * c234
+    # O5 = O4 + d5 z4 with O4 = (.., .., d4); z5 = -s5 x4 + c5 y4; x5 = c5 x4 + s5 y4; y5 = -z4
+    z5x, z5y, z5z = -s5 * c234, -s5 * s234, c5
+    x5x, x5y, x5z = c5 * c234, c5 * s234, s5
+    y5x, y5y = -s234, c234  # y5z = 0
+    px, py, pz = ox + d6 * z5x, oy + d6 * z5y, d4 + d6 * z5z
+    x6 = (c6 * x5x + s6 * y5x, c6 * x5y + s6 * y5y, c6 * x5z)
+    y6 = (-s6 * x5x + c6 * y5x, -s6 * x5y + c6 * y5y, -s6 * x5z)
+    z6 = (z5x, z5y, z5z)
+    T = np.zeros(q.shape[:-1] + (4, 4))
+
+    # base = v1x * x1 + v1y * y1 + v1z * z1, x1 = [c1, s1, 0], y1 = [0, 0, 1], z1 = [s1, -c1, 0]
+    def put(col: int, v) -> None:
+        T[..., 0, col] = v[0] * c1 + v[2] * s1
+        T[..., 1, col] = v[0] * s1 - v[2] * c1
+        T[..., 2, col] = v[1]
+
+    put(0, x6)
+    put(1, y6)
+    put(2, z6)
+    put(3, (px, py, pz))
+    T[..., 2, 3] += d1
+    T[..., 3, 3] = 1.0
     Tt = tool_matrix(tool)
     return T if Tt is None else T @ Tt
 

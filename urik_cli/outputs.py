@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import os
 import tempfile
+from collections.abc import Iterable
 from pathlib import Path
 
 from .errors import OutputError
@@ -32,7 +33,7 @@ def ensure_dir(path: Path) -> Path:
     return path
 
 
-def write_files(files: dict[Path, str | bytes]) -> list[Path]:
+def write_files(files: dict[Path, str | bytes | Iterable[str]]) -> list[Path]:
     """Write all ``files`` as one set: each goes to a temporary file (fsync'ed), then every
     temporary replaces its target. If a replace fails, the targets already replaced get their
     previous content back (kept as hard links until the end), so the folder holds either the
@@ -46,7 +47,11 @@ def write_files(files: dict[Path, str | bytes]) -> list[Path]:
             fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
             tmps.append((tmp, path))
             with os.fdopen(fd, "wb") as f:
-                f.write(data.encode("utf-8") if isinstance(data, str) else data)
+                if isinstance(data, (str, bytes)):
+                    f.write(data.encode("utf-8") if isinstance(data, str) else data)
+                else:  # an iterable of text chunks, written as they come (bounded memory)
+                    for part in data:
+                        f.write(part.encode("utf-8"))
                 f.flush()
                 os.fsync(f.fileno())
             os.chmod(tmp, mode)

@@ -344,8 +344,12 @@ def parse_csv_text(text: str, source: str, *, units: str = "m", angles: str = "r
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # "input contained no data"
         try:
-            data = np.loadtxt(io.StringIO(text[body_start:]), delimiter=delim, comments="#",
-                              dtype=float, ndmin=2, quotechar='"')
+            # bytes, not a StringIO of the body: StringIO holds 4 bytes per character
+            raw = io.BytesIO(text.encode("utf-8"))
+            raw.seek(len(text[:body_start].encode("utf-8")))
+            data = np.loadtxt(raw, delimiter=delim, comments="#", dtype=float, ndmin=2,
+                              quotechar='"', encoding="utf-8")
+            del raw
             numbers = None
         except ValueError:
             data = None

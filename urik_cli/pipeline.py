@@ -13,7 +13,7 @@ import numpy as np
 from .errors import InputError, OptionError
 from .kinematics import tool_matrix
 from .outputs import ensure_dir, write_files
-from .report import Analysis, analyse, build_report, joints_csv_text, report_json_text
+from .report import Analysis, analyse, build_report, joints_csv_chunks, report_json_text
 from .robots import Robot, get_robot, load_robot_file
 from .solver import SolveOptions, Trajectory, solve
 from .tolerances import Tolerances, epsilon
@@ -143,8 +143,8 @@ def write_run(run: SolveRun, out_dir: Path, extra: dict[Path, str | bytes] | Non
     """Write ``joints.csv`` and ``report.json`` (and ``extra`` files) into ``out_dir`` as one
     atomic set."""
     ensure_dir(out_dir)
-    files: dict[Path, str | bytes] = {
-        out_dir / "joints.csv": joints_csv_text(run.t, run.traj, run.analysis.row_events),
+    files: dict[Path, Any] = {
+        out_dir / "joints.csv": joints_csv_chunks(run.t, run.traj, run.analysis.row_events),
         out_dir / "report.json": report_json_text(run.report),
     }
     if extra:

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -13,13 +14,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import __version__
+from .errors import SafetyError
 from .kinematics import REASON_OK, REASON_TEXT, fk
 from .robots import Robot
-from .rotations import matrix_to_rotvec, rotation_angle, rotvec_to_matrix
+from .rotations import matrix_to_quat, quat_to_matrix, rotation_angle
 from .solver import Trajectory
 from .tolerances import STEP_MARGIN, Tolerances
 
 __all__ = ["EVENT_KINDS", "Analysis", "analyse", "build_report", "joints_csv_text",
+           "joints_csv_chunks",
            "JOINTS_HEADER", "runs"]
 
 EVENT_KINDS = ("singular_enter", "singular_leave", "branch_switch", "fourbar", "unreachable",
@@ -63,32 +66,50 @@ class Analysis:
         return not self.violations
 
 
-def _pose_errors(T_fk: NDArray[np.float64], T_req: NDArray[np.float64]):
-    pos = np.linalg.norm(T_fk[:, :3, 3] - T_req[:, :3, 3], axis=1)
-    rot = rotation_angle(T_fk[:, :3, :3], T_req[:, :3, :3])
+_BLOCK = 65536  # rows per block of FK-based checks (bounds memory on long paths)
+
+
+def _pose_errors(robot: Robot, q: NDArray[np.float64], T_req: NDArray[np.float64], tool
+                 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """FK residual per row: position [m] and orientation [rad], computed in blocks."""
+    N = q.shape[0]
+    pos, rot = np.empty(N), np.empty(N)
+    for a in range(0, N, _BLOCK):
+        b = min(a + _BLOCK, N)
+        T = fk(robot, q[a:b], tool)
+        pos[a:b] = np.linalg.norm(T[:, :3, 3] - T_req[a:b, :3, 3], axis=1)
+        rot[a:b] = rotation_angle(T[:, :3, :3], T_req[a:b, :3, :3])
     return pos, rot
 
 
 def _midpoint_deviation(robot: Robot, q: NDArray[np.float64], T_req: NDArray[np.float64],
                         tool, exclude: NDArray[np.bool_]) -> dict[str, Any]:
     """Largest Cartesian deviation of the joint-space midpoint between consecutive samples from
-    the requested path's midpoint (position: mean of the two positions; orientation: half-way
-    rotation). What a controller interpolating between samples will do."""
-    if q.shape[0] < 2:
+    the requested path's midpoint (position: mean of the two positions; orientation: the slerp
+    half-way rotation, normalize(qa + qb) of the two unit quaternions). What a controller
+    interpolating between samples will do."""
+    N = q.shape[0]
+    if N < 2:
         return {"position": 0.0, "orientation": 0.0, "step": None}
-    qm = 0.5 * (q[1:] + q[:-1])
-    Tm = fk(robot, qm, tool)
-    pm = 0.5 * (T_req[1:, :3, 3] + T_req[:-1, :3, 3])
-    Ra, Rb = T_req[:-1, :3, :3], T_req[1:, :3, :3]
-    half = rotvec_to_matrix(0.5 * matrix_to_rotvec(np.swapaxes(Ra, -1, -2) @ Rb))
-    Rm = Ra @ half
-    pos = np.linalg.norm(Tm[:, :3, 3] - pm, axis=1)
-    rot = rotation_angle(Tm[:, :3, :3], Rm)
-    skip = exclude[1:] | exclude[:-1]
-    pos = np.where(skip, 0.0, pos)
-    rot = np.where(skip, 0.0, rot)
-    s = int(np.argmax(pos))
-    return {"position": float(pos.max()), "orientation": float(rot.max()), "step": s + 1}
+    best_p, best_r, best_s = 0.0, 0.0, 0
+    for a in range(0, N - 1, _BLOCK):
+        b = min(a + _BLOCK, N - 1)  # steps a..b-1 join rows n and n+1
+        Tm = fk(robot, 0.5 * (q[a + 1:b + 1] + q[a:b]), tool)
+        pm = 0.5 * (T_req[a + 1:b + 1, :3, 3] + T_req[a:b, :3, 3])
+        qa = matrix_to_quat(T_req[a:b, :3, :3])
+        qb = matrix_to_quat(T_req[a + 1:b + 1, :3, :3])
+        qb = qb * np.where(np.sum(qa * qb, axis=1) < 0, -1.0, 1.0)[:, None]
+        Rm = quat_to_matrix(qa + qb)
+        pos = np.linalg.norm(Tm[:, :3, 3] - pm, axis=1)
+        rot = rotation_angle(Tm[:, :3, :3], Rm)
+        skip = exclude[a + 1:b + 1] | exclude[a:b]
+        pos[skip] = 0.0
+        rot[skip] = 0.0
+        k = int(np.argmax(pos))
+        if pos[k] > best_p or a == 0:
+            best_p, best_s = float(pos[k]), a + k
+        best_r = max(best_r, float(rot.max()))
+    return {"position": best_p, "orientation": best_r, "step": best_s + 1}
 
 
 def analyse(robot: Robot, T_req: NDArray[np.float64], t: NDArray[np.float64], traj: Trajectory,
@@ -131,8 +152,7 @@ def analyse(robot: Robot, T_req: NDArray[np.float64], t: NDArray[np.float64], tr
             ev(n, "branch_switch", factor="+".join(diff), **{
                 "from": [int(v) for v in ind[n - 1]], "to": [int(v) for v in ind[n]]})
     # pose accuracy
-    T_fk = fk(robot, q, tool)
-    pos, rot = _pose_errors(T_fk, T_req)
+    pos, rot = _pose_errors(robot, q, T_req, tool)
     for n in np.flatnonzero(traj.fourbar).tolist():
         ev(n, "fourbar", factor="P2", q6=float(q[n, 5]), position_error=float(pos[n]),
            orientation_error=float(rot[n]))
@@ -288,18 +308,28 @@ def report_json_text(report: dict[str, Any]) -> str:
     return json.dumps(clean(report), indent=2, allow_nan=False) + "\n"
 
 
-def joints_csv_text(t: NDArray[np.float64], traj: Trajectory, row_events: list[str]) -> str:
-    """``joints.csv``: ``step,t,q1..q6,i,j,k,P1,P2,P3,event``, floats as shortest round-trip
-    repr (full precision). Raises if any value is not finite (never NaN in an output file)."""
+def joints_csv_chunks(t: NDArray[np.float64], traj: Trajectory, row_events: list[str],
+                      chunk: int = 32768) -> Iterator[str]:
+    """``joints.csv`` as text chunks: ``step,t,q1..q6,i,j,k,P1,P2,P3,event``, floats as
+    shortest round-trip repr (full precision). Raises before yielding anything if a value is
+    not finite (never NaN in an output file)."""
     q, P = traj.q, traj.P
     if not (np.isfinite(q).all() and np.isfinite(P).all() and np.isfinite(t).all()):
-        raise ValueError("non-finite value in a trajectory: refusing to write it")
+        raise SafetyError("non-finite value in the solved trajectory: nothing written",
+                          fix="report this input with --debug: it is a urik bug")
+    yield JOINTS_HEADER + "\n"
     N = q.shape[0]
     r = float.__repr__
-    cols = [list(map(str, range(N))), list(map(r, t.tolist()))]
-    cols += [list(map(r, q[:, h].tolist())) for h in range(6)]
-    cols += [list(map(str, traj.indices[:, c].tolist())) for c in range(3)]
-    cols += [list(map(r, P[:, c].tolist())) for c in range(3)]
-    cols.append(row_events)
-    body = "\n".join(map(",".join, zip(*cols)))
-    return JOINTS_HEADER + "\n" + body + ("\n" if N else "")
+    for a in range(0, N, chunk):
+        b = min(a + chunk, N)
+        cols = [list(map(str, range(a, b))), list(map(r, t[a:b].tolist()))]
+        cols += [list(map(r, q[a:b, h].tolist())) for h in range(6)]
+        cols += [list(map(str, traj.indices[a:b, c].tolist())) for c in range(3)]
+        cols += [list(map(r, P[a:b, c].tolist())) for c in range(3)]
+        cols.append(row_events[a:b])
+        yield "\n".join(map(",".join, zip(*cols))) + "\n"
+
+
+def joints_csv_text(t: NDArray[np.float64], traj: Trajectory, row_events: list[str]) -> str:
+    """The whole ``joints.csv`` as one string (see `joints_csv_chunks`)."""
+    return "".join(joints_csv_chunks(t, traj, row_events))

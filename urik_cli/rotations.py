@@ -179,8 +179,10 @@ def orthonormalize(R: ArrayLike) -> F:
 
 
 def rotation_angle(Ra: ArrayLike, Rb: ArrayLike) -> F:
-    """Angle [rad] of Ra^T Rb, (...,): the orientation distance used for every residual."""
-    Rr = np.swapaxes(np.asarray(Ra, dtype=float), -1, -2) @ np.asarray(Rb, dtype=float)
-    # stable: angle = 2 atan2(|vee(Rr - Rr^T)|/2 ..) via quaternion
-    q = matrix_to_quat(Rr)
-    return 2.0 * np.arctan2(np.linalg.norm(q[..., :3], axis=-1), np.abs(q[..., 3]))
+    """Angle [rad] of Ra^T Rb, (...,): the orientation distance used for every residual.
+
+    Chordal form, accurate at the small angles residuals live at: for rotations
+    |Ra - Rb|_F^2 = 8 sin^2(theta/2), so theta = 2 atan2(|Ra - Rb|, sqrt(8 - |Ra - Rb|^2))."""
+    D = np.asarray(Ra, dtype=float) - np.asarray(Rb, dtype=float)
+    s2 = np.sum(D * D, axis=(-1, -2))  # = 8 sin^2(theta/2)
+    return 2.0 * np.arctan2(np.sqrt(s2), np.sqrt(np.maximum(8.0 - s2, 0.0)))
