@@ -42,6 +42,7 @@ __all__ = [
     "fk_chain",
     "ik",
     "ik_branch",
+    "ik_all",
     "factors",
     "det_jacobian",
     "classify",
@@ -85,9 +86,11 @@ def branch_index(i: ArrayLike, j: ArrayLike, k: ArrayLike) -> NDArray[np.intp]:
 
 
 def wrap_to_pi(q: ArrayLike) -> FloatArray:
-    """Map angles to (-pi, pi] (the paper's WrapToPi)."""
+    """Map angles to (-pi, pi] (the paper's WrapToPi). Angles already inside come back
+    bit for bit (so tiny ones near a singularity keep their digits); ceil is ~3x cheaper than
+    np.mod."""
     q = np.asarray(q, dtype=float)
-    return math.pi - np.mod(math.pi - q, _TWO_PI)
+    return q - _TWO_PI * np.ceil((q - math.pi) * (1.0 / _TWO_PI))
 
 
 def tool_matrix(offset: ArrayLike | None) -> FloatArray | None:
@@ -344,9 +347,27 @@ def ik(robot: Robot, T06: ArrayLike, tool: ArrayLike | None = None,
     Tt = tool_matrix(tool)
     if Tt is not None:
         T = T @ np.linalg.inv(Tt)
-    br = BRANCHES if branches is None else np.asarray(branches, dtype=np.int8).reshape(-1, 3)
+    if branches is None:
+        q, P, reason = ik_all(robot, T)
+        return IKSolution(q=q, P=P, reason=reason, indices=BRANCHES)
+    br = np.asarray(branches, dtype=np.int8).reshape(-1, 3)
     q, P, reason = ik_branch(robot, T[:, None], br[:, 0], br[:, 1], br[:, 2])
     return IKSolution(q=q, P=P, reason=reason, indices=br)
+
+
+_I = np.array([1.0, -1.0]).reshape(2, 1, 1)
+_J = np.array([1.0, -1.0]).reshape(1, 2, 1)
+_K = np.array([1.0, -1.0]).reshape(1, 1, 2)
+
+
+def ik_all(robot: Robot, T06: ArrayLike) -> tuple[FloatArray, FloatArray, NDArray[np.int8]]:
+    """All 8 branches of flange poses (N, 4, 4), in `BRANCHES` order: shapes (N, 8, 6),
+    (N, 8, 3), (N, 8). Broadcasting i (2,1,1), j (1,2,1), k (1,1,2) computes q1 on 2 branches,
+    q5, q6 and q234 on 4 and only the elbow on all 8."""
+    T = _as_poses(T06)
+    N = T.shape[0]
+    q, P, reason = ik_branch(robot, T[:, None, None, None], _I, _J, _K)
+    return q.reshape(N, 8, 6), P.reshape(N, 8, 3), reason.reshape(N, 8)
 
 
 def factors(robot: Robot, q: ArrayLike) -> FloatArray:

@@ -22,6 +22,7 @@ from .kinematics import (
     REASON_OK,
     branch_index,
     classify,
+    ik_all,
     ik_branch,
     tool_matrix,
     wrap_to_pi,
@@ -111,13 +112,8 @@ def flange_poses(T: ArrayLike, tool: ArrayLike | None) -> NDArray[np.float64]:
     return T if Tt is None else T @ np.linalg.inv(Tt)
 
 
-def _angle_dist(d: NDArray[np.float64]) -> NDArray[np.float64]:
-    """|d| modulo 2 pi per component ([0, pi]); rint is ~5x cheaper than np.mod."""
-    return np.abs(d - _TWO_PI * np.rint(d * (1.0 / _TWO_PI)))
-
-
 def _all_branches(robot: Robot, T06: NDArray[np.float64]):
-    return ik_branch(robot, T06[:, None], BRANCHES[:, 0], BRANCHES[:, 1], BRANCHES[:, 2])
+    return ik_all(robot, T06)
 
 
 def choose_start(robot: Robot, T0: NDArray[np.float64], opts: SolveOptions
@@ -366,13 +362,15 @@ def _solve_nearest(robot, T06, start, q_out, ind_out, P_out, reason_out) -> None
     for n0 in range(0, N, _CHUNK):
         m = min(n0 + _CHUNK, N)
         q8, P8, r8 = _all_branches(robot, T06[n0:m])
+        # chordal joint distance D[n, a, c] = sum_h 2 (1 - cos(q8[n, c, h] - q8[n-1, a, h]))
+        # (= |wrap(dq)|^2 to fourth order; monotonic per joint): one batched 8x12 @ 12x8
+        # product per pose instead of 8x8x6 wrapped differences
+        cs = np.concatenate([np.cos(q8), np.sin(q8)], axis=2)  # (n, 8, 12)
         if prev_q8 is None:
-            prevs = np.concatenate([q8[:1], q8[:-1]], axis=0)
+            prev_cs = np.concatenate([cs[:1], cs[:-1]], axis=0)
         else:
-            prevs = np.concatenate([prev_q8[None], q8[:-1]], axis=0)
-        # D[n, a, c] = |wrap(q8[n, c] - q8[n-1, a])|
-        diff = _angle_dist(q8[:, None, :, :] - prevs[:, :, None, :])
-        D = np.einsum("nabh,nabh->nab", diff, diff)  # squared: same argmin
+            prev_cs = np.concatenate([prev_q8[None], cs[:-1]], axis=0)
+        D = -np.matmul(prev_cs, np.swapaxes(cs, 1, 2))  # 12 - 2 * (...) has the same argmin
         reach = r8 == REASON_OK
         any_reach = reach.any(axis=1)
         D = np.where((reach | ~any_reach[:, None])[:, None, :], D, np.inf)
@@ -392,7 +390,7 @@ def _solve_nearest(robot, T06, start, q_out, ind_out, P_out, reason_out) -> None
         P_out[n0:m] = P8[sel, rows]
         reason_out[n0:m] = r8[sel, rows]
         ind_out[n0:m] = BRANCHES[rows]
-        prev_q8 = q8[-1]
+        prev_q8 = cs[-1]
 
 
 def unwrap_joints(qw: NDArray[np.float64], robot: Robot,
@@ -475,8 +473,9 @@ def solve_reference(robot: Robot, T: ArrayLike, opts: SolveOptions,
             if n == 0:
                 best = b
             else:
-                diff = _angle_dist(q8 - q_w[n - 1])
-                d = np.einsum("bh,bh->b", diff, diff)
+                cs = np.concatenate([np.cos(q8), np.sin(q8)], axis=1)
+                prev = np.concatenate([np.cos(q_w[n - 1]), np.sin(q_w[n - 1])])
+                d = -(cs @ prev)  # chordal distance, as in _solve_nearest
                 if (r8 == REASON_OK).any():
                     d = np.where(r8 == REASON_OK, d, np.inf)
                 best = int(np.argmin(d))

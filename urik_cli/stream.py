@@ -74,8 +74,8 @@ Pose12 = tuple  # (r11, r12, r13, r21, r22, r23, r31, r32, r33, px, py, pz), row
 
 
 def _wrap(x: float) -> float:
-    """WrapToPi to (-pi, pi], bit-equal to `kinematics.wrap_to_pi` (floor modulo)."""
-    return _PI - (_PI - x) % _TWO_PI
+    """WrapToPi to (-pi, pi], bit-equal to `kinematics.wrap_to_pi` (ceil form)."""
+    return x - _TWO_PI * math.ceil((x - _PI) * (1.0 / _TWO_PI))
 
 
 def _consts(robot: Robot) -> tuple[float, ...]:
