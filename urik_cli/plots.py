@@ -11,7 +11,6 @@ seconds.
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from collections.abc import Mapping
@@ -24,6 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import InputError, OptionError, OutputError
+from .jointfile import read_report
 from .robots import BUILTIN, Robot, get_robot
 
 __all__ = [
@@ -132,23 +132,13 @@ class PlotData:
 
 
 def _read_report(path: Path) -> dict[str, Any]:
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
+    doc = read_report(path)
+    if doc is None:
         raise InputError(
             "report.json is missing: this is not a `urik solve` output folder",
             where=str(path),
             fix="plot the folder given to `urik solve ... --out DIR`",
-        ) from None
-    except OSError as e:
-        raise InputError(f"cannot read report.json: {e.strerror}", where=str(path)) from None
-    try:
-        doc = json.loads(text)
-    except json.JSONDecodeError as e:
-        raise InputError(f"not valid JSON: {e.msg}", where=f"{path}:{e.lineno}:{e.colno}",
-                         fix="re-run `urik solve` to rewrite it") from None
-    if not isinstance(doc, dict):
-        raise InputError("report.json must hold a JSON object", where=str(path))
+        )
     return doc
 
 

@@ -40,6 +40,10 @@ import math
 
 import numpy as np
 
+from .urscript_text import approach_lines
+from .urscript_text import num as _num
+from .urscript_text import num_list as _list
+
 __all__ = ["REG_Q", "REG_SEQ", "REG_STATE", "REG_DONE", "MAX_MISS_S", "START_TIMEOUT_S",
            "MIN_SPEED_FRACTION", "render_program", "render_streamer"]
 
@@ -53,17 +57,6 @@ MAX_MISS_S = 0.02
 START_TIMEOUT_S = 30.0
 #: ``--via ur_rtde`` refuses to start with the speed slider (target speed fraction) below this.
 MIN_SPEED_FRACTION = 0.999
-
-
-def _num(x: float) -> str:
-    s = repr(float(x))
-    if "e" in s or "E" in s:
-        s = np.format_float_positional(float(x), unique=True, trim="0")
-    return s
-
-
-def _list(values: np.ndarray) -> str:
-    return "[" + ", ".join(_num(v) for v in np.asarray(values).ravel().tolist()) + "]"
 
 
 def render_program(q: np.ndarray, *, name: str, header: list[str], servo_t: float,
@@ -87,25 +80,10 @@ def render_program(q: np.ndarray, *, name: str, header: list[str], servo_t: floa
         f"in output_int_register_{REG_DONE}",
         f"  write_output_integer_register({REG_STATE}, 0)",
         f"  write_output_integer_register({REG_DONE}, 0)",
-        "  urik_q0 = " + _list(q[0]),
-        f"  movej(urik_q0, a={_num(approach[0])}, v={_num(approach[1])})",
-        "  urik_qa = get_actual_joint_positions()",
-        "  urik_h = 0",
-        "  while urik_h < 6:",
-        f"    if norm(urik_qa[urik_h] - urik_q0[urik_h]) > {_num(arrival_tol)}:",
-        f"      write_output_integer_register({REG_STATE}, 3)",
-        '      popup("urik: the arm is not at row 0 after movej; stopping", "urik", False, '
-        "True, True)",
-        "      halt",
-        "    end",
-        "    urik_h = urik_h + 1",
-        "  end",
-        f"  if get_steptime() > {_num(servo_t + 1e-9)}:",
-        f"    write_output_integer_register({REG_STATE}, 3)",
-        '    popup("urik: controller period longer than servoj t; re-export with --fc", '
-        '"urik", False, True, True)',
-        "    halt",
-        "  end",
+    ]
+    out += approach_lines(q[0], approach[0], approach[1], arrival_tol, servo_t,
+                          on_fail=(f"write_output_integer_register({REG_STATE}, 3)",))
+    out += [
         f"  urik_b = {_list(step_bound)}",
         f"  write_output_integer_register({REG_STATE}, 1)",
         "  urik_w = 0",

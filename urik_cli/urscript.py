@@ -26,6 +26,9 @@ from . import __version__
 from .errors import OptionError, OutputError, SafetyError
 from .jointfile import JointFile
 from .robots import Robot, get_robot
+from .urscript_text import approach_lines
+from .urscript_text import num as _num
+from .urscript_text import num_list as _list
 
 __all__ = [
     "ExportOptions", "ExportResult", "check_safe", "decimate", "export_program",
@@ -279,18 +282,6 @@ def _check_timing(jf: JointFile, fc: float, servo_t: float) -> None:
                               fix="export with the fc the path was sampled at")
 
 
-def _num(x: float) -> str:
-    """Shortest round-trip decimal, never in exponent form (URScript-safe)."""
-    s = repr(x)
-    if "e" in s or "E" in s:
-        s = np.format_float_positional(x, unique=True, trim="0")
-    return s
-
-
-def _list(values: np.ndarray) -> str:
-    return "[" + ", ".join(_num(v) for v in values.ravel().tolist()) + "]"
-
-
 def export_program(jf: JointFile, opts: ExportOptions) -> ExportResult:
     """Check ``jf`` (:func:`check_safe`, on the full and on the decimated rows) and build the
     program text(s). No I/O. Raises ``SafetyError`` / ``OptionError``; never emits NaN."""
@@ -404,26 +395,8 @@ def _embedded(dj: JointFile, opts: ExportOptions, servo_t: float, hold: int,
 def _approach(q0: np.ndarray, opts: ExportOptions, servo_t: float) -> list[str]:
     """movej to row 0, then halt unless every joint is within ARRIVAL_TOL of it and the
     controller period fits servoj t."""
-    return [
-        "  urik_q0 = " + _list(q0),
-        f"  movej(urik_q0, a={_num(float(opts.approach_accel))}, "
-        f"v={_num(float(opts.approach_speed))})",
-        "  urik_qa = get_actual_joint_positions()",
-        "  urik_h = 0",
-        "  while urik_h < 6:",
-        f"    if norm(urik_qa[urik_h] - urik_q0[urik_h]) > {_num(ARRIVAL_TOL)}:",
-        '      popup("urik: the arm is not at row 0 after movej; stopping", "urik", False, '
-        "True, True)",
-        "      halt",
-        "    end",
-        "    urik_h = urik_h + 1",
-        "  end",
-        f"  if get_steptime() > {_num(servo_t + 1e-9)}:",
-        '    popup("urik: controller period longer than servoj t; re-export with --fc", '
-        '"urik", False, True, True)',
-        "    halt",
-        "  end",
-    ]
+    return approach_lines(q0, float(opts.approach_accel), float(opts.approach_speed),
+                          ARRIVAL_TOL, servo_t)
 
 
 def write_program(result: ExportResult, out: Path) -> list[Path]:
