@@ -371,7 +371,11 @@ def stream(
     tool: ToolOpt = None,
     units: Annotated[str, typer.Option()] = "m",
     angles: Annotated[str, typer.Option()] = "rad",
-    select: Annotated[str, typer.Option()] = "predicted",
+    select: Annotated[str, typer.Option(help="predicted or previous (see urik solve).")] = "predicted",
+    history: Annotated[int, typer.Option(help="M past samples for the 4-bar q6 extrapolation.")] = 2,
+    qdot_max: Annotated[str | None, typer.Option("--qdot-max", help="Max joint speed [rad/s], one or six values.")] = None,
+    eps: Annotated[str | None, typer.Option("--eps", help="Override e1,e2,e3.")] = None,
+    eps_wrist: Annotated[float | None, typer.Option("--eps-wrist", help="eps' (default 1e-9).")] = None,
 ) -> None:
     """Online Algorithm 1: poses on stdin (CSV, header first) -> joint rows on stdout."""
     from .stream import run_stream
@@ -379,7 +383,9 @@ def stream(
     run_stream(sys.stdin, sys.stdout, robot=_robot(robot, robot_file), fc=fc,
                start_indices=_indices(start_indices),
                start_q=_floats(start_q, "--start-q", 6), tool=_floats(tool, "--tool", (3, 6)),
-               units=units, angles=angles, select=select)
+               units=units, angles=angles, select=select, history=history,
+               qdot_max=_floats(qdot_max, "--qdot-max", (1, 6), "3.1416"),
+               eps=_floats(eps, "--eps", 3, "6.283e-3,6.283e-3,2.23e-2"), eps_wrist=eps_wrist)
 
 
 # ---------------------------------------------------------------- entry point

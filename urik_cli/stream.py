@@ -262,6 +262,7 @@ class Streamer:
                  start_indices: tuple[int, int, int] | None = None,
                  start_q: Iterable[float] | None = None, tool: Any = None, units: str = "m",
                  angles: str = "rad", select: str = "predicted", history: int = 2,
+                 qdot_max: Any = None, eps: Any = None, eps_wrist: float | None = None,
                  source: str = STDIN_NAME) -> None:
         from .paths import _check_options
 
@@ -269,7 +270,7 @@ class Streamer:
         self.robot = robot
         self.source = source
         self.fc = float(fc)
-        tol = epsilon(robot, self.fc)
+        tol = epsilon(robot, self.fc, qdot_max, eps, eps_wrist)
         self.tol = tol
         sq = None if start_q is None else tuple(float(v) for v in start_q)
         self.opts = SolveOptions(tol=tol, strategy="switch", select=select, history=history,
@@ -554,12 +555,14 @@ def _times_inverse_tool(R: list[float], px: float, py: float, pz: float,
 
 def run_stream(stdin: TextIO, stdout: TextIO, *, robot: Robot, fc: float,
                start_indices: tuple[int, int, int] | None, start_q: Iterable[float] | None,
-               tool: Any, units: str, angles: str, select: str) -> None:
+               tool: Any, units: str, angles: str, select: str, history: int = 2,
+               qdot_max: Any = None, eps: Any = None, eps_wrist: float | None = None) -> None:
     """`urik stream`: read CSV pose lines from ``stdin``, write the ``joints.csv`` header and one
     row per pose to ``stdout``, flushed per line. Raises `PathFileError` (exit 2) naming
     ``<stdin>:LINE, column NAME`` on a malformed line; rows already written stay written."""
     st = Streamer(robot=robot, fc=fc, start_indices=start_indices, start_q=start_q, tool=tool,
-                  units=units, angles=angles, select=select)
+                  units=units, angles=angles, select=select, history=history,
+                  qdot_max=qdot_max, eps=eps, eps_wrist=eps_wrist)
     write, flush, readline = stdout.write, stdout.flush, stdin.readline
     feed = st.feed
     while True:
