@@ -308,26 +308,35 @@ def report_json_text(report: dict[str, Any]) -> str:
     return json.dumps(clean(report), indent=2, allow_nan=False) + "\n"
 
 
+def _rows_text(block: NDArray) -> list[str]:
+    """Rows of a 2-D numeric block as comma-joined text (orjson: numpy in, shortest round-trip
+    floats out)."""
+    import orjson
+
+    if block.shape[0] == 0:
+        return []
+    text = orjson.dumps(np.ascontiguousarray(block), option=orjson.OPT_SERIALIZE_NUMPY)
+    return text[2:-2].decode("ascii").split("],[")
+
+
 def joints_csv_chunks(t: NDArray[np.float64], traj: Trajectory, row_events: list[str],
-                      chunk: int = 32768) -> Iterator[str]:
+                      chunk: int = 65536) -> Iterator[str]:
     """``joints.csv`` as text chunks: ``step,t,q1..q6,i,j,k,P1,P2,P3,event``, floats as
-    shortest round-trip repr (full precision). Raises before yielding anything if a value is
-    not finite (never NaN in an output file)."""
+    shortest round-trip decimals (full precision). Raises before yielding anything if a value
+    is not finite (never NaN in an output file)."""
     q, P = traj.q, traj.P
     if not (np.isfinite(q).all() and np.isfinite(P).all() and np.isfinite(t).all()):
         raise SafetyError("non-finite value in the solved trajectory: nothing written",
                           fix="report this input with --debug: it is a urik bug")
     yield JOINTS_HEADER + "\n"
     N = q.shape[0]
-    r = float.__repr__
     for a in range(0, N, chunk):
         b = min(a + chunk, N)
-        cols = [list(map(str, range(a, b))), list(map(r, t[a:b].tolist()))]
-        cols += [list(map(r, q[a:b, h].tolist())) for h in range(6)]
-        cols += [list(map(str, traj.indices[a:b, c].tolist())) for c in range(3)]
-        cols += [list(map(r, P[a:b, c].tolist())) for c in range(3)]
-        cols.append(row_events[a:b])
-        yield "\n".join(map(",".join, zip(*cols))) + "\n"
+        tq = _rows_text(np.column_stack([t[a:b], q[a:b]]))
+        ijk = _rows_text(traj.indices[a:b].astype(np.int64))
+        fac = _rows_text(P[a:b])
+        yield "".join([f"{n},{h},{m},{f},{e}\n" for n, h, m, f, e in
+                       zip(range(a, b), tq, ijk, fac, row_events[a:b])])
 
 
 def joints_csv_text(t: NDArray[np.float64], traj: Trajectory, row_events: list[str]) -> str:
