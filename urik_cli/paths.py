@@ -13,6 +13,7 @@ import io
 import math
 import re
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -155,10 +156,81 @@ def _read_text(path: str | Path) -> str:
 # --------------------------------------------------------------------------- CSV
 
 
+#: Above this size a CSV is parsed straight from its bytes (no decoded copy of the text held).
+_BIG_CSV = 4 << 20
+#: Rows per block when rotations are converted (bounds the temporaries on long files).
+_POSE_BLOCK = 65536
+
+
 def read_csv_path(path: str | Path, *, units: str = "m", angles: str = "rad",
                   fc: float = 500.0) -> PosePath:
-    """Read a header-driven CSV pose table (see `parse_csv_text`)."""
+    """Read a header-driven CSV pose table (see `parse_csv_text`).
+
+    Large files take a bounded-memory path: the header is found in the first lines, the body is
+    parsed by numpy straight from the file's bytes, and the text is decoded only if a message
+    needs a line number; anything unusual falls back to `parse_csv_text`."""
+    p = Path(path)
+    try:
+        size = p.stat().st_size
+    except OSError:
+        size = 0
+    if size < _BIG_CSV or not p.is_file():
+        return parse_csv_text(_read_text(path), str(path), units=units, angles=angles, fc=fc)
+    _check_options(units, angles, fc)
+    got = _csv_from_bytes(p, str(path), units, angles, fc)
+    if got is not None:
+        return got
     return parse_csv_text(_read_text(path), str(path), units=units, angles=angles, fc=fc)
+
+
+def _csv_from_bytes(path: Path, source: str, units: str, angles: str, fc: float
+                    ) -> PosePath | None:
+    """The fast path of `read_csv_path`, or None where it does not apply (the text path then
+    gives the full diagnosis). The file's bytes are dropped once parsed; a message that needs
+    a line number reads the file again."""
+    try:
+        raw = path.read_bytes()
+    except OSError as e:
+        raise PathFileError(f"cannot read: {e.strerror}", where=source) from None
+    bom = 3 if raw.startswith(b"\xef\xbb\xbf") else 0
+    pos, line_no, header = bom, 0, None
+    while pos < len(raw) and line_no < 10000:
+        end = raw.find(b"\n", pos)
+        end = len(raw) if end < 0 else end
+        line_no += 1
+        try:
+            cand = _strip_comment(raw[pos:end].decode("utf-8").replace("\r", ""))
+        except UnicodeDecodeError:
+            return None
+        pos = end + 1
+        if cand:
+            header = cand
+            break
+    if header is None:
+        return None
+    delim = _sniff(header)
+    names = [c.strip().strip('"').strip().lower() for c in header.split(delim)]
+    idx, form = _columns(names, f"{source}:{line_no}")
+    buf = io.BytesIO(raw)
+    buf.seek(min(pos, len(raw)))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            data = np.loadtxt(buf, delimiter=delim, comments="#", dtype=float, ndmin=2,
+                              quotechar='"', encoding="utf-8")
+        except (ValueError, UnicodeDecodeError):
+            return None
+    if data.shape[0] == 0 or data.shape[1] != len(names):
+        return None
+    head = raw[:pos]
+    del raw, buf
+
+    def text() -> tuple[str, int]:
+        s = path.read_bytes().decode("utf-8", errors="replace")
+        return s, len(head.decode("utf-8", errors="replace"))
+
+    lines = _Lines(text, 0, line_no + 1, data.shape[0])
+    return _build_path(data, names, idx, form, lines, source, units, angles, fc)
 
 
 def _check_options(units: str, angles: str, fc: float) -> None:
@@ -234,13 +306,16 @@ def _columns(names: list[str], where: str) -> tuple[dict[str, int], str]:
 class _Lines:
     """File line numbers of the data rows, computed only when a message needs them."""
 
-    def __init__(self, text: str, body_start: int, first_line: int, n_rows: int,
-                 numbers: list[int] | None = None) -> None:
+    def __init__(self, text: str | Callable[[], tuple[str, int]], body_start: int,
+                 first_line: int, n_rows: int, numbers: list[int] | None = None) -> None:
+        # text: the file's text, or a function giving (text, body_start) when first needed
         self._text, self._start, self._first, self._n = text, body_start, first_line, n_rows
         self._map: list[int] | None = numbers
 
     def _build(self) -> list[int]:
         if self._map is None:
+            if callable(self._text):
+                self._text, self._start = self._text()
             out = []
             body = self._text[self._start:]
             for off, line in enumerate(body.split("\n")):
@@ -361,7 +436,12 @@ def parse_csv_text(text: str, source: str, *, units: str = "m", angles: str = "r
         raise PathFileError("header only: no data rows", where=hwhere,
                             fix="add one row per pose below the header")
     lines = _Lines(text, body_start, first, data.shape[0], numbers)
+    return _build_path(data, names, idx, form, lines, source, units, angles, fc)
 
+
+def _build_path(data: F, names: list[str], idx: dict[str, int], form: str, lines: _Lines,
+                source: str, units: str, angles: str, fc: float) -> PosePath:
+    """Poses and times from the parsed table (finite cells, orientation, monotonic t)."""
     bad = ~np.isfinite(data)
     if bad.any():
         r, c = np.argwhere(bad)[0]
@@ -388,9 +468,9 @@ def parse_csv_text(text: str, source: str, *, units: str = "m", angles: str = "r
                                 f"{ORIENTATION_COLUMNS[form][c]}",
                                 fix="rx, ry, rz are axis * angle in radians (--angles deg for "
                                     "degrees)")
-        R = rotvec_to_matrix(cols * ang)
+        R = None  # built block by block below (bounded memory on long files)
     elif form == "rpy":
-        R = rpy_to_matrix(cols * ang)
+        R = None
     elif form == "quat":
         R = _quat(cols, lines, source, notes)
     else:
@@ -411,7 +491,16 @@ def parse_csv_text(text: str, source: str, *, units: str = "m", angles: str = "r
         t = np.arange(N, dtype=float) / float(fc)
         t_given = False
     _check_not_mm(p, source, "--units mm")
-    T = trajgen.poses(R, p)
+    if R is not None:
+        T = trajgen.poses(R, p)
+    else:
+        conv = rotvec_to_matrix if form == "rotvec" else rpy_to_matrix
+        T = np.zeros((N, 4, 4))
+        T[:, 3, 3] = 1.0
+        T[:, :3, 3] = p
+        for a in range(0, N, _POSE_BLOCK):
+            b = min(a + _POSE_BLOCK, N)
+            T[a:b, :3, :3] = conv(cols[a:b] * ang)
     return PosePath(T=T, t=t, source=source, t_given=t_given, notes=tuple(notes))
 
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections import defaultdict
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any
@@ -127,7 +128,7 @@ def analyse(robot: Robot, T_req: NDArray[np.float64], t: NDArray[np.float64], tr
     eps = np.asarray(tol.eps)
     qd = np.asarray(tol.qdot_max)
     bound = qd / fc * (1.0 + STEP_MARGIN)
-    per_row: list[list[str]] = [[] for _ in range(N)]
+    per_row: defaultdict[int, list[str]] = defaultdict(list)  # only rows with events
     events: list[dict[str, Any]] = []
     tt = t.tolist()
 
@@ -182,13 +183,16 @@ def analyse(robot: Robot, T_req: NDArray[np.float64], t: NDArray[np.float64], tr
     warnings: list[str] = []
     if N > 1:
         dq = np.diff(q, axis=0)
-        adq = np.abs(dq)
+        # jump: the one-step change of velocity alone exceeds the bound (computed first, then
+        # dq becomes |dq| in place: long paths keep two (N, 6) temporaries, not five)
+        big_acc = np.empty(dq.shape, dtype=bool)
+        big_acc[0] = np.abs(dq[0]) > bound
+        big_acc[1:] = np.abs(np.diff(dq, axis=0)) > bound
+        adq = np.abs(dq, out=dq)
         max_step = adq.max(axis=0)
         over = adq > bound
-        acc = np.zeros_like(adq)
-        acc[1:] = np.abs(np.diff(dq, axis=0))
-        acc[0] = adq[0]
-        is_jump = over & (acc > bound)
+        is_jump = over & big_acc
+        del big_acc
         for h in range(6):
             for a, b in runs(is_jump[:, h]):
                 ev(a + 1, "jump", joint=_JOINT[h], end=b + 1, value=float(adq[a:b + 1, h].max()),
@@ -199,7 +203,9 @@ def analyse(robot: Robot, T_req: NDArray[np.float64], t: NDArray[np.float64], tr
                 for n in range(a + 2, b + 2):
                     if "speed_limit" not in per_row[n]:
                         per_row[n].append("speed_limit")
-        r, h = np.unravel_index(int(np.argmax(adq / bound)), adq.shape)
+        rows = adq.argmax(axis=0)
+        h = int(np.argmax(max_step / bound))
+        r = int(rows[h])
         worst = {"step": int(r) + 1, "joint": _JOINT[h], "value": float(adq[r, h]),
                  "limit": float(bound[h])}
         if over.any():
@@ -237,7 +243,9 @@ def analyse(robot: Robot, T_req: NDArray[np.float64], t: NDArray[np.float64], tr
                           f"range(s); first at step {unreachable[0]['start']}")
     mid = _midpoint_deviation(robot, q, T_req, tool, unreach)
     events.sort(key=lambda e: (e["step"], EVENT_KINDS.index(e["kind"])))
-    row_events = ["|".join(sorted(k, key=EVENT_KINDS.index)) for k in per_row]
+    row_events = [""] * N
+    for n, kinds in per_row.items():
+        row_events[n] = "|".join(sorted(kinds, key=EVENT_KINDS.index))
     return Analysis(events, row_events, unreachable, max_step, max_step * fc, bound, worst,
                     fk_pos, fk_rot, fb_res, mid, violations, warnings)
 

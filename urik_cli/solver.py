@@ -403,14 +403,22 @@ def unwrap_joints(qw: NDArray[np.float64], robot: Robot,
     qw = np.asarray(qw, dtype=float)
     if qw.shape[0] == 0:
         return qw.copy()
-    d = wrap_to_pi(np.diff(qw, axis=0))
     first = qw[0].copy()
     if start_q is not None:
         sq = np.asarray(start_q, dtype=float)
         first = sq + wrap_to_pi(qw[0] - sq)
-    approx = first + np.concatenate([np.zeros((1, 6)), np.cumsum(d, axis=0)])
-    turns = np.round((approx - qw) / _TWO_PI)
-    q = qw + _TWO_PI * turns
+    # q = qw + 2 pi * round((first + cumsum(wrapped steps) - qw) / 2 pi), built in one buffer
+    q = np.empty_like(qw)
+    q[0] = 0.0
+    np.subtract(qw[1:], qw[:-1], out=q[1:])
+    q[1:] = wrap_to_pi(q[1:])
+    np.cumsum(q, axis=0, out=q)
+    q += first
+    q -= qw
+    q *= 1.0 / _TWO_PI
+    np.round(q, out=q)
+    q *= _TWO_PI
+    q += qw
     if start_q is None:
         lo, hi = robot.lower, robot.upper
         qmin, qmax = q.min(axis=0), q.max(axis=0)
