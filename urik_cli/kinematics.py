@@ -263,15 +263,23 @@ def ik_branch(
     C = s1 * zx - c1 * zy
     w6 = (px * s1 - py * c1 - d4) / d6  # eq. (6) argument, checked only
     bad_wr = np.abs(w6) > 1.0 + 1e-9
-    q5 = j * np.arctan2(np.hypot(A, B), C)
-    s5, c5 = np.sin(q5), np.cos(q5)
+    h = np.hypot(A, B)
+    q5 = j * np.arctan2(h, C)
+    rho = np.hypot(h, C)  # = 1 up to rounding: (A, B, C) is a row of a rotation
+    s5, c5 = j * h / rho, C / rho  # sin, cos of q5 without evaluating them
     exact_wrist = None
     if q6 is None:
         q6 = np.arctan2(-j * B, j * A)  # eq. (8), sgn(s5) = j
-        exact_wrist = np.hypot(A, B) < _S5_EXACT
+        exact_wrist = h < _S5_EXACT
+        hs = np.where(h > 0.0, h, 1.0)
+        s6, c6 = -j * B / hs, j * A / hs
+        if not (h > 0.0).all():  # exactly singular: the unit vector of the q6 atan2 chose
+            flat = np.broadcast_to(h, np.broadcast_shapes(h.shape, q6.shape)) == 0.0
+            s6 = np.where(flat, np.sin(q6), s6)
+            c6 = np.where(flat, np.cos(q6), c6)
     else:
         q6 = np.asarray(q6, dtype=float) + 0.0 * q5
-    s6, c6 = np.sin(q6), np.cos(q6)
+        s6, c6 = np.sin(q6), np.cos(q6)
 
     # O4 = O5 - d5 z4, z4 = -(s6 x6 + c6 y6); x4 = c5 (c6 x6 - s6 y6) - s5 z6
     o4x = p5x + d5 * (s6 * xx + c6 * yx)
@@ -280,7 +288,9 @@ def ik_branch(
     x4x = c5 * (c6 * xx - s6 * yx) - s5 * zx
     x4y = c5 * (c6 * xy - s6 * yy) - s5 * zy
     x4z = c5 * (c6 * xz - s6 * yz) - s5 * zz
-    q234 = np.arctan2(x4z, c1 * x4x + s1 * x4y)
+    x4c = c1 * x4x + s1 * x4y
+    q234 = np.arctan2(x4z, x4c)
+    s234 = x4z / np.hypot(x4z, x4c)
 
     # eq. (9): O3 in frame 1 (x1 = [c1, s1, 0], y1 = [0, 0, 1]); planar 2R of eqs. (10)-(11)
     u = c1 * o4x + s1 * o4y
@@ -295,15 +305,22 @@ def ik_branch(
     opc = np.clip(one_plus_c3, 0.0, 2.0)
     # eq. (10) in atan2 form: q3 = k * 2 atan2(sqrt(1 - c3), sqrt(1 + c3))
     q3 = k * 2.0 * np.arctan2(np.sqrt(omc), np.sqrt(opc))
-    s3, c3 = np.sin(q3), np.cos(q3)
+    # sin, cos of q3 = 2 k atan2(sqrt(omc), sqrt(opc)) in closed form
+    den = omc + opc
+    s3 = k * 2.0 * np.sqrt(omc * opc) / den
+    c3 = (opc - omc) / den
     m = a2 + a3 * c3
-    q2 = np.arctan2(-a3 * s3 * u + m * v, m * u + a3 * s3 * v)  # eq. (11)
+    Y = -a3 * s3 * u + m * v
+    X = m * u + a3 * s3 * v
+    q2 = np.arctan2(Y, X)  # eq. (11)
     q4 = q234 - q2 - q3  # eq. (12)
 
     q = wrap_to_pi(np.stack(np.broadcast_arrays(q1, q2, q3, q4, q5, q6), axis=-1))
-    c2 = np.cos(q[..., 1])
-    c23 = np.cos(q[..., 1] + q[..., 2])
-    P3 = (a2 * c2 + a3 * c23 + d5 * np.sin(q234)) / abs(a2)
+    n = np.hypot(X, Y)
+    ns = np.where(n > 0.0, n, 1.0)
+    c2, s2 = np.where(n > 0.0, X / ns, 1.0), Y / ns
+    c23 = c2 * c3 - s2 * s3
+    P3 = (a2 * c2 + a3 * c23 + d5 * s234) / abs(a2)
     P = np.stack(np.broadcast_arrays(s3, s5, P3), axis=-1)
     reason = np.where(bad_sh, REASON_SHOULDER,
                       np.where(bad_wr, REASON_WRIST, np.where(bad_el, REASON_ELBOW, REASON_OK)))
