@@ -227,9 +227,11 @@ def ik_branch(
     j: ArrayLike,
     k: ArrayLike,
     q6: ArrayLike | None = None,
-) -> tuple[FloatArray, FloatArray, NDArray[np.int8]]:
+    trig: bool = False,
+) -> tuple:
     """Closed-form IK (eqs. 1-12) of flange poses ``T06`` (..., 4, 4) on branches (i, j, k)
-    (arrays broadcast against ``T06.shape[:-2]``).
+    (arrays broadcast against ``T06.shape[:-2]``). With ``trig`` a fourth result holds
+    (cos q1..q6, sin q1..q6), shape (..., 12), at no extra trigonometry.
 
     With ``q6`` given, q6 is not solved from eq. (8) but imposed, and q2, q3, q4 follow from the
     closure of the planar 3R (4-bar at q5 = 0): this is Solve4Bar of Algorithm 1.
@@ -325,11 +327,24 @@ def ik_branch(
     reason = np.where(bad_sh, REASON_SHOULDER,
                       np.where(bad_wr, REASON_WRIST, np.where(bad_el, REASON_ELBOW, REASON_OK)))
     reason = np.broadcast_to(reason, q.shape[:-1]).astype(np.int8)
+    fix = None
     if exact_wrist is not None:
         fix = np.broadcast_to(exact_wrist, reason.shape) & (reason == REASON_ELBOW)
         if fix.any():
             _free_q6(robot, T, i, j, k, q, P, reason, fix)
-    return q, P, reason
+        else:
+            fix = None
+    if not trig:
+        return q, P, reason
+    # cos and sin of the six joints (..., 12) from what the solve already has
+    c234 = x4c / np.hypot(x4z, x4c)
+    s23 = s2 * c3 + c2 * s3
+    c4 = c234 * c23 + s234 * s23
+    s4 = s234 * c23 - c234 * s23
+    CS = np.stack(np.broadcast_arrays(c1, c2, c3, c4, c5, c6, s1, s2, s3, s4, s5, s6), axis=-1)
+    if fix is not None:  # the free-q6 rows were re-solved: their trig from their joints
+        CS[fix] = np.concatenate([np.cos(q[fix]), np.sin(q[fix])], axis=-1)
+    return q, P, reason, CS
 
 
 def _free_q6(robot: Robot, T, i, j, k, q, P, reason, fix) -> None:
@@ -377,14 +392,16 @@ _J = np.array([1.0, -1.0]).reshape(1, 2, 1)
 _K = np.array([1.0, -1.0]).reshape(1, 1, 2)
 
 
-def ik_all(robot: Robot, T06: ArrayLike) -> tuple[FloatArray, FloatArray, NDArray[np.int8]]:
+def ik_all(robot: Robot, T06: ArrayLike, trig: bool = False) -> tuple:
     """All 8 branches of flange poses (N, 4, 4), in `BRANCHES` order: shapes (N, 8, 6),
-    (N, 8, 3), (N, 8). Broadcasting i (2,1,1), j (1,2,1), k (1,1,2) computes q1 on 2 branches,
-    q5, q6 and q234 on 4 and only the elbow on all 8."""
+    (N, 8, 3), (N, 8) (and (N, 8, 12) cos/sin with ``trig``). Broadcasting i (2,1,1),
+    j (1,2,1), k (1,1,2) computes q1 on 2 branches, q5, q6 and q234 on 4 and only the elbow on
+    all 8."""
     T = _as_poses(T06)
     N = T.shape[0]
-    q, P, reason = ik_branch(robot, T[:, None, None, None], _I, _J, _K)
-    return q.reshape(N, 8, 6), P.reshape(N, 8, 3), reason.reshape(N, 8)
+    out = ik_branch(robot, T[:, None, None, None], _I, _J, _K, trig=trig)
+    shapes = ((N, 8, 6), (N, 8, 3), (N, 8), (N, 8, 12))
+    return tuple(a.reshape(s) for a, s in zip(out, shapes))
 
 
 def factors(robot: Robot, q: ArrayLike) -> FloatArray:

@@ -361,11 +361,10 @@ def _solve_nearest(robot, T06, start, q_out, ind_out, P_out, reason_out) -> None
     prev_q8 = None
     for n0 in range(0, N, _CHUNK):
         m = min(n0 + _CHUNK, N)
-        q8, P8, r8 = _all_branches(robot, T06[n0:m])
+        q8, P8, r8, cs = ik_all(robot, T06[n0:m], trig=True)
         # chordal joint distance D[n, a, c] = sum_h 2 (1 - cos(q8[n, c, h] - q8[n-1, a, h]))
         # (= |wrap(dq)|^2 to fourth order; monotonic per joint): one batched 8x12 @ 12x8
         # product per pose instead of 8x8x6 wrapped differences
-        cs = np.concatenate([np.cos(q8), np.sin(q8)], axis=2)  # (n, 8, 12)
         if prev_q8 is None:
             prev_cs = np.concatenate([cs[:1], cs[:-1]], axis=0)
         else:
@@ -471,9 +470,10 @@ def solve_reference(robot: Robot, T: ArrayLike, opts: SolveOptions,
     fb = np.zeros(N, dtype=bool)
     walker = _Walker(robot, opts, q_w)
     cur = start
+    prev_cs = np.zeros(12)  # cos/sin of the previous selected joints (nearest)
     for n in range(N):
-        q8, P8, r8 = _all_branches(robot, T06[n:n + 1])
-        q8, P8, r8 = q8[0], P8[0], r8[0]
+        q8, P8, r8, cs8 = ik_all(robot, T06[n:n + 1], trig=True)
+        q8, P8, r8, cs8 = q8[0], P8[0], r8[0], cs8[0]
         b = int(branch_index(*cur))
         if opts.strategy == "fixed":
             best = b
@@ -481,9 +481,7 @@ def solve_reference(robot: Robot, T: ArrayLike, opts: SolveOptions,
             if n == 0:
                 best = b
             else:
-                cs = np.concatenate([np.cos(q8), np.sin(q8)], axis=1)
-                prev = np.concatenate([np.cos(q_w[n - 1]), np.sin(q_w[n - 1])])
-                d = -(cs @ prev)  # chordal distance, as in _solve_nearest
+                d = -(cs8 @ prev_cs)  # chordal distance, as in _solve_nearest
                 if (r8 == REASON_OK).any():
                     d = np.where(r8 == REASON_OK, d, np.inf)
                 best = int(np.argmin(d))
@@ -503,6 +501,7 @@ def solve_reference(robot: Robot, T: ArrayLike, opts: SolveOptions,
                 rows = _rows_for(cur, P8, r8, eps)
                 best = walker.pick(n, rows, q8, r8)
         q_w[n], P[n], reason[n] = q8[best], P8[best], r8[best]
+        prev_cs = cs8[best]
         cur = tuple(int(v) for v in BRANCHES[best])
         ind[n] = cur
     q = unwrap_joints(q_w, robot, opts.start_q)
