@@ -47,6 +47,7 @@ SELECTIONS = ("predicted", "previous")
 _TWO_PI = 2.0 * math.pi
 _CHUNK = 8192  # poses per vectorised pass (bounds memory on long paths)
 _BLOCK = 64  # poses per all-branch block inside a singular window
+_TIE = 1e-12  # chordal distances this close count as equal (nearest, Algorithm 2)
 _WRIST_EPS_SHOULDER = 1e-7  # eps' next to the shoulder singularity (see _Walker.wrist_eps)
 
 
@@ -373,7 +374,9 @@ def _solve_nearest(robot, T06, start, q_out, ind_out, P_out, reason_out) -> None
         reach = r8 == REASON_OK
         any_reach = reach.any(axis=1)
         D = np.where((reach | ~any_reach[:, None])[:, None, :], D, np.inf)
-        nxt = np.argmin(D, axis=2).tolist()
+        # ties (candidates that coincide, e.g. both wrist branches at q5 = 0 exactly) go to the
+        # lowest branch row, whatever the last bit of the summation order
+        nxt = np.argmax(D <= D.min(axis=2, keepdims=True) + _TIE, axis=2).tolist()
         rows = np.empty(m - n0, dtype=np.intp)
         start_row = 0
         if n0 == 0:
@@ -484,7 +487,7 @@ def solve_reference(robot: Robot, T: ArrayLike, opts: SolveOptions,
                 d = -(cs8 @ prev_cs)  # chordal distance, as in _solve_nearest
                 if (r8 == REASON_OK).any():
                     d = np.where(r8 == REASON_OK, d, np.inf)
-                best = int(np.argmin(d))
+                best = int(np.argmax(d <= d.min() + _TIE))
         else:
             Pi = P8[b]
             if r8[b] == REASON_OK and np.all(np.abs(Pi) >= eps):
