@@ -97,8 +97,8 @@ def _midpoint_deviation(robot: Robot, q: NDArray[np.float64], T_req: NDArray[np.
         b = min(a + _BLOCK, N - 1)  # steps a..b-1 join rows n and n+1
         Tm = fk(robot, 0.5 * (q[a + 1:b + 1] + q[a:b]), tool)
         pm = 0.5 * (T_req[a + 1:b + 1, :3, 3] + T_req[a:b, :3, 3])
-        qa = matrix_to_quat(T_req[a:b, :3, :3])
-        qb = matrix_to_quat(T_req[a + 1:b + 1, :3, :3])
+        Q = matrix_to_quat(T_req[a:b + 1, :3, :3])  # rows a..b, each converted once
+        qa, qb = Q[:-1], Q[1:]
         qb = qb * np.where(np.sum(qa * qb, axis=1) < 0, -1.0, 1.0)[:, None]
         Rm = quat_to_matrix(qa + qb)
         pos = np.linalg.norm(Tm[:, :3, 3] - pm, axis=1)
