@@ -70,6 +70,10 @@ def _indices(text: str | None) -> tuple[int, int, int] | None:
     return tuple(int(x) for x in v)  # type: ignore[return-value]
 
 
+def _tool(text: str | None) -> tuple[float, ...] | None:
+    return _floats(text, "--tool", (3, 6), "0,0,0.051")
+
+
 def _robot(name: str | None, robot_file: Path | None):
     from .pipeline import resolve_robot
 
@@ -129,7 +133,7 @@ def fk(
     qv = np.array(_floats(q, "--q", 6, "0,-1.5708,1.5708,-1.5708,-1.5708,0"))
     if deg:
         qv = np.radians(qv)
-    Tt = tool_matrix(_floats(tool, "--tool", (3, 6), "0,0,0.05"))
+    Tt = tool_matrix(_tool(tool))
     T = fk_(r, qv, Tt)
     render.fk_result(r, qv, T, factors(r, qv), as_json)
 
@@ -158,7 +162,7 @@ def ik(
     T = np.eye(4)
     T[:3, :3] = rotvec_to_matrix(np.array(p[3:]))
     T[:3, 3] = p[:3]
-    Tt = tool_matrix(_floats(tool, "--tool", (3, 6), "0,0,0.05"))
+    Tt = tool_matrix(_tool(tool))
     tol = epsilon(r, fc)
     sol = ik_(r, T, tool=Tt)
     Tb = fk_(r, sol.q[0], Tt)
@@ -227,7 +231,7 @@ def solve(
         eps=_floats(eps, "--eps", 3, "6.283e-3,6.283e-3,2.23e-2"),  # type: ignore[arg-type]
         eps_wrist=eps_wrist, start_indices=_indices(start_indices),
         start_q=_floats(start_q, "--start-q", 6, "0,-1.57,1.57,-1.57,-1.57,0"),
-        tool=_floats(tool, "--tool", (3, 6), "0,0,0.051"),
+        tool=_tool(tool),
         units=units, angles=angles, history=history,
     )
     console = _console()
@@ -354,7 +358,7 @@ def compare(
 
     req = SolveRequest(robot=robot, robot_file=robot_file, fc=fc,
                        start_indices=_indices(start_indices),
-                       tool=_floats(tool, "--tool", (3, 6), "0,0,0.051"), units=units,
+                       tool=_tool(tool), units=units,
                        angles=angles)
     target = out or default_out_dir(path)
     result = cmp.compare_path(path, req, target, plot=plot)
@@ -382,7 +386,7 @@ def stream(
 
     run_stream(sys.stdin, sys.stdout, robot=_robot(robot, robot_file), fc=fc,
                start_indices=_indices(start_indices),
-               start_q=_floats(start_q, "--start-q", 6), tool=_floats(tool, "--tool", (3, 6)),
+               start_q=_floats(start_q, "--start-q", 6), tool=_tool(tool),
                units=units, angles=angles, select=select, history=history,
                qdot_max=_floats(qdot_max, "--qdot-max", (1, 6), "3.1416"),
                eps=_floats(eps, "--eps", 3, "6.283e-3,6.283e-3,2.23e-2"), eps_wrist=eps_wrist)

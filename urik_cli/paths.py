@@ -183,6 +183,33 @@ def read_csv_path(path: str | Path, *, units: str = "m", angles: str = "rad",
     return parse_csv_text(_read_text(path), str(path), units=units, angles=angles, fc=fc)
 
 
+def _find_header(buf: str | bytes, pos: int) -> tuple[str | None, int, int]:
+    """The first line of ``buf`` from offset ``pos`` that is not blank or a comment:
+    (header text or None, its 1-based line number, offset just after it). Bytes are decoded
+    line by line (UnicodeDecodeError propagates)."""
+    nl = "\n" if isinstance(buf, str) else b"\n"
+    line_no = 0
+    while pos < len(buf):
+        end = buf.find(nl, pos)  # type: ignore[arg-type]
+        end = len(buf) if end < 0 else end
+        line_no += 1
+        line = buf[pos:end]
+        text = line if isinstance(line, str) else line.decode("utf-8")
+        pos = end + 1
+        cand = _strip_comment(text.replace("\r", ""))
+        if cand:
+            return cand, line_no, pos
+    return None, line_no, pos
+
+
+def _parse_header(header: str, where: str) -> tuple[str, list[str], dict[str, int], str]:
+    """Delimiter, column names, column index and orientation form of a header line."""
+    delim = _sniff(header)
+    names = [c.strip().strip('"').strip().lower() for c in header.split(delim)]
+    idx, form = _columns(names, where)
+    return delim, names, idx, form
+
+
 def _csv_from_bytes(path: Path, source: str, units: str, angles: str, fc: float
                     ) -> PosePath | None:
     """The fast path of `read_csv_path`, or None where it does not apply (the text path then
@@ -192,25 +219,13 @@ def _csv_from_bytes(path: Path, source: str, units: str, angles: str, fc: float
         raw = path.read_bytes()
     except OSError as e:
         raise PathFileError(f"cannot read: {e.strerror}", where=source) from None
-    bom = 3 if raw.startswith(b"\xef\xbb\xbf") else 0
-    pos, line_no, header = bom, 0, None
-    while pos < len(raw) and line_no < 10000:
-        end = raw.find(b"\n", pos)
-        end = len(raw) if end < 0 else end
-        line_no += 1
-        try:
-            cand = _strip_comment(raw[pos:end].decode("utf-8").replace("\r", ""))
-        except UnicodeDecodeError:
-            return None
-        pos = end + 1
-        if cand:
-            header = cand
-            break
+    try:
+        header, line_no, pos = _find_header(raw, 3 if raw.startswith(b"\xef\xbb\xbf") else 0)
+    except UnicodeDecodeError:
+        return None
     if header is None:
         return None
-    delim = _sniff(header)
-    names = [c.strip().strip('"').strip().lower() for c in header.split(delim)]
-    idx, form = _columns(names, f"{source}:{line_no}")
+    delim, names, idx, form = _parse_header(header, f"{source}:{line_no}")
     buf = io.BytesIO(raw)
     buf.seek(min(pos, len(raw)))
     with warnings.catch_warnings():
@@ -394,26 +409,14 @@ def parse_csv_text(text: str, source: str, *, units: str = "m", angles: str = "r
     _check_options(units, angles, fc)
     if text.startswith("\ufeff"):
         text = text[1:]
-    # header = first line that is not blank or a comment
-    pos, line_no, header = 0, 0, None
     n = len(text)
-    while pos < n:
-        end = text.find("\n", pos)
-        end = n if end < 0 else end
-        line_no += 1
-        cand = _strip_comment(text[pos:end].replace("\r", ""))
-        pos = end + 1
-        if cand:
-            header = cand
-            break
+    header, line_no, pos = _find_header(text, 0)
     if header is None:
         raise PathFileError("empty file (no header, no data)", where=source,
                             fix="first line: the column names, e.g. t,x,y,z,rx,ry,rz "
                                 f"({_accepted()})")
     hwhere = f"{source}:{line_no}"
-    delim = _sniff(header)
-    names = [c.strip().strip('"').strip().lower() for c in header.split(delim)]
-    idx, form = _columns(names, hwhere)
+    delim, names, idx, form = _parse_header(header, hwhere)
     body_start, first = min(pos, n), line_no + 1
 
     with warnings.catch_warnings():
