@@ -113,10 +113,6 @@ def flange_poses(T: ArrayLike, tool: ArrayLike | None) -> NDArray[np.float64]:
     return T if Tt is None else T @ np.linalg.inv(Tt)
 
 
-def _all_branches(robot: Robot, T06: NDArray[np.float64]):
-    return ik_all(robot, T06)
-
-
 def choose_start(robot: Robot, T0: NDArray[np.float64], opts: SolveOptions
                  ) -> tuple[tuple[int, int, int], str]:
     """Start branch: ``start_indices``, else the branch of ``start_q`` (measured joints), else the
@@ -124,7 +120,7 @@ def choose_start(robot: Robot, T0: NDArray[np.float64], opts: SolveOptions
     if opts.start_indices is not None:
         src = opts.start_source or "--start-indices"
         return tuple(int(v) for v in opts.start_indices), f"start indices given ({src})"
-    q8, _, r8 = _all_branches(robot, T0[None])
+    q8, _, r8 = ik_all(robot, T0[None])
     q8, r8 = q8[0], r8[0]
     if opts.start_q is not None:
         ref = np.asarray(opts.start_q, dtype=float)
@@ -316,7 +312,7 @@ def _solve_switch(robot: Robot, T06: np.ndarray, start: tuple[int, int, int], op
         # sequential window (Alg. 1 lines 9-24), all branches of a block precomputed
         while n < N:
             e = min(n + _BLOCK, N)
-            q8, P8, r8 = _all_branches(robot, T06[n:e])
+            q8, P8, r8 = ik_all(robot, T06[n:e])
             left = False
             for s in range(e - n):
                 b = branch_index(*cur)
