@@ -553,6 +553,9 @@ def bench_peers(repeat: int, n_poses: int) -> None:
 
 
 # --------------------------------------------------------------------------- main
+SECTIONS = ("samples", "stream", "startup", "marginal", "long", "peers")
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if argv[:1] == ["--child"]:
@@ -563,19 +566,28 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--poses", type=int, default=1_000_000, help="length of the long path")
     ap.add_argument("--peer-poses", type=int, default=21_008,
                     help="poses the peers solve (default: one forward + backward loop)")
+    ap.add_argument("--only", default=",".join(SECTIONS),
+                    help=f"comma-separated sections to run (default all: {','.join(SECTIONS)})")
     a = ap.parse_args(argv)
+    only = {x.strip() for x in a.only.split(",")}
+    if only - set(SECTIONS):
+        ap.error(f"unknown section(s) {sorted(only - set(SECTIONS))}; known: {SECTIONS}")
     t_all = time.perf_counter()
     machine()
-    bench_samples(a.repeat)
-    bench_stream(a.repeat)
-    bench_stream_pipe()
-    bench_startup(a.repeat)
+    if "samples" in only:
+        bench_samples(a.repeat)
+    if "stream" in only:
+        bench_stream(a.repeat)
+        bench_stream_pipe()
+    if "startup" in only:
+        bench_startup(a.repeat)
     with tempfile.TemporaryDirectory(prefix="urik-bench-") as d:
         tmp = Path(d)
-        bench_marginal(a.repeat, 10_000, 100_000 if a.quick else 300_000, tmp)
-        if not a.quick:
+        if "marginal" in only:
+            bench_marginal(a.repeat, 10_000, 100_000 if a.quick else 300_000, tmp)
+        if "long" in only and not a.quick:
             bench_long(a.poses, max(1, min(a.repeat, 2)), tmp)
-    if not a.quick:
+    if "peers" in only and not a.quick:
         bench_peers(max(1, min(a.repeat, 3)), a.peer_poses)
     print(f"\n(bench wall time {time.perf_counter() - t_all:.0f} s)")
     return 0

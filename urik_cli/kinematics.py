@@ -43,6 +43,7 @@ __all__ = [
     "ik",
     "ik_branch",
     "ik_all",
+    "ik_all_terms",
     "factors",
     "det_jacobian",
     "classify",
@@ -242,11 +243,48 @@ def ik_branch(
     i = np.asarray(i, dtype=float)
     j = np.asarray(j, dtype=float)
     k = np.asarray(k, dtype=float)
+    e = _ik_terms(robot, _components(T), i, j, k, q6, trig)
+    q = wrap_to_pi(np.stack(np.broadcast_arrays(*e["q"]), axis=-1))
+    P = np.stack(np.broadcast_arrays(*e["P"]), axis=-1)
+    reason = np.broadcast_to(_reason(e), q.shape[:-1]).astype(np.int8)
+    fix = None
+    if e["exact_wrist"] is not None:
+        fix = np.broadcast_to(e["exact_wrist"], reason.shape) & (reason == REASON_ELBOW)
+        if fix.any():
+            _free_q6(robot, T, i, j, k, q, P, reason, fix)
+        else:
+            fix = None
+    if not trig:
+        return q, P, reason
+    # cos and sin of the six joints (..., 12) from what the solve already has
+    CS = np.stack(np.broadcast_arrays(*e["c"], *e["s"]), axis=-1)
+    if fix is not None:  # the free-q6 rows were re-solved: their trig from their joints
+        CS[fix] = np.concatenate([np.cos(q[fix]), np.sin(q[fix])], axis=-1)
+    return q, P, reason, CS
+
+
+def _reason(e: dict) -> NDArray:
+    """Reason code of `_ik_terms` results (broadcast shape, not yet int8)."""
+    return np.where(e["bad_sh"], REASON_SHOULDER,
+                    np.where(e["bad_wr"], REASON_WRIST,
+                             np.where(e["bad_el"], REASON_ELBOW, REASON_OK)))
+
+
+def _components(T: FloatArray) -> FloatArray:
+    """The 12 entries of the top 3 rows of poses (..., 4, 4) as one contiguous (3, 4, ...)
+    array: every entry is then a contiguous array over the poses (numpy's inner loops run
+    ~5x faster on those than on the strided entries of the stacked matrices)."""
+    return np.ascontiguousarray(np.moveaxis(T[..., :3, :], (-2, -1), (0, 1)))
+
+
+def _ik_terms(robot: Robot, E: FloatArray, i, j, k, q6, trig: bool = True) -> dict:
+    """The closed form of `ik_branch` (eqs. 1-12) on pose entries ``E`` (3, 4, ...) (see
+    `_components`), nothing stacked: joints q1..q6 (q1, q4 not wrapped), their cos and sin
+    (with ``trig``), P1..P3 and the reason masks, each in its own broadcast shape. With
+    i (2,1,1,1), j (1,2,1,1), k (1,1,2,1) against (N,) entries, q1 is solved on 2 branches,
+    q5, q6 and the elbow's reach on 4, and only q2, q3, q4 on all 8."""
     a2, a3, d1, d4, d5, d6 = robot.a2, robot.a3, robot.d1, robot.d4, robot.d5, robot.d6
-    xx, xy, xz = T[..., 0, 0], T[..., 1, 0], T[..., 2, 0]
-    yx, yy, yz = T[..., 0, 1], T[..., 1, 1], T[..., 2, 1]
-    zx, zy, zz = T[..., 0, 2], T[..., 1, 2], T[..., 2, 2]
-    px, py, pz = T[..., 0, 3], T[..., 1, 3], T[..., 2, 3]
+    (xx, yx, zx, px), (xy, yy, zy, py), (xz, yz, zz, pz) = E
 
     # eq. (1): wrist point O5
     p5x = px - d6 * zx
@@ -265,9 +303,10 @@ def ik_branch(
     C = s1 * zx - c1 * zy
     w6 = (px * s1 - py * c1 - d4) / d6  # eq. (6) argument, checked only
     bad_wr = np.abs(w6) > 1.0 + 1e-9
-    h = np.hypot(A, B)
+    hh = A * A + B * B  # (sqrt of sums of squares: np.hypot costs ~20 ns per value)
+    h = np.sqrt(hh)
     q5 = j * np.arctan2(h, C)
-    rho = np.hypot(h, C)  # = 1 up to rounding: (A, B, C) is a row of a rotation
+    rho = np.sqrt(hh + C * C)  # = 1 up to rounding: (A, B, C) is a row of a rotation
     s5, c5 = j * h / rho, C / rho  # sin, cos of q5 without evaluating them
     exact_wrist = None
     if q6 is None:
@@ -292,7 +331,8 @@ def ik_branch(
     x4z = c5 * (c6 * xz - s6 * yz) - s5 * zz
     x4c = c1 * x4x + s1 * x4y
     q234 = np.arctan2(x4z, x4c)
-    s234 = x4z / np.hypot(x4z, x4c)
+    n234 = np.sqrt(x4z * x4z + x4c * x4c)
+    s234, c234 = x4z / n234, x4c / n234
 
     # eq. (9): O3 in frame 1 (x1 = [c1, s1, 0], y1 = [0, 0, 1]); planar 2R of eqs. (10)-(11)
     u = c1 * o4x + s1 * o4y
@@ -317,34 +357,19 @@ def ik_branch(
     q2 = np.arctan2(Y, X)  # eq. (11)
     q4 = q234 - q2 - q3  # eq. (12)
 
-    q = wrap_to_pi(np.stack(np.broadcast_arrays(q1, q2, q3, q4, q5, q6), axis=-1))
-    n = np.hypot(X, Y)
+    n = np.sqrt(X * X + Y * Y)
     ns = np.where(n > 0.0, n, 1.0)
     c2, s2 = np.where(n > 0.0, X / ns, 1.0), Y / ns
     c23 = c2 * c3 - s2 * s3
     P3 = (a2 * c2 + a3 * c23 + d5 * s234) / abs(a2)
-    P = np.stack(np.broadcast_arrays(s3, s5, P3), axis=-1)
-    reason = np.where(bad_sh, REASON_SHOULDER,
-                      np.where(bad_wr, REASON_WRIST, np.where(bad_el, REASON_ELBOW, REASON_OK)))
-    reason = np.broadcast_to(reason, q.shape[:-1]).astype(np.int8)
-    fix = None
-    if exact_wrist is not None:
-        fix = np.broadcast_to(exact_wrist, reason.shape) & (reason == REASON_ELBOW)
-        if fix.any():
-            _free_q6(robot, T, i, j, k, q, P, reason, fix)
-        else:
-            fix = None
-    if not trig:
-        return q, P, reason
-    # cos and sin of the six joints (..., 12) from what the solve already has
-    c234 = x4c / np.hypot(x4z, x4c)
-    s23 = s2 * c3 + c2 * s3
-    c4 = c234 * c23 + s234 * s23
-    s4 = s234 * c23 - c234 * s23
-    CS = np.stack(np.broadcast_arrays(c1, c2, c3, c4, c5, c6, s1, s2, s3, s4, s5, s6), axis=-1)
-    if fix is not None:  # the free-q6 rows were re-solved: their trig from their joints
-        CS[fix] = np.concatenate([np.cos(q[fix]), np.sin(q[fix])], axis=-1)
-    return q, P, reason, CS
+    e = {"q": (q1, q2, q3, q4, q5, q6), "P": (s3, s5, P3), "bad_sh": bad_sh,
+         "bad_wr": bad_wr, "bad_el": bad_el, "exact_wrist": exact_wrist}
+    if trig:
+        s23 = s2 * c3 + c2 * s3
+        c4 = c234 * c23 + s234 * s23
+        s4 = s234 * c23 - c234 * s23
+        e["c"], e["s"] = (c1, c2, c3, c4, c5, c6), (s1, s2, s3, s4, s5, s6)
+    return e
 
 
 def _free_q6(robot: Robot, T, i, j, k, q, P, reason, fix) -> None:
@@ -387,21 +412,66 @@ def ik(robot: Robot, T06: ArrayLike, tool: ArrayLike | None = None,
     return IKSolution(q=q, P=P, reason=reason, indices=br)
 
 
-_I = np.array([1.0, -1.0]).reshape(2, 1, 1)
-_J = np.array([1.0, -1.0]).reshape(1, 2, 1)
-_K = np.array([1.0, -1.0]).reshape(1, 1, 2)
+# branch axes first, poses last (contiguous inner loops): i (2,1,1,1), j (1,2,1,1), k (1,1,2,1)
+_I = np.array([1.0, -1.0]).reshape(2, 1, 1, 1)
+_J = np.array([1.0, -1.0]).reshape(1, 2, 1, 1)
+_K = np.array([1.0, -1.0]).reshape(1, 1, 2, 1)
+
+
+def _all_terms(robot: Robot, T: FloatArray, trig: bool) -> dict:
+    """`_ik_terms` of poses (N, 4, 4) on the 8 branches, ``reason`` added (2, 2, 2, N)."""
+    e = _ik_terms(robot, _components(T), _I, _J, _K, None, trig)
+    e["reason"] = np.broadcast_to(_reason(e), (2, 2, 2, T.shape[0]))
+    return e
+
+
+def _stacked(parts, N: int) -> FloatArray:
+    """Arrays broadcastable to (2, 2, 2, N) -> (N, 8, len(parts)) (a transposed view)."""
+    full = np.empty((len(parts), 2, 2, 2, N))
+    for n, x in enumerate(parts):
+        full[n] = x
+    return full.reshape(len(parts), 8, N).transpose(2, 1, 0)
 
 
 def ik_all(robot: Robot, T06: ArrayLike, trig: bool = False) -> tuple:
     """All 8 branches of flange poses (N, 4, 4), in `BRANCHES` order: shapes (N, 8, 6),
-    (N, 8, 3), (N, 8) (and (N, 8, 12) cos/sin with ``trig``). Broadcasting i (2,1,1),
-    j (1,2,1), k (1,1,2) computes q1 on 2 branches, q5, q6 and q234 on 4 and only the elbow on
-    all 8."""
+    (N, 8, 3), (N, 8) (and (N, 8, 12) cos/sin with ``trig``), the same solutions as
+    `ik_branch` on each branch. q1 is solved on 2 branches, q5, q6 on 4, q2..q4 on 8."""
     T = _as_poses(T06)
     N = T.shape[0]
-    out = ik_branch(robot, T[:, None, None, None], _I, _J, _K, trig=trig)
-    shapes = ((N, 8, 6), (N, 8, 3), (N, 8), (N, 8, 12))
-    return tuple(a.reshape(s) for a, s in zip(out, shapes))
+    e = _all_terms(robot, T, trig)
+    q = wrap_to_pi(_stacked(e["q"], N))
+    P = _stacked(e["P"], N)
+    reason = e["reason"].reshape(8, N).T.astype(np.int8)
+    fix = np.broadcast_to(e["exact_wrist"], (2, 2, 2, N)).reshape(8, N).T & (reason == REASON_ELBOW)
+    if fix.any():
+        _free_q6(robot, T[:, None], BRANCHES[:, 0], BRANCHES[:, 1], BRANCHES[:, 2], q, P, reason,
+                 fix)
+    if not trig:
+        return q, P, reason
+    CS = _stacked(e["c"] + e["s"], N)
+    if fix.any():  # the free-q6 rows were re-solved: their trig from their joints
+        CS[fix] = np.concatenate([np.cos(q[fix]), np.sin(q[fix])], axis=-1)
+    return q, P, reason, CS
+
+
+def ik_all_terms(robot: Robot, T06: ArrayLike) -> dict:
+    """All 8 branches of flange poses (N, 4, 4) unstacked, for selection without copies: the
+    `_ik_terms` (joints q1..q6, cos ``c`` and sin ``s`` of each, factors ``P``), each array
+    broadcastable to (2, 2, 2, N) over (i, j, k, pose) (branch b of `BRANCHES` is
+    ``[b // 4, b // 2 % 2, b % 2]``), and ``reason`` (2, 2, 2, N). Joints are not wrapped.
+    Where the free-q6 rule of `ik_branch` applies (an exactly wrist-singular pose), every
+    array comes from `ik_all`, so that both give the same solutions."""
+    T = _as_poses(T06)
+    N = T.shape[0]
+    e = _all_terms(robot, T, True)
+    if (e["exact_wrist"] & (e["reason"] == REASON_ELBOW)).any():
+        shape = (2, 2, 2, N)
+        q, P, reason, CS = ik_all(robot, T, trig=True)
+        cols = [a.transpose(2, 1, 0).reshape((a.shape[-1],) + shape) for a in (q, P, CS)]
+        e = {"q": tuple(cols[0]), "P": tuple(cols[1]), "c": tuple(cols[2][:6]),
+             "s": tuple(cols[2][6:]), "reason": reason.T.reshape(shape)}
+    return e
 
 
 def factors(robot: Robot, q: ArrayLike) -> FloatArray:

@@ -23,6 +23,7 @@ from .kinematics import (
     branch_index,
     classify,
     ik_all,
+    ik_all_terms,
     ik_branch,
     tool_matrix,
     wrap_to_pi,
@@ -350,45 +351,75 @@ def _solve_fixed(robot, T06, start, q_out, ind_out, P_out, reason_out) -> None:
 
 
 def _solve_nearest(robot, T06, start, q_out, ind_out, P_out, reason_out) -> None:
-    """Algorithm 2: all 8 solutions at every pose; keep the (reachable) one nearest the previous.
-    The 8x8 transition table nearest[n, b_prev] is computed vectorised; the walk is a table
-    lookup per pose."""
+    """Algorithm 2: all 8 solutions at every pose; keep the reachable one nearest the previous
+    (chordal joint distance, ties to the lowest branch row).
+
+    Vectorised by speculation: assume the selected branch stays b and evaluate, for a block of
+    rows at once, the 8 distances from branch b's solution at the row before; the rows up to
+    the first where another branch is nearer are final, the walk switches there and the next
+    block starts after it. A block grows while the branch holds, so the cost is a few
+    8-candidate distances per pose however many switches (`solve_reference` is the oracle)."""
     N = T06.shape[0]
     b = int(branch_index(*start))
-    prev_q8 = None
+    carry = None  # cos/sin of the last selected joints of the previous chunk: 12 x (1,)
     for n0 in range(0, N, _CHUNK):
         m = min(n0 + _CHUNK, N)
-        q8, P8, r8, cs = ik_all(robot, T06[n0:m], trig=True)
-        # chordal joint distance D[n, a, c] = sum_h 2 (1 - cos(q8[n, c, h] - q8[n-1, a, h]))
-        # (= |wrap(dq)|^2 to fourth order; monotonic per joint): one batched 8x12 @ 12x8
-        # product per pose instead of 8x8x6 wrapped differences
-        if prev_q8 is None:
-            prev_cs = np.concatenate([cs[:1], cs[:-1]], axis=0)
-        else:
-            prev_cs = np.concatenate([prev_q8[None], cs[:-1]], axis=0)
-        D = -np.matmul(prev_cs, np.swapaxes(cs, 1, 2))  # 12 - 2 * (...) has the same argmin
-        reach = r8 == REASON_OK
-        any_reach = reach.any(axis=1)
-        D = np.where((reach | ~any_reach[:, None])[:, None, :], D, np.inf)
-        # ties (candidates that coincide, e.g. both wrist branches at q5 = 0 exactly) go to the
-        # lowest branch row, whatever the last bit of the summation order
-        nxt = np.argmax(D <= D.min(axis=2, keepdims=True) + _TIE, axis=2).tolist()
-        rows = np.empty(m - n0, dtype=np.intp)
-        start_row = 0
-        if n0 == 0:
-            if not reach[0, b] and any_reach[0]:
-                pass  # keep the requested start branch even if clamped; reported as unreachable
-            rows[0] = b
-            start_row = 1
-        for s in range(start_row, m - n0):
-            b = nxt[s][b]
-            rows[s] = b
-        sel = np.arange(m - n0)
-        q_out[n0:m] = q8[sel, rows]
-        P_out[n0:m] = P8[sel, rows]
-        reason_out[n0:m] = r8[sel, rows]
+        M = m - n0
+        e = ik_all_terms(robot, T06[n0:m])
+        cs = e["c"] + e["s"]
+        reach = (e["reason"] == REASON_OK).reshape(8, M)
+        allowed = reach | ~reach.any(axis=0)
+        rows = np.empty(M, dtype=np.intp)
+        if carry is not None:
+            b = int(_nearest_rows(cs, carry, allowed, 0, 1)[0])
+        rows[0] = b  # on the first pose: the start branch, reachable or not (reported)
+        s, w = 1, M
+        while s < M:
+            z = min(s + w, M)
+            best = _nearest_rows(cs, [_on_branch(x, s - 1, z - 1, b) for x in cs], allowed, s, z)
+            moved = np.flatnonzero(best != b)
+            if moved.size == 0:
+                rows[s:z] = b
+                s, w = z, 2 * w
+                continue
+            f = int(moved[0])
+            rows[s:s + f] = b
+            b = int(best[f])
+            rows[s + f] = b
+            s, w = s + f + 1, max(16, 2 * f)
+        at = (rows // 4, rows // 2 % 2, rows % 2, np.arange(M))
+        q_out[n0:m] = wrap_to_pi(_gather(e["q"], at))
+        P_out[n0:m] = _gather(e["P"], at)
+        reason_out[n0:m] = e["reason"][at]
         ind_out[n0:m] = BRANCHES[rows]
-        prev_q8 = cs[-1]
+        carry = [_on_branch(x, M - 1, M, b) for x in cs]
+
+
+def _gather(parts, at) -> np.ndarray:
+    """(M, len(parts)): item ``at`` of each per-branch array (broadcast to (2, 2, 2, M))."""
+    M = at[3].size
+    return np.stack([np.broadcast_to(x, (2, 2, 2, M))[at] for x in parts], axis=-1)
+
+
+def _on_branch(x: np.ndarray, a: int, z: int, b: int) -> np.ndarray:
+    """Poses a..z-1 of a per-branch array ``x`` (2|1, 2|1, 2|1, M) on branch row b (an axis
+    of length 1 is shared by both values of its index)."""
+    ijk = (b // 4, b // 2 % 2, b % 2)
+    i, j, k = (v if n > 1 else 0 for v, n in zip(ijk, x.shape[:3]))
+    return x[i, j, k, a:z]
+
+
+def _nearest_rows(cs, prev, allowed, a: int, z: int) -> np.ndarray:
+    """For poses a..z-1: the branch row nearest ``prev`` (12 cos/sin arrays (z - a,)): the
+    largest sum of cos/sin products (= the smallest chordal distance) among ``allowed``, ties
+    within `_TIE` to the lowest row. Each joint in its own broadcast shape (q1 on 2 branches,
+    q5, q6 on 4, q2..q4 on 8)."""
+    dot = 0.0
+    for x, p in zip(cs, prev):
+        dot = dot + x[..., a:z] * p
+    dot = np.where(allowed[:, a:z], np.broadcast_to(dot, (2, 2, 2, z - a)).reshape(8, z - a),
+                   -np.inf)
+    return np.argmax(dot >= dot.max(axis=0) - _TIE, axis=0)
 
 
 def unwrap_joints(qw: NDArray[np.float64], robot: Robot,

@@ -104,7 +104,7 @@ def _ik1(c: tuple[float, ...], m: Pose12, i: int, j: int, k: int, q6: float | No
     B = s1 * yx - c1 * yy
     C = s1 * zx - c1 * zy
     w6 = (px * s1 - py * c1 - d4) / d6  # eq. (6) argument, checked only
-    hAB = abs(complex(A, B))  # C hypot, as np.hypot (math.hypot rounds differently)
+    hAB = _sqrt(A * A + B * B)  # as `_ik_terms` computes it (bit-equal answers)
     q5 = j * _atan2(hAB, C)  # eq. (6), atan2 form
     s5, c5 = _sin(q5), _cos(q5)
     if q6 is None:
