@@ -24,11 +24,14 @@ from urik_cli.kinematics import (
     det_jacobian,
     factors,
     fk,
+    fk_components,
     ik,
     ik_branch,
+    pose_components,
     posture_names,
     tool_matrix,
     wrap_to_pi,
+    wrap_to_pi_inplace,
 )
 from urik_cli.robots import BUILTIN, get_robot
 
@@ -151,6 +154,26 @@ def test_posture_names():
     assert posture_names(0, 1, 1)[0] == "undefined"
     assert posture_names(1, 0, 1)[1] == "undefined"
     assert posture_names(1, 1, 0)[2] == "undefined"
+
+
+def test_fk_components_are_the_entries_of_fk(rng):
+    r = get_robot("ur3e")
+    q = _random_q(rng, 24).reshape(4, 6, 6)
+    E = fk_components(r, q)
+    assert E.shape == (3, 4, 4, 6) and E.flags.c_contiguous
+    np.testing.assert_array_equal(E, pose_components(fk(r, q)))
+
+
+def test_wrap_to_pi_inplace_is_bit_equal_and_in_place(rng):
+    x = np.concatenate([[PI, -PI, 3 * PI, -1e-300, 0.0, 1e6], rng.normal(0, 20, 69996)])
+    x = x.reshape(-1, 6)
+    ref = wrap_to_pi(x)
+    y = x.copy()
+    out = wrap_to_pi_inplace(y, block=1000)
+    assert out is y
+    np.testing.assert_array_equal(y.view(np.int64), ref.view(np.int64))
+    with pytest.raises(ValueError, match="contiguous"):
+        wrap_to_pi_inplace(x[:, :3])
 
 
 def test_wrap_to_pi():

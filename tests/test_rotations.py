@@ -9,11 +9,13 @@ import numpy as np
 import pytest
 
 from urik_cli.rotations import (
+    matrix_entries_to_quat_entries,
     matrix_to_quat,
     matrix_to_rotvec,
     matrix_to_rpy,
     orthonormality_error,
     orthonormalize,
+    quat_entries_to_matrix_entries,
     quat_to_matrix,
     rot_x,
     rot_y,
@@ -153,3 +155,12 @@ def test_rotation_angle(rng, rotvecs):
     ang = rotation_angle(Ra.as_matrix(), Rb.as_matrix())
     np.testing.assert_allclose(ang, np.linalg.norm(rotvecs, axis=-1), atol=1e-12, rtol=1e-6)
     assert rotation_angle(np.eye(3), np.eye(3)) == 0.0
+
+
+def test_entry_layout_conversions_equal_the_stacked_ones(rng):
+    q = rng.normal(size=(4, 5, 4))
+    R = quat_to_matrix(q)
+    E = quat_entries_to_matrix_entries(np.moveaxis(q, -1, 0))
+    np.testing.assert_array_equal(np.moveaxis(E, (0, 1), (-2, -1)), R)
+    Q = matrix_entries_to_quat_entries(np.moveaxis(R, (-2, -1), (0, 1)))
+    np.testing.assert_array_equal(np.moveaxis(Q, 0, -1), matrix_to_quat(R))

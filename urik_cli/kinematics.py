@@ -39,6 +39,8 @@ __all__ = [
     "REASON_TEXT",
     "IKSolution",
     "fk",
+    "fk_components",
+    "pose_components",
     "fk_chain",
     "ik",
     "ik_branch",
@@ -49,6 +51,7 @@ __all__ = [
     "classify",
     "posture_names",
     "wrap_to_pi",
+    "wrap_to_pi_inplace",
     "tool_matrix",
 ]
 
@@ -92,6 +95,24 @@ def wrap_to_pi(q: ArrayLike) -> FloatArray:
     np.mod."""
     q = np.asarray(q, dtype=float)
     return q - _TWO_PI * np.ceil((q - math.pi) * (1.0 / _TWO_PI))
+
+
+def wrap_to_pi_inplace(q: FloatArray, block: int = 32768) -> FloatArray:
+    """`wrap_to_pi` of a float array in place, bit for bit, through one small scratch buffer
+    (a long path's (N, 6) joints need no full-size temporaries). Returns ``q``."""
+    if not q.flags.c_contiguous:
+        raise ValueError("wrap_to_pi_inplace needs a C-contiguous array")
+    flat = q.reshape(-1)  # a view
+    tmp = np.empty(min(block, flat.size))
+    for a in range(0, flat.size, block):
+        x = flat[a:a + block]
+        t = tmp[:x.size]
+        np.subtract(x, math.pi, out=t)
+        t *= 1.0 / _TWO_PI
+        np.ceil(t, out=t)
+        t *= _TWO_PI
+        np.subtract(x, t, out=x)
+    return q
 
 
 def tool_matrix(offset: ArrayLike | None) -> FloatArray | None:
@@ -149,9 +170,30 @@ def fk_chain(robot: Robot, q: ArrayLike) -> FloatArray:
     return T
 
 
+def _cos_sin(x: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """cos x, sin x from t = tan(x/2): cos = (1 - t^2)/(1 + t^2), sin = 2t/(1 + t^2). numpy's
+    float64 tan is SIMD and sin/cos are not: ~5x cheaper for the pair, within 3 ulp (2.2e-16
+    absolute), well conditioned up to x = ±pi (t ~ 1e16, no overflow)."""
+    t = np.tan(0.5 * x)
+    t2 = t * t
+    d = 1.0 / (1.0 + t2)
+    return (1.0 - t2) * d, 2.0 * t * d
+
+
 def fk(robot: Robot, q: ArrayLike, tool: ArrayLike | None = None) -> FloatArray:
     """Forward kinematics: joints (..., 6) [rad] -> T06 (..., 4, 4), or the TCP pose
-    ``T06 @ tool`` when a tool offset is given (see `tool_matrix`).
+    ``T06 @ tool`` when a tool offset is given (see `tool_matrix`)."""
+    E = fk_components(robot, q)
+    T = np.zeros(E.shape[2:] + (4, 4))
+    T[..., :3, :] = np.moveaxis(E, (0, 1), (-2, -1))
+    T[..., 3, 3] = 1.0
+    Tt = tool_matrix(tool)
+    return T if Tt is None else T @ Tt
+
+
+def fk_components(robot: Robot, q: ArrayLike) -> FloatArray:
+    """`fk` (no tool) as the entries of the top 3 rows of T06, (3, 4, ...) contiguous, the
+    layout of `pose_components`.
 
     Closed form of the Table I chain (equal to `fk_chain` to rounding): in frame 1 the arm is
     the planar 3R (q2, q3, q4) plus d4 along z1; frames 4..6 follow from q234, q5, q6."""
@@ -159,16 +201,18 @@ def fk(robot: Robot, q: ArrayLike, tool: ArrayLike | None = None) -> FloatArray:
     if q.shape[-1] != 6:
         raise ValueError(f"q must have 6 joints in its last axis, got shape {q.shape}")
     a2, a3, d1, d4, d5, d6 = robot.a2, robot.a3, robot.d1, robot.d4, robot.d5, robot.d6
-    q1, q2, q3, q4, q5, q6 = (q[..., h] for h in range(6))
-    c1, s1 = np.cos(q1), np.sin(q1)
+    q1, q2, q3, q4, q5, q6 = np.ascontiguousarray(np.moveaxis(q, -1, 0))
     q23 = q2 + q3
     q234 = q23 + q4
-    c234, s234 = np.cos(q234), np.sin(q234)
-    c5, s5 = np.cos(q5), np.sin(q5)
-    c6, s6 = np.cos(q6), np.sin(q6)
+    c1, s1 = _cos_sin(q1)
+    c2, s2 = _cos_sin(q2)
+    c23, s23 = _cos_sin(q23)
+    c234, s234 = _cos_sin(q234)
+    c5, s5 = _cos_sin(q5)
+    c6, s6 = _cos_sin(q6)
     # frame-1 coordinates (x1, y1, z1): x4 = [c234, s234, 0], y4 = [0, 0, 1], z4 = [s234, -c234, 0]
-    ox = a2 * np.cos(q2) + a3 * np.cos(q23) + d5 * s234
-    oy = a2 * np.sin(q2) + a3 * np.sin(q23) - d5 * c234
+    ox = a2 * c2 + a3 * c23 + d5 * s234
+    oy = a2 * s2 + a3 * s23 - d5 * c234
     # O5 = O4 + d5 z4 with O4 = (.., .., d4); z5 = -s5 x4 + c5 y4; x5 = c5 x4 + s5 y4; y5 = -z4
     z5x, z5y, z5z = -s5 * c234, -s5 * s234, c5
     x5x, x5y, x5z = c5 * c234, c5 * s234, s5
@@ -177,22 +221,14 @@ def fk(robot: Robot, q: ArrayLike, tool: ArrayLike | None = None) -> FloatArray:
     x6 = (c6 * x5x + s6 * y5x, c6 * x5y + s6 * y5y, c6 * x5z)
     y6 = (-s6 * x5x + c6 * y5x, -s6 * x5y + c6 * y5y, -s6 * x5z)
     z6 = (z5x, z5y, z5z)
-    T = np.zeros(q.shape[:-1] + (4, 4))
-
+    E = np.empty((3, 4) + q1.shape)
     # base = v1x * x1 + v1y * y1 + v1z * z1, x1 = [c1, s1, 0], y1 = [0, 0, 1], z1 = [s1, -c1, 0]
-    def put(col: int, v) -> None:
-        T[..., 0, col] = v[0] * c1 + v[2] * s1
-        T[..., 1, col] = v[0] * s1 - v[2] * c1
-        T[..., 2, col] = v[1]
-
-    put(0, x6)
-    put(1, y6)
-    put(2, z6)
-    put(3, (px, py, pz))
-    T[..., 2, 3] += d1
-    T[..., 3, 3] = 1.0
-    Tt = tool_matrix(tool)
-    return T if Tt is None else T @ Tt
+    for col, v in enumerate((x6, y6, z6, (px, py, pz))):
+        E[0, col] = v[0] * c1 + v[2] * s1
+        E[1, col] = v[0] * s1 - v[2] * c1
+        E[2, col] = v[1]
+    E[2, 3] += d1
+    return E
 
 
 @dataclass(frozen=True)
@@ -243,7 +279,7 @@ def ik_branch(
     i = np.asarray(i, dtype=float)
     j = np.asarray(j, dtype=float)
     k = np.asarray(k, dtype=float)
-    e = _ik_terms(robot, _components(T), i, j, k, q6, trig)
+    e = _ik_terms(robot, pose_components(T), i, j, k, q6, trig)
     q = wrap_to_pi(np.stack(np.broadcast_arrays(*e["q"]), axis=-1))
     P = np.stack(np.broadcast_arrays(*e["P"]), axis=-1)
     reason = np.broadcast_to(_reason(e), q.shape[:-1]).astype(np.int8)
@@ -270,7 +306,7 @@ def _reason(e: dict) -> NDArray:
                              np.where(e["bad_el"], REASON_ELBOW, REASON_OK)))
 
 
-def _components(T: FloatArray) -> FloatArray:
+def pose_components(T: FloatArray) -> FloatArray:
     """The 12 entries of the top 3 rows of poses (..., 4, 4) as one contiguous (3, 4, ...)
     array: every entry is then a contiguous array over the poses (numpy's inner loops run
     ~5x faster on those than on the strided entries of the stacked matrices)."""
@@ -279,7 +315,7 @@ def _components(T: FloatArray) -> FloatArray:
 
 def _ik_terms(robot: Robot, E: FloatArray, i, j, k, q6, trig: bool = True) -> dict:
     """The closed form of `ik_branch` (eqs. 1-12) on pose entries ``E`` (3, 4, ...) (see
-    `_components`), nothing stacked: joints q1..q6 (q1, q4 not wrapped), their cos and sin
+    `pose_components`), nothing stacked: joints q1..q6 (q1, q4 not wrapped), their cos and sin
     (with ``trig``), P1..P3 and the reason masks, each in its own broadcast shape. With
     i (2,1,1,1), j (1,2,1,1), k (1,1,2,1) against (N,) entries, q1 is solved on 2 branches,
     q5, q6 and the elbow's reach on 4, and only q2, q3, q4 on all 8."""
@@ -420,7 +456,7 @@ _K = np.array([1.0, -1.0]).reshape(1, 1, 2, 1)
 
 def _all_terms(robot: Robot, T: FloatArray, trig: bool) -> dict:
     """`_ik_terms` of poses (N, 4, 4) on the 8 branches, ``reason`` added (2, 2, 2, N)."""
-    e = _ik_terms(robot, _components(T), _I, _J, _K, None, trig)
+    e = _ik_terms(robot, pose_components(T), _I, _J, _K, None, trig)
     e["reason"] = np.broadcast_to(_reason(e), (2, 2, 2, T.shape[0]))
     return e
 

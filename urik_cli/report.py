@@ -16,9 +16,13 @@ from numpy.typing import NDArray
 
 from . import __version__
 from .errors import SafetyError
-from .kinematics import REASON_OK, REASON_TEXT, fk
+from .kinematics import REASON_OK, REASON_TEXT, fk_components, pose_components, tool_matrix
 from .robots import Robot
-from .rotations import matrix_to_quat, quat_to_matrix, rotation_angle
+from .rotations import (
+    chordal_angle,
+    matrix_entries_to_quat_entries,
+    quat_entries_to_matrix_entries,
+)
 from .solver import Trajectory
 from .tolerances import STEP_MARGIN, Tolerances
 
@@ -70,6 +74,29 @@ class Analysis:
 _BLOCK = 65536  # rows per block of FK-based checks (bounds memory on long paths)
 
 
+def _fk_entries(robot: Robot, q: NDArray[np.float64], tool) -> NDArray[np.float64]:
+    """TCP poses of joints ``q`` (n, 6) as entries (3, 4, n) (`fk_components` then the tool)."""
+    E = fk_components(robot, q)
+    Tt = tool_matrix(tool)
+    if Tt is None:
+        return E
+    out = np.empty_like(E)
+    for c in range(4):
+        out[:, c] = E[:, 0] * Tt[0, c] + E[:, 1] * Tt[1, c] + E[:, 2] * Tt[2, c]
+    out[:, 3] += E[:, 3]
+    return out
+
+
+def _residuals(F: NDArray[np.float64], E: NDArray[np.float64]
+               ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Position [m] and orientation [rad] distance of poses given as entries (3, 4, n)."""
+    D = F - E
+    D *= D
+    pos = np.sqrt(D[0, 3] + D[1, 3] + D[2, 3])
+    s2 = D[0, 0] + D[0, 1] + D[0, 2] + D[1, 0] + D[1, 1] + D[1, 2] + D[2, 0] + D[2, 1] + D[2, 2]
+    return pos, chordal_angle(s2)
+
+
 def _pose_errors(robot: Robot, q: NDArray[np.float64], T_req: NDArray[np.float64], tool
                  ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """FK residual per row: position [m] and orientation [rad], computed in blocks."""
@@ -77,9 +104,8 @@ def _pose_errors(robot: Robot, q: NDArray[np.float64], T_req: NDArray[np.float64
     pos, rot = np.empty(N), np.empty(N)
     for a in range(0, N, _BLOCK):
         b = min(a + _BLOCK, N)
-        T = fk(robot, q[a:b], tool)
-        pos[a:b] = np.linalg.norm(T[:, :3, 3] - T_req[a:b, :3, 3], axis=1)
-        rot[a:b] = rotation_angle(T[:, :3, :3], T_req[a:b, :3, :3])
+        pos[a:b], rot[a:b] = _residuals(_fk_entries(robot, q[a:b], tool),
+                                        pose_components(T_req[a:b]))
     return pos, rot
 
 
@@ -95,14 +121,14 @@ def _midpoint_deviation(robot: Robot, q: NDArray[np.float64], T_req: NDArray[np.
     best_p, best_r, best_s = 0.0, 0.0, 0
     for a in range(0, N - 1, _BLOCK):
         b = min(a + _BLOCK, N - 1)  # steps a..b-1 join rows n and n+1
-        Tm = fk(robot, 0.5 * (q[a + 1:b + 1] + q[a:b]), tool)
-        pm = 0.5 * (T_req[a + 1:b + 1, :3, 3] + T_req[a:b, :3, 3])
-        Q = matrix_to_quat(T_req[a:b + 1, :3, :3])  # rows a..b, each converted once
-        qa, qb = Q[:-1], Q[1:]
-        qb = qb * np.where(np.sum(qa * qb, axis=1) < 0, -1.0, 1.0)[:, None]
-        Rm = quat_to_matrix(qa + qb)
-        pos = np.linalg.norm(Tm[:, :3, 3] - pm, axis=1)
-        rot = rotation_angle(Tm[:, :3, :3], Rm)
+        E = pose_components(T_req[a:b + 1])  # rows a..b, each converted once
+        Q = matrix_entries_to_quat_entries(E[:, :3])
+        qa, qb = Q[:, :-1], Q[:, 1:]
+        same = qa[0] * qb[0] + qa[1] * qb[1] + qa[2] * qb[2] + qa[3] * qb[3] >= 0
+        mid = np.empty((3, 4, b - a))
+        mid[:, :3] = quat_entries_to_matrix_entries(qa + np.where(same, qb, -qb))
+        mid[:, 3] = 0.5 * (E[:, 3, 1:] + E[:, 3, :-1])
+        pos, rot = _residuals(_fk_entries(robot, 0.5 * (q[a + 1:b + 1] + q[a:b]), tool), mid)
         skip = exclude[a + 1:b + 1] | exclude[a:b]
         pos[skip] = 0.0
         rot[skip] = 0.0
@@ -111,6 +137,37 @@ def _midpoint_deviation(robot: Robot, q: NDArray[np.float64], T_req: NDArray[np.
             best_p, best_s = float(pos[k]), a + k
         best_r = max(best_r, float(rot.max()))
     return {"position": best_p, "orientation": best_r, "step": best_s + 1}
+
+
+def _step_checks(q: NDArray[np.float64], bound: NDArray[np.float64]
+                 ) -> tuple[NDArray[np.bool_], NDArray[np.bool_], NDArray[np.float64],
+                            NDArray[np.intp]]:
+    """Per step n -> n+1 and joint: ``over`` (|dq| > bound), ``is_jump`` (over, and the one-step
+    change of velocity |dq_n - dq_{n-1}| alone exceeds the bound; dq_{-1} = 0), the largest
+    |dq| per joint and the first step where it occurs. In blocks: a long path keeps only the two
+    (N - 1, 6) boolean masks."""
+    S = q.shape[0] - 1
+    over = np.empty((S, 6), dtype=bool)
+    is_jump = np.empty((S, 6), dtype=bool)
+    max_step = np.full(6, -1.0)
+    rows = np.zeros(6, dtype=np.intp)
+    prev = np.zeros(6)  # dq of the step before the block
+    for a in range(0, S, _BLOCK):
+        b = min(a + _BLOCK, S)
+        dq = q[a + 1:b + 1] - q[a:b]
+        acc = np.empty_like(dq)
+        acc[0] = dq[0] - prev
+        np.subtract(dq[1:], dq[:-1], out=acc[1:])
+        prev = dq[-1].copy()
+        np.abs(acc, out=acc)
+        np.abs(dq, out=dq)
+        np.greater(dq, bound, out=over[a:b])
+        np.logical_and(over[a:b], acc > bound, out=is_jump[a:b])
+        r = dq.argmax(axis=0)
+        m = dq[r, np.arange(6)]
+        better = m > max_step
+        max_step[better], rows[better] = m[better], r[better] + a
+    return over, is_jump, max_step, rows
 
 
 def analyse(robot: Robot, T_req: NDArray[np.float64], t: NDArray[np.float64], traj: Trajectory,
@@ -182,31 +239,24 @@ def analyse(robot: Robot, T_req: NDArray[np.float64], t: NDArray[np.float64], tr
     violations: list[str] = []
     warnings: list[str] = []
     if N > 1:
-        dq = np.diff(q, axis=0)
-        # jump: the one-step change of velocity alone exceeds the bound (computed first, then
-        # dq becomes |dq| in place: long paths keep two (N, 6) temporaries, not five)
-        big_acc = np.empty(dq.shape, dtype=bool)
-        big_acc[0] = np.abs(dq[0]) > bound
-        big_acc[1:] = np.abs(np.diff(dq, axis=0)) > bound
-        adq = np.abs(dq, out=dq)
-        max_step = adq.max(axis=0)
-        over = adq > bound
-        is_jump = over & big_acc
-        del big_acc
+        over, is_jump, max_step, rows = _step_checks(q, bound)
+
+        def step_max(a: int, b: int, h: int) -> float:  # max |dq| over steps a..b of joint h
+            return float(np.abs(np.diff(q[a:b + 2, h])).max())
+
         for h in range(6):
             for a, b in runs(is_jump[:, h]):
-                ev(a + 1, "jump", joint=_JOINT[h], end=b + 1, value=float(adq[a:b + 1, h].max()),
+                ev(a + 1, "jump", joint=_JOINT[h], end=b + 1, value=step_max(a, b, h),
                    limit=float(bound[h]))
             for a, b in runs(over[:, h] & ~is_jump[:, h]):
                 ev(a + 1, "speed_limit", joint=_JOINT[h], end=b + 1,
-                   value=float(adq[a:b + 1, h].max() * fc), limit=float(qd[h]))
+                   value=step_max(a, b, h) * fc, limit=float(qd[h]))
                 for n in range(a + 2, b + 2):
                     if "speed_limit" not in per_row[n]:
                         per_row[n].append("speed_limit")
-        rows = adq.argmax(axis=0)
         h = int(np.argmax(max_step / bound))
         r = int(rows[h])
-        worst = {"step": int(r) + 1, "joint": _JOINT[h], "value": float(adq[r, h]),
+        worst = {"step": int(r) + 1, "joint": _JOINT[h], "value": float(max_step[h]),
                  "limit": float(bound[h])}
         if over.any():
             nj = int(is_jump.any(axis=1).sum())

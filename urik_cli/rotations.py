@@ -14,6 +14,8 @@ __all__ = [
     "matrix_to_rotvec",
     "quat_to_matrix",
     "matrix_to_quat",
+    "quat_entries_to_matrix_entries",
+    "matrix_entries_to_quat_entries",
     "rpy_to_matrix",
     "matrix_to_rpy",
     "zyz_to_matrix",
@@ -23,6 +25,7 @@ __all__ = [
     "orthonormality_error",
     "orthonormalize",
     "rotation_angle",
+    "chordal_angle",
 ]
 
 F = NDArray[np.float64]
@@ -81,48 +84,52 @@ def quat_to_matrix(qv: ArrayLike) -> F:
     """Unit quaternion (..., 4) as (x, y, z, w) -> (..., 3, 3). Normalises; the caller rejects a
     zero norm."""
     q = np.asarray(qv, dtype=float)
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    R = np.empty(q.shape[:-1] + (3, 3))
-    R[..., 0, 0] = 1 - 2 * (y * y + z * z)
-    R[..., 0, 1] = 2 * (x * y - z * w)
-    R[..., 0, 2] = 2 * (x * z + y * w)
-    R[..., 1, 0] = 2 * (x * y + z * w)
-    R[..., 1, 1] = 1 - 2 * (x * x + z * z)
-    R[..., 1, 2] = 2 * (y * z - x * w)
-    R[..., 2, 0] = 2 * (x * z - y * w)
-    R[..., 2, 1] = 2 * (y * z + x * w)
-    R[..., 2, 2] = 1 - 2 * (x * x + y * y)
+    E = quat_entries_to_matrix_entries(np.moveaxis(q, -1, 0))
+    return np.moveaxis(E, (0, 1), (-2, -1))
+
+
+def quat_entries_to_matrix_entries(q: F) -> F:
+    """`quat_to_matrix` on entries: (4, ...) quaternion (x, y, z, w) -> (3, 3, ...) rotation,
+    each entry one contiguous array over the leading poses (fast numpy inner loops)."""
+    n = np.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    x, y, z, w = q[0] / n, q[1] / n, q[2] / n, q[3] / n
+    R = np.empty((3, 3) + x.shape)
+    R[0, 0] = 1 - 2 * (y * y + z * z)
+    R[0, 1] = 2 * (x * y - z * w)
+    R[0, 2] = 2 * (x * z + y * w)
+    R[1, 0] = 2 * (x * y + z * w)
+    R[1, 1] = 1 - 2 * (x * x + z * z)
+    R[1, 2] = 2 * (y * z - x * w)
+    R[2, 0] = 2 * (x * z - y * w)
+    R[2, 1] = 2 * (y * z + x * w)
+    R[2, 2] = 1 - 2 * (x * x + y * y)
     return R
 
 
 def matrix_to_quat(R: ArrayLike) -> F:
     """(..., 3, 3) -> unit quaternion (..., 4) (x, y, z, w) with w >= 0 (Shepperd's method)."""
     R = np.asarray(R, dtype=float)
-    m00, m11, m22 = R[..., 0, 0], R[..., 1, 1], R[..., 2, 2]
+    return np.moveaxis(matrix_entries_to_quat_entries(np.moveaxis(R, (-2, -1), (0, 1))), 0, -1)
+
+
+def matrix_entries_to_quat_entries(M: F) -> F:
+    """`matrix_to_quat` on entries: (3, 3, ...) rotation -> (4, ...) unit quaternion (x, y, z, w),
+    w >= 0. Shepperd: the largest of 4w^2, 4x^2, 4y^2, 4z^2 from the diagonal, the other three
+    components from off-diagonal sums and differences divided by it."""
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = M
     tr = m00 + m11 + m22
-    cand = np.stack([tr, m00, m11, m22], axis=-1)
-    best = np.argmax(cand, axis=-1)
-    q = np.empty(R.shape[:-2] + (4,))
-    # w largest
-    t = np.sqrt(np.maximum(1.0 + cand[..., [0]], 1e-300))[..., 0]
-    qw = np.stack([R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0],
-                   R[..., 1, 0] - R[..., 0, 1], t * t], axis=-1) / (2 * t)[..., None]
-    # x largest
-    t = np.sqrt(np.maximum(1.0 + m00 - m11 - m22, 1e-300))
-    qx = np.stack([t * t, R[..., 0, 1] + R[..., 1, 0], R[..., 0, 2] + R[..., 2, 0],
-                   R[..., 2, 1] - R[..., 1, 2]], axis=-1) / (2 * t)[..., None]
-    t = np.sqrt(np.maximum(1.0 - m00 + m11 - m22, 1e-300))
-    qy = np.stack([R[..., 0, 1] + R[..., 1, 0], t * t, R[..., 1, 2] + R[..., 2, 1],
-                   R[..., 0, 2] - R[..., 2, 0]], axis=-1) / (2 * t)[..., None]
-    t = np.sqrt(np.maximum(1.0 - m00 - m11 + m22, 1e-300))
-    qz = np.stack([R[..., 0, 2] + R[..., 2, 0], R[..., 1, 2] + R[..., 2, 1], t * t,
-                   R[..., 1, 0] - R[..., 0, 1]], axis=-1) / (2 * t)[..., None]
-    q = np.where((best == 0)[..., None], qw,
-                 np.where((best == 1)[..., None], qx,
-                          np.where((best == 2)[..., None], qy, qz)))
-    q = q * np.where(q[..., 3:4] < 0, -1.0, 1.0)
-    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+    best = np.argmax(np.stack([tr, m00, m11, m22]), axis=0)
+    tt = (1.0 + tr, 1.0 + m00 - m11 - m22, 1.0 - m00 + m11 - m22, 1.0 - m00 - m11 + m22)
+    a, b, c = m21 - m12, m02 - m20, m10 - m01
+    d, e, f = m01 + m10, m02 + m20, m12 + m21
+    t = np.sqrt(np.maximum(np.choose(best, tt), 1e-300))
+    tsq = t * t
+    two_t = 2 * t
+    cases = ((a, tsq, d, e), (b, d, tsq, f), (c, e, f, tsq), (tsq, a, b, c))  # x, y, z, w
+    q = np.stack([np.choose(best, col) / two_t for col in cases])
+    q *= np.where(q[3] < 0, -1.0, 1.0)
+    q /= np.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    return q
 
 
 def matrix_to_rotvec(R: ArrayLike) -> F:
@@ -184,5 +191,9 @@ def rotation_angle(Ra: ArrayLike, Rb: ArrayLike) -> F:
     Chordal form, accurate at the small angles residuals live at: for rotations
     |Ra - Rb|_F^2 = 8 sin^2(theta/2), so theta = 2 atan2(|Ra - Rb|, sqrt(8 - |Ra - Rb|^2))."""
     D = np.asarray(Ra, dtype=float) - np.asarray(Rb, dtype=float)
-    s2 = np.sum(D * D, axis=(-1, -2))  # = 8 sin^2(theta/2)
+    return chordal_angle(np.sum(D * D, axis=(-1, -2)))
+
+
+def chordal_angle(s2: F) -> F:
+    """Rotation angle [rad] from s2 = |Ra - Rb|_F^2 = 8 sin^2(theta/2) (see `rotation_angle`)."""
     return 2.0 * np.arctan2(np.sqrt(s2), np.sqrt(np.maximum(8.0 - s2, 0.0)))

@@ -27,6 +27,7 @@ from .kinematics import (
     ik_branch,
     tool_matrix,
     wrap_to_pi,
+    wrap_to_pi_inplace,
 )
 from .robots import HOME_Q, Robot
 from .tolerances import Tolerances
@@ -440,7 +441,7 @@ def unwrap_joints(qw: NDArray[np.float64], robot: Robot,
     q = np.empty_like(qw)
     q[0] = 0.0
     np.subtract(qw[1:], qw[:-1], out=q[1:])
-    q[1:] = wrap_to_pi(q[1:])
+    wrap_to_pi_inplace(q[1:])
     np.cumsum(q, axis=0, out=q)
     q += first
     q -= qw
