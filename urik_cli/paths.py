@@ -158,6 +158,7 @@ def _read_text(path: str | Path) -> str:
 
 #: Above this size a CSV is parsed straight from its bytes (no decoded copy of the text held).
 _BIG_CSV = 4 << 20
+_HEAD_BYTES = 1 << 16  # the header of a large CSV must lie in its first 64 KiB (else: text path)
 #: Rows per block when rotations are converted (bounds the temporaries on long files).
 _POSE_BLOCK = 65536
 
@@ -213,32 +214,32 @@ def _parse_header(header: str, where: str) -> tuple[str, list[str], dict[str, in
 def _csv_from_bytes(path: Path, source: str, units: str, angles: str, fc: float
                     ) -> PosePath | None:
     """The fast path of `read_csv_path`, or None where it does not apply (the text path then
-    gives the full diagnosis). The file's bytes are dropped once parsed; a message that needs
-    a line number reads the file again."""
+    gives the full diagnosis). numpy parses the body straight from the open file (no copy of
+    the file in memory); a message that needs a line number reads the file again."""
     try:
-        raw = path.read_bytes()
+        with path.open("rb") as f:
+            head = f.read(_HEAD_BYTES)
+            try:
+                header, line_no, pos = _find_header(
+                    head, 3 if head.startswith(b"\xef\xbb\xbf") else 0)
+            except UnicodeDecodeError:
+                return None
+            if header is None or pos > len(head):  # no complete header line in the head
+                return None
+            delim, names, idx, form = _parse_header(header, f"{source}:{line_no}")
+            f.seek(pos)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                try:
+                    data = np.loadtxt(f, delimiter=delim, comments="#", dtype=float, ndmin=2,
+                                      quotechar='"', encoding="utf-8")
+                except (ValueError, UnicodeDecodeError):
+                    return None
     except OSError as e:
         raise PathFileError(f"cannot read: {e.strerror}", where=source) from None
-    try:
-        header, line_no, pos = _find_header(raw, 3 if raw.startswith(b"\xef\xbb\xbf") else 0)
-    except UnicodeDecodeError:
-        return None
-    if header is None:
-        return None
-    delim, names, idx, form = _parse_header(header, f"{source}:{line_no}")
-    buf = io.BytesIO(raw)
-    buf.seek(min(pos, len(raw)))
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        try:
-            data = np.loadtxt(buf, delimiter=delim, comments="#", dtype=float, ndmin=2,
-                              quotechar='"', encoding="utf-8")
-        except (ValueError, UnicodeDecodeError):
-            return None
     if data.shape[0] == 0 or data.shape[1] != len(names):
         return None
-    head = raw[:pos]
-    del raw, buf
+    head = head[:pos]
 
     def text() -> tuple[str, int]:
         s = path.read_bytes().decode("utf-8", errors="replace")

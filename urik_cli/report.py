@@ -16,7 +16,15 @@ from numpy.typing import NDArray
 
 from . import __version__
 from .errors import SafetyError
-from .kinematics import REASON_OK, REASON_TEXT, fk_components, pose_components, tool_matrix
+from .kinematics import (
+    BRANCHES,
+    REASON_OK,
+    REASON_TEXT,
+    branch_index,
+    fk_components,
+    pose_components,
+    tool_matrix,
+)
 from .robots import Robot
 from .rotations import (
     chordal_angle,
@@ -377,6 +385,9 @@ def _rows_text(block: NDArray) -> list[str]:
     return text[2:-2].decode("ascii").split("],[")
 
 
+_IJK_TEXT = np.array([f"{i},{j},{k}" for i, j, k in BRANCHES], dtype=object)
+
+
 def joints_csv_chunks(t: NDArray[np.float64], traj: Trajectory, row_events: list[str],
                       chunk: int = 65536) -> Iterator[str]:
     """``joints.csv`` as text chunks: ``step,t,q1..q6,i,j,k,P1,P2,P3,event``, floats as
@@ -391,7 +402,7 @@ def joints_csv_chunks(t: NDArray[np.float64], traj: Trajectory, row_events: list
     for a in range(0, N, chunk):
         b = min(a + chunk, N)
         tq = _rows_text(np.column_stack([t[a:b], q[a:b]]))
-        ijk = _rows_text(traj.indices[a:b].astype(np.int64))
+        ijk = _IJK_TEXT[branch_index(*traj.indices[a:b].T)].tolist()
         fac = _rows_text(P[a:b])
         yield "".join([f"{n},{h},{m},{f},{e}\n" for n, h, m, f, e in
                        zip(range(a, b), tq, ijk, fac, row_events[a:b])])
