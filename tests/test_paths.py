@@ -249,6 +249,42 @@ def test_csv_bad_row_in_a_long_file_is_found_by_the_slow_scan() -> None:
 
 
 
+@pytest.mark.parametrize("head_bytes", [1 << 16, 40])
+def test_large_csv_fast_path_reads_what_the_text_path_reads(tmp_path: Path, monkeypatch,
+                                                            head_bytes: int) -> None:
+    """Files over `_BIG_CSV` are parsed from the open file; a header past the first
+    `_HEAD_BYTES` (here 40: after the comments) falls back to the text path. Same result."""
+    from urik_cli import paths
+
+    monkeypatch.setattr(paths, "_BIG_CSV", 0)
+    monkeypatch.setattr(paths, "_HEAD_BYTES", head_bytes)
+    rows = [f"{k * 0.002!r},0.3,{0.1 + 1e-4 * k!r},0.3,0,0,{1e-3 * k!r}\r\n" for k in range(300)]
+    head = "\ufeff# comment one\n# comment two, longer than the head\n" + H
+    text = head.replace("\n", "\r\n") + "".join(rows)
+    f = tmp_path / "big.csv"
+    f.write_bytes(text.encode("utf-8"))
+    fast = paths._csv_from_bytes
+    took: list[bool] = []
+
+    def spy(*args):
+        got = fast(*args)
+        took.append(got is not None)
+        return got
+
+    monkeypatch.setattr(paths, "_csv_from_bytes", spy)
+    pp = read_csv_path(f)
+    assert took == [head_bytes > 40]
+    ref = parse_csv_text(text, str(f))
+    np.testing.assert_array_equal(pp.T, ref.T)
+    np.testing.assert_array_equal(pp.t, ref.t)
+    rows[205] = "0.41,0.3,0.12x,0.3,0,0,0\r\n"  # line 3 + 206
+    bad = head.replace("\n", "\r\n") + "".join(rows)
+    f.write_bytes(bad.encode("utf-8"))
+    with pytest.raises(PathFileError) as ei:
+        read_csv_path(f)
+    assert str(ei.value).startswith(f"{f}:209, column y:"), str(ei.value)
+
+
 def _doc(**over: object) -> dict:
     d: dict = {"robot": "ur5e", "fc": 500,
                "start_pose": {"position": [0.4, 0.1, 0.3], "orientation": {"rpy": [math.pi, 0, 0]}},
