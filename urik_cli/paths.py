@@ -455,30 +455,29 @@ def _build_path(data: F, names: list[str], idx: dict[str, int], form: str, lines
 
     notes: list[str] = []
     N = data.shape[0]
-    p = data[:, [idx[k] for k in _POSITION]]
-    if units == "mm":
-        p = p * 1e-3
+    pcols = [idx[k] for k in _POSITION]
+    ocols = [idx[k] for k in ORIENTATION_COLUMNS[form]]
+    scale = 1e-3 if units == "mm" else None
     ang = math.pi / 180.0 if angles == "deg" else 1.0
-    cols = data[:, [idx[k] for k in ORIENTATION_COLUMNS[form]]]
+    blocks = [(a, min(a + _POSE_BLOCK, N)) for a in range(0, N, _POSE_BLOCK)]
+    R = None  # rotvec, rpy: converted block by block below (bounded memory on long files)
     if form == "rotvec":
-        with np.errstate(over="ignore", invalid="ignore"):
-            norm = np.sqrt(np.sum((cols * ang) ** 2, axis=1))
-        big = ~(norm <= MAX_ROTVEC)
-        if big.any():
-            r = int(np.argmax(big))
-            c = int(np.argmax(np.abs(cols[r])))
-            raise PathFileError(f"rotation vector of norm {float(norm[r]):g} rad is not a "
-                                "rotation angle", where=f"{source}:{lines[r]}, column "
-                                f"{ORIENTATION_COLUMNS[form][c]}",
-                                fix="rx, ry, rz are axis * angle in radians (--angles deg for "
-                                    "degrees)")
-        R = None  # built block by block below (bounded memory on long files)
-    elif form == "rpy":
-        R = None
+        for a, b in blocks:
+            with np.errstate(over="ignore", invalid="ignore"):
+                norm = np.sqrt(np.sum((data[a:b, ocols] * ang) ** 2, axis=1))
+            big = ~(norm <= MAX_ROTVEC)
+            if big.any():
+                r = int(np.argmax(big))
+                c = int(np.argmax(np.abs(data[a + r, ocols])))
+                raise PathFileError(f"rotation vector of norm {float(norm[r]):g} rad is not a "
+                                    "rotation angle", where=f"{source}:{lines[a + r]}, column "
+                                    f"{ORIENTATION_COLUMNS[form][c]}",
+                                    fix="rx, ry, rz are axis * angle in radians (--angles deg "
+                                        "for degrees)")
     elif form == "quat":
-        R = _quat(cols, lines, source, notes)
-    else:
-        R = _matrix(cols.reshape(N, 3, 3), lines, source, notes)
+        R = _quat(data[:, ocols], lines, source, notes)
+    elif form == "matrix":
+        R = _matrix(data[:, ocols].reshape(N, 3, 3), lines, source, notes)
 
     if "t" in idx:
         t = np.ascontiguousarray(data[:, idx["t"]])
@@ -494,17 +493,21 @@ def _build_path(data: F, names: list[str], idx: dict[str, int], form: str, lines
     else:
         t = np.arange(N, dtype=float) / float(fc)
         t_given = False
-    _check_not_mm(p, source, "--units mm")
-    if R is not None:
-        T = trajgen.poses(R, p)
-    else:
-        conv = rotvec_to_matrix if form == "rotvec" else rpy_to_matrix
-        T = np.zeros((N, 4, 4))
-        T[:, 3, 3] = 1.0
-        T[:, :3, 3] = p
-        for a in range(0, N, _POSE_BLOCK):
-            b = min(a + _POSE_BLOCK, N)
-            T[a:b, :3, :3] = conv(cols[a:b] * ang)
+
+    def positions(a: int, b: int) -> F:
+        p = data[a:b, pcols]
+        return p if scale is None else p * scale
+
+    nearest = min((float(np.min(np.linalg.norm(positions(a, b), axis=1))) for a, b in blocks),
+                  default=0.0)
+    _refuse_mm(nearest, source, "--units mm")
+    conv = rotvec_to_matrix if form == "rotvec" else rpy_to_matrix
+    T = np.empty((N, 4, 4))
+    T[:, 3, :3] = 0.0
+    T[:, 3, 3] = 1.0
+    for a, b in blocks:
+        T[a:b, :3, 3] = positions(a, b)
+        T[a:b, :3, :3] = R[a:b] if R is not None else conv(data[a:b, ocols] * ang)
     return PosePath(T=T, t=t, source=source, t_given=t_given, notes=tuple(notes))
 
 
@@ -546,11 +549,16 @@ def _matrix(R: F, lines: _Lines, source: str, notes: list[str]) -> F:
 
 
 def _check_not_mm(p: F, where: str, fix_flag: str) -> None:
-    if p.shape[0] and bool(np.all(np.linalg.norm(p, axis=1) > FAR_LIMIT)):
-        d = float(np.min(np.linalg.norm(p, axis=1)))
+    if p.shape[0]:
+        _refuse_mm(float(np.min(np.linalg.norm(p, axis=1))), where, fix_flag)
+
+
+def _refuse_mm(nearest: float, where: str, fix_flag: str) -> None:
+    """Refuse a path whose nearest pose is ``nearest`` [m] from the base when no UR reaches it."""
+    if nearest > FAR_LIMIT:
         raise PathFileError(
-            f"every pose is farther than {FAR_LIMIT:g} m from the base (nearest {d:.4g} m); "
-            "no UR arm reaches past 1.8 m: these look like millimetres",
+            f"every pose is farther than {FAR_LIMIT:g} m from the base (nearest {nearest:.4g} "
+            "m); no UR arm reaches past 1.8 m: these look like millimetres",
             where=where, fix=f"use {fix_flag} if the positions are in millimetres")
 
 
