@@ -5,6 +5,7 @@ and no output files -- or, for exit 1, both files written without a NaN. The cas
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import subprocess
@@ -139,6 +140,43 @@ def test_write_failure_leaves_previous_output(tmp_path: Path, monkeypatch) -> No
     assert r.code == 2
     assert "No space left on device" in r.stderr
     _same_as(tmp_path, before)
+
+
+def test_chunked_write_failures_leave_nothing(tmp_path: Path, monkeypatch) -> None:
+    """Chunks go through a writer thread: a failed write mid-stream (disk full) and a producer
+    that raises both stop the set, leave no file or temporary behind, and reach the caller."""
+    import urik_cli.outputs as outputs
+    from urik_cli.errors import OutputError
+
+    target = tmp_path / "o" / "big.csv"
+    got = outputs.write_files({target: (f"row {n}\n" for n in range(10000))})
+    assert got == [target]
+    assert target.read_text().splitlines() == [f"row {n}" for n in range(10000)]
+    target.unlink()
+
+    class Full(io.BufferedWriter):
+        n = 0
+
+        def write(self, b):  # type: ignore[override]
+            Full.n += 1
+            if Full.n == 3:
+                raise OSError(28, "No space left on device")
+            return super().write(b)
+
+    real_fdopen = os.fdopen
+    monkeypatch.setattr(outputs.os, "fdopen", lambda fd, mode: Full(real_fdopen(fd, "wb",
+                                                                               buffering=0)))
+    with pytest.raises(OutputError, match="No space left"):
+        outputs.write_files({target: (f"row {n}\n" for n in range(100))})
+    monkeypatch.setattr(outputs.os, "fdopen", real_fdopen)
+
+    def broken():
+        yield "header\n"
+        raise ValueError("producer failed")
+
+    with pytest.raises(ValueError, match="producer failed"):
+        outputs.write_files({target: broken()})
+    assert list((tmp_path / "o").iterdir()) == []
 
 
 def test_rename_failure_leaves_a_consistent_set(tmp_path: Path, monkeypatch) -> None:

@@ -219,8 +219,10 @@ def solve(
 ) -> None:
     """Solve pose paths into joint trajectories: joints.csv, report.json (+ program.script)."""
     from . import render
+    from .allocator import retain_freed_memory
     from .pipeline import SolveRequest
 
+    retain_freed_memory()
     if units not in ("m", "mm"):
         raise OptionError(f"--units must be m or mm, got '{units}'")
     if angles not in ("rad", "deg"):

@@ -5,9 +5,12 @@ previous files or none, never a truncated one."""
 from __future__ import annotations
 
 import os
+import queue
 import tempfile
+import threading
 from collections.abc import Iterable
 from pathlib import Path
+from typing import BinaryIO
 
 from .errors import OutputError
 
@@ -49,9 +52,8 @@ def write_files(files: dict[Path, str | bytes | Iterable[str]]) -> list[Path]:
             with os.fdopen(fd, "wb") as f:
                 if isinstance(data, (str, bytes)):
                     f.write(data.encode("utf-8") if isinstance(data, str) else data)
-                else:  # an iterable of text chunks, written as they come (bounded memory)
-                    for part in data:
-                        f.write(part.encode("utf-8"))
+                else:
+                    _write_chunks(f, data)
                 f.flush()
                 os.fsync(f.fileno())
             os.chmod(tmp, mode)
@@ -89,6 +91,35 @@ def write_files(files: dict[Path, str | bytes | Iterable[str]]) -> list[Path]:
         raise
     _cleanup([b for b, _ in backups if b])
     return [p for _, p in tmps]
+
+
+def _write_chunks(f: BinaryIO, chunks: Iterable[str]) -> None:
+    """Write text chunks as they are produced (bounded memory). A writer thread takes each
+    encoded chunk while the next is produced: the write system call releases the GIL, so
+    formatting and the kernel's page-cache work overlap on a second core."""
+    q: queue.Queue[bytes | None] = queue.Queue(maxsize=2)
+    failed: list[BaseException] = []
+
+    def writer() -> None:
+        while (buf := q.get()) is not None:
+            if not failed:
+                try:
+                    f.write(buf)
+                except BaseException as e:  # re-raised in the calling thread
+                    failed.append(e)
+
+    th = threading.Thread(target=writer, name="urik-writer", daemon=True)
+    th.start()
+    try:
+        for part in chunks:
+            if failed:
+                break
+            q.put(part.encode("utf-8"))
+    finally:
+        q.put(None)
+        th.join()
+    if failed:
+        raise failed[0]
 
 
 def _cleanup(paths: list[str]) -> None:
