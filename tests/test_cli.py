@@ -280,3 +280,12 @@ def test_compare_plot_and_plot_command(tmp_path, capsys):
     assert code == 0
     for name in ("joints", "factors", "speeds", "tcp_path"):
         assert (tmp_path / "s" / f"{name}.png").is_file()
+
+
+def test_allocator_setting_applies_exactly_on_glibc_linux():
+    import platform
+
+    from urik_cli.allocator import retain_freed_memory
+
+    glibc = sys.platform.startswith("linux") and platform.libc_ver()[0] == "glibc"
+    assert retain_freed_memory() is glibc

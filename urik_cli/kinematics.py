@@ -50,6 +50,7 @@ __all__ = [
     "det_jacobian",
     "classify",
     "posture_names",
+    "wrap_angle",
     "wrap_to_pi",
     "wrap_to_pi_inplace",
     "tool_matrix",
@@ -95,6 +96,11 @@ def wrap_to_pi(q: ArrayLike) -> FloatArray:
     np.mod."""
     q = np.asarray(q, dtype=float)
     return q - _TWO_PI * np.ceil((q - math.pi) * (1.0 / _TWO_PI))
+
+
+def wrap_angle(x: float) -> float:
+    """`wrap_to_pi` of one float, bit for bit (for the sequential steps of Algorithm 1)."""
+    return x - _TWO_PI * math.ceil((x - math.pi) * (1.0 / _TWO_PI))
 
 
 def wrap_to_pi_inplace(q: FloatArray, block: int = 32768) -> FloatArray:

@@ -26,6 +26,7 @@ from .kinematics import (
     ik_all_terms,
     ik_branch,
     tool_matrix,
+    wrap_angle,
     wrap_to_pi,
     wrap_to_pi_inplace,
 )
@@ -49,6 +50,7 @@ SELECTIONS = ("predicted", "previous")
 _TWO_PI = 2.0 * math.pi
 _CHUNK = 8192  # poses per vectorised pass (bounds memory on long paths)
 _BLOCK = 64  # poses per all-branch block inside a singular window
+_UNWRAP_BLOCK = 16384  # rows per block of `unwrap_joints` (fits in cache)
 _TIE = 1e-12  # chordal distances this close count as equal (nearest, Algorithm 2)
 _WRIST_EPS_SHOULDER = 1e-7  # eps' next to the shoulder singularity (see _Walker.wrist_eps)
 
@@ -147,6 +149,14 @@ def choose_start(robot: Robot, T0: NDArray[np.float64], opts: SolveOptions
     return idx, what
 
 
+_BRANCH_TUPLES = [tuple(int(v) for v in b) for b in BRANCHES]
+
+
+def _row(ind: tuple[int, int, int]) -> int:
+    """`branch_index` of one index triplet, in plain ints."""
+    return 4 * (ind[0] < 0) + 2 * (ind[1] < 0) + (ind[2] < 0)
+
+
 def _candidate_set(ind: tuple[int, int, int], P8: NDArray[np.float64], eps: NDArray[np.float64],
                    reachable: bool) -> list[int]:
     """Branch rows for I x J x K of Algorithm 1 lines 15-17, closed under the same rule: a
@@ -177,7 +187,7 @@ def _rows_for(ind: tuple[int, int, int], P8: NDArray[np.float64], r8: NDArray[np
     branch out of reach one step before its own factor enters its window)."""
     b = 4 * (ind[0] < 0) + 2 * (ind[1] < 0) + (ind[2] < 0)
     rows = _candidate_set(ind, P8, eps, bool(r8[b] == REASON_OK))
-    if not any(r8[c] == REASON_OK for c in rows) and bool((r8 == REASON_OK).any()):
+    if not any(r8[c] == REASON_OK for c in rows) and any(v == REASON_OK for v in r8):
         return list(range(8))
     return rows
 
@@ -222,17 +232,30 @@ class _Walker:
             return prev + wrap_to_pi(prev - self.q_out[n - 2])
         return prev
 
-    def pick(self, n: int, rows: list[int], q8: np.ndarray, r8: np.ndarray) -> int:
-        ref = self.reference(n)
-        if ref is None or len(rows) == 1:
-            ok = [b for b in rows if r8[b] == REASON_OK]
-            return (ok or rows)[0]
-        cand = q8[rows]
-        d = np.linalg.norm(wrap_to_pi(cand - ref), axis=1)
-        reach = r8[rows] == REASON_OK
-        if reach.any():
-            d = np.where(reach, d, np.inf)
-        return rows[int(np.argmin(d))]
+    def pick(self, n: int, rows: list[int], q8: np.ndarray, r8) -> int:
+        """The row of ``rows`` whose joints are nearest the reference (wrapped Euclidean
+        distance, reachable rows first, ties to the first). Plain floats: this runs once per
+        pose of a singular window, and equals ``argmin(norm(wrap_to_pi(q8[rows] - ref)))``
+        bit for bit."""
+        reach = [r8[b] == REASON_OK for b in rows]
+        if n == 0 or len(rows) == 1:
+            return next((b for b, ok in zip(rows, reach) if ok), rows[0])
+        ref = self.q_out[n - 1].tolist()
+        if self.predicted and n >= 2:
+            ref = [p + wrap_angle(p - o) for p, o in zip(ref, self.q_out[n - 2].tolist())]
+        only_reach = any(reach)
+        best, best_d = rows[0], math.inf
+        for b, ok in zip(rows, reach):
+            if only_reach and not ok:
+                continue
+            s = 0.0
+            for x, r in zip(q8[b].tolist(), ref):
+                w = wrap_angle(x - r)
+                s += w * w
+            d = math.sqrt(s)
+            if d < best_d:
+                best, best_d = b, d
+        return best
 
     def fourbar(self, n: int, T06: np.ndarray, ind: tuple[int, int, int]
                 ) -> tuple[np.ndarray | None, np.ndarray | None, int]:
@@ -312,14 +335,17 @@ def _solve_switch(robot: Robot, T06: np.ndarray, start: tuple[int, int, int], op
         if n == m:
             continue
         # sequential window (Alg. 1 lines 9-24), all branches of a block precomputed
+        e1, e2, e3 = eps.tolist()
         while n < N:
             e = min(n + _BLOCK, N)
             q8, P8, r8 = ik_all(robot, T06[n:e])
+            P8l, r8l = P8.tolist(), r8.tolist()  # plain floats for the per-pose tests
             left = False
             for s in range(e - n):
-                b = branch_index(*cur)
-                Pi = P8[s, b]
-                if r8[s, b] == REASON_OK and np.all(np.abs(Pi) >= eps):
+                b = _row(cur)
+                Pi = P8l[s][b]
+                if (r8l[s][b] == REASON_OK and abs(Pi[0]) >= e1 and abs(Pi[1]) >= e2
+                        and abs(Pi[2]) >= e3):
                     left = True
                     break
                 row = n + s
@@ -332,10 +358,10 @@ def _solve_switch(robot: Robot, T06: np.ndarray, start: tuple[int, int, int], op
                         cur = (cur[0], cur[1], kf)
                         ind_out[row] = cur
                         continue
-                rows = _rows_for(cur, P8[s], r8[s], eps)
-                best = walker.pick(row, rows, q8[s], r8[s])
+                rows = _rows_for(cur, P8l[s], r8l[s], eps)
+                best = walker.pick(row, rows, q8[s], r8l[s])
                 q_out[row], P_out[row], reason_out[row] = q8[s, best], P8[s, best], r8[s, best]
-                cur = tuple(int(v) for v in BRANCHES[best])
+                cur = _BRANCH_TUPLES[best]
                 ind_out[row] = cur
             n += s if left else (e - n)
             if left:
@@ -438,17 +464,30 @@ def unwrap_joints(qw: NDArray[np.float64], robot: Robot,
         sq = np.asarray(start_q, dtype=float)
         first = sq + wrap_to_pi(qw[0] - sq)
     # q = qw + 2 pi * round((first + cumsum(wrapped steps) - qw) / 2 pi), built in one buffer
+    # block by block (each block stays in cache); the running sum enters each block's first
+    # row before its cumsum, so the sums are np.cumsum's over the whole path bit for bit
     q = np.empty_like(qw)
-    q[0] = 0.0
-    np.subtract(qw[1:], qw[:-1], out=q[1:])
-    wrap_to_pi_inplace(q[1:])
-    np.cumsum(q, axis=0, out=q)
-    q += first
-    q -= qw
-    q *= 1.0 / _TWO_PI
-    np.round(q, out=q)
-    q *= _TWO_PI
-    q += qw
+    N = qw.shape[0]
+    S = np.zeros(6)
+    for a in range(0, N, _UNWRAP_BLOCK):
+        b = min(a + _UNWRAP_BLOCK, N)
+        blk = q[a:b]
+        if a == 0:
+            blk[0] = 0.0
+            np.subtract(qw[1:b], qw[:b - 1], out=blk[1:])
+            wrap_to_pi_inplace(blk[1:])
+        else:
+            np.subtract(qw[a:b], qw[a - 1:b - 1], out=blk)
+            wrap_to_pi_inplace(blk)
+            blk[0] += S
+        np.cumsum(blk, axis=0, out=blk)
+        S = blk[-1].copy()
+        blk += first
+        blk -= qw[a:b]
+        blk *= 1.0 / _TWO_PI
+        np.round(blk, out=blk)
+        blk *= _TWO_PI
+        blk += qw[a:b]
     if start_q is None:
         lo, hi = robot.lower, robot.upper
         qmin, qmax = q.min(axis=0), q.max(axis=0)

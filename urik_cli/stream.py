@@ -36,7 +36,7 @@ from numpy.typing import NDArray
 from orjson import dumps as _dumps
 
 from .errors import PathFileError
-from .kinematics import BRANCHES, REASON_OK, ik_branch, tool_matrix
+from .kinematics import BRANCHES, REASON_OK, ik_branch, tool_matrix, wrap_angle
 from .paths import FAR_LIMIT, ORIENTATION_COLUMNS, ORTHO_FIX, ORTHO_REFUSE, _columns, _sniff
 from .report import EVENT_KINDS, JOINTS_HEADER
 from .robots import Robot
@@ -72,11 +72,6 @@ def _atan2_np(y: float, x: float) -> float:
     return float(_np_arctan2(y, x))
 
 Pose12 = tuple  # (r11, r12, r13, r21, r22, r23, r31, r32, r33, px, py, pz), row-major
-
-
-def _wrap(x: float) -> float:
-    """WrapToPi to (-pi, pi], bit-equal to `kinematics.wrap_to_pi` (ceil form)."""
-    return x - _TWO_PI * math.ceil((x - _PI) * (1.0 / _TWO_PI))
 
 
 def _consts(robot: Robot) -> tuple[float, ...]:
@@ -141,7 +136,7 @@ def _ik1(c: tuple[float, ...], m: Pose12, i: int, j: int, k: int, q6: float | No
     mm = a2 + a3 * c3
     q2 = _atan2(-a3 * s3 * u + mm * v, mm * u + a3 * s3 * v)  # eq. (11)
     q4 = q234 - q2 - q3  # eq. (12)
-    w = _wrap
+    w = wrap_angle
     q2w, q3w = w(q2), w(q3)
     P3 = (a2 * _cos(q2w) + a3 * _cos(q2w + q3w) + d5 * _sin(q234)) / abs_a2  # eq. (14)
     return (w(q1), q2w, q3w, w(q4), w(q5), w(q6)), (s3, s5, P3), reason
