@@ -228,3 +228,28 @@ def test_unreachable_poses_are_clamped_flagged_and_finite():
     assert np.all(tr.reason[100:110] != 0)
     assert np.all(tr.reason[:100] == 0) and np.all(tr.reason[110:] == 0)
     assert np.isfinite(tr.q).all() and np.isfinite(tr.P).all()
+
+
+@pytest.mark.parametrize("select", ["predicted", "previous"])
+def test_window_pick_is_the_wrapped_nearest_reachable_row(rng, select):
+    """The float loop of `_Walker.pick` against its numpy statement: argmin over ``rows`` of
+    |wrap(q8[row] - ref)| (reachable rows only, when any), first of equal distances."""
+    from urik_cli.solver import _Walker
+
+    r = get_robot("ur5e")
+    hist = rng.uniform(-math.pi, math.pi, (3, 6))
+    w = _Walker(r, SolveOptions(tol=epsilon(r, 500.0), select=select), hist)
+    prev, prev2 = hist[1], hist[0]
+    ref = prev + wrap_to_pi(prev - prev2) if select == "predicted" else prev
+    for _ in range(300):
+        q8 = ref + rng.normal(0.0, 2.0, (8, 6))
+        q8[rng.integers(8)] = q8[rng.integers(8)]  # exact ties happen (coincident branches)
+        r8 = np.where(rng.random(8) < 0.3, 3, 0).astype(np.int8)
+        rows = sorted(rng.choice(8, rng.integers(2, 9), replace=False).tolist())
+        d = np.linalg.norm(wrap_to_pi(q8[rows] - ref), axis=1)
+        reach = r8[rows] == 0
+        if reach.any():
+            d = np.where(reach, d, np.inf)
+        assert w.pick(2, rows, q8, r8) == rows[int(np.argmin(d))]
+        assert w.pick(2, rows, q8, r8.tolist()) == rows[int(np.argmin(d))]
+    assert w.pick(0, [3, 5], q8, np.array([3, 0, 0, 3, 0, 0, 0, 0])) == 5  # no history
