@@ -160,7 +160,7 @@ def _read_text(path: str | Path) -> str:
 _BIG_CSV = 4 << 20
 _HEAD_BYTES = 1 << 16  # the header of a large CSV must lie in its first 64 KiB (else: text path)
 #: Rows per block when rotations are converted (bounds the temporaries on long files).
-_POSE_BLOCK = 65536
+_POSE_BLOCK = 8192
 
 
 def read_csv_path(path: str | Path, *, units: str = "m", angles: str = "rad",

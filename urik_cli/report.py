@@ -79,7 +79,7 @@ class Analysis:
         return not self.violations
 
 
-_BLOCK = 65536  # rows per block of FK-based checks (bounds memory on long paths)
+_BLOCK = 8192  # rows per block of the FK-based checks (bounded memory; the block stays in cache)
 
 
 def _fk_entries(robot: Robot, q: NDArray[np.float64], tool) -> NDArray[np.float64]:
@@ -389,7 +389,7 @@ _IJK_TEXT = np.array([f"{i},{j},{k}" for i, j, k in BRANCHES], dtype=object)
 
 
 def joints_csv_chunks(t: NDArray[np.float64], traj: Trajectory, row_events: list[str],
-                      chunk: int = 65536) -> Iterator[str]:
+                      chunk: int = 16384) -> Iterator[str]:
     """``joints.csv`` as text chunks: ``step,t,q1..q6,i,j,k,P1,P2,P3,event``, floats as
     shortest round-trip decimals (full precision). Raises before yielding anything if a value
     is not finite (never NaN in an output file)."""
