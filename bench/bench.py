@@ -152,7 +152,7 @@ def _rss_mb() -> float:
 def child_main(argv: list[str]) -> int:
     """Child modes: ``solve CSV STRATEGY`` (load + solve) and ``stages CSV`` (`urik solve`'s
     pipeline stage by stage, time and peak RSS after each). Prints one JSON line."""
-    from urik_cli.report import analyse, build_report, joints_csv_text, report_json_text
+    from urik_cli.report import analyse, build_report, joints_csv_chunks, report_json_text
 
     mode, csv = argv[0], argv[1]
     t0 = time.perf_counter()
@@ -174,11 +174,13 @@ def child_main(argv: list[str]) -> int:
         rep = build_report(robot, traj, an, tol, source=csv, t=pp.t, tool=pp.tool)
         out.update(report_s=time.perf_counter() - t)
         t = time.perf_counter()
-        txt = joints_csv_text(pp.t, traj, an.row_events)
+        size = 0  # formatted and encoded chunk by chunk, as `urik solve` writes it
+        for part in joints_csv_chunks(pp.t, traj, an.row_events):
+            size += len(part.encode("utf-8"))
         out.update(joints_csv_s=time.perf_counter() - t, joints_csv_rss=_rss_mb())
         t = time.perf_counter()
         report_json_text(rep)
-        out.update(report_json_s=time.perf_counter() - t, chars=len(txt))
+        out.update(report_json_s=time.perf_counter() - t, joints_bytes=size)
     print(json.dumps(out))
     return 0
 
@@ -329,7 +331,7 @@ def print_stages(csv: Path) -> None:
           "so far after each stage):")
     for key, label in (("load", "paths.read_csv_path"), ("solve", "solver.solve"),
                        ("analyse", "report.analyse"), ("report", "report.build_report"),
-                       ("joints_csv", "report.joints_csv_text"),
+                       ("joints_csv", "report.joints_csv_chunks"),
                        ("report_json", "report.report_json_text")):
         rss = st.get(f"{key}_rss")
         line(f"    {label}", st[f"{key}_s"], "s",
@@ -543,13 +545,17 @@ def bench_peers(repeat: int, n_poses: int) -> None:
         line("    IK call only", iko, "us/pose")
         line("    IK + nearest selection", tot, "us/pose", None,
              f"max |q - urik nearest| {agree:.1e} rad")
-        line("    ratio peer / urik switch", tot / urik["switch"], "x", "peer_ratio")
-        line("    ratio peer / urik nearest", tot / urik["nearest"], "x")
-        if fastest is None or tot < fastest[1]:
-            fastest = (p.name, tot)
+        # strict: the peer's IK call alone (all solutions, no selection) against urik's whole
+        # Algorithm 1; then the same job on both sides (all solutions + nearest selection)
+        line("    ratio IK call only / urik switch", iko / urik["switch"], "x", "peer_ratio")
+        line("    ratio IK + nearest / urik nearest", tot / urik["nearest"], "x", None,
+             "same job on both sides")
+        line("    ratio IK + nearest / urik switch", tot / urik["switch"], "x")
+        if fastest is None or iko < fastest[1]:
+            fastest = (p.name, iko)
     if fastest is not None:
-        line(f"fastest peer ({fastest[0]}) / urik switch", fastest[1] / urik["switch"], "x",
-             "peer_ratio")
+        line(f"fastest peer IK call ({fastest[0]}) / urik switch", fastest[1] / urik["switch"],
+             "x", "peer_ratio")
 
 
 # --------------------------------------------------------------------------- main
