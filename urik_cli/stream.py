@@ -539,16 +539,15 @@ def _quat(x: float, y: float, z: float, w: float) -> list[float]:
 def _times_inverse_tool(R: list[float], px: float, py: float, pz: float,
                         Ti: list[list[float]]) -> Pose12:
     """Flange pose T06 = T_tcp inv(T_tool) (as `solver.flange_poses`), 12 floats."""
-    rows = ((R[0], R[1], R[2], px), (R[3], R[4], R[5], py), (R[6], R[7], R[8], pz))
-    out = [0.0] * 12
-    for r, (a, b, c, d) in enumerate(rows):
-        for col in range(4):
-            v = a * Ti[0][col] + b * Ti[1][col] + c * Ti[2][col] + d * Ti[3][col]
-            if col < 3:
-                out[3 * r + col] = v
-            else:
-                out[9 + r] = v
-    return tuple(out)
+    (t00, t01, t02, t03), (t10, t11, t12, t13), (t20, t21, t22, t23), (t30, t31, t32, t33) = Ti
+    rot: list[float] = []
+    pos: list[float] = []
+    for a, b, c, d in ((R[0], R[1], R[2], px), (R[3], R[4], R[5], py), (R[6], R[7], R[8], pz)):
+        # the products and sums of the 4x4 matmul, in its order (d * 0.0 keeps signed zeros)
+        rot += (a * t00 + b * t10 + c * t20 + d * t30, a * t01 + b * t11 + c * t21 + d * t31,
+                a * t02 + b * t12 + c * t22 + d * t32)
+        pos.append(a * t03 + b * t13 + c * t23 + d * t33)
+    return (*rot, *pos)
 
 
 def run_stream(stdin: TextIO, stdout: TextIO, *, robot: Robot, fc: float,
