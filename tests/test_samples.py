@@ -128,3 +128,37 @@ def test_wrist_arc_gives_q5_from_pi3_to_minus_pi3() -> None:
     # keeping j = 1 past the singularity instead makes q2, q3, q4, q6 jump (Fig. 8(c))
     qj, _, _ = ik_branch(UR5E, p.T, 1, 1, 1)
     assert float(np.max(np.abs(qj[-1, [1, 2, 3, 5]] - q0[[1, 2, 3, 5]]))) > 0.5
+
+
+def _sample_options(pp, robot, strategy: str, select: str):
+    from urik_cli.solver import SolveOptions
+    from urik_cli.tolerances import epsilon
+
+    kw: dict = {}
+    if pp.start and "indices" in pp.start:
+        kw["start_indices"] = tuple(int(v) for v in pp.start["indices"])
+    elif pp.start and "q" in pp.start:
+        kw["start_q"] = tuple(float(v) for v in pp.start["q"])
+    return SolveOptions(tol=epsilon(robot, pp.fc or 500.0), strategy=strategy, select=select,
+                        **kw)
+
+
+@pytest.mark.parametrize("name", sorted(COUNTS))
+@pytest.mark.parametrize("strategy,select", [("switch", "predicted"), ("switch", "previous"),
+                                             ("nearest", "predicted"), ("fixed", "predicted")])
+def test_fast_solver_equals_the_per_pose_oracle_on_the_sample(name: str, strategy: str,
+                                                              select: str) -> None:
+    """Every row of the vectorised `solve` equals the per-pose `solve_reference` on the
+    paper's paths (singular windows, branch switches, the 4-bar, unreachable poses)."""
+    from urik_cli.solver import solve, solve_reference
+
+    pp = read_yaml_path(SAMPLES / f"{name}.yaml")
+    robot = get_robot(pp.robot or "ur5e")
+    o = _sample_options(pp, robot, strategy, select)
+    a, b = solve(robot, pp.T, o, pp.tool), solve_reference(robot, pp.T, o, pp.tool)
+    assert np.array_equal(a.indices, b.indices)
+    assert np.array_equal(a.reason, b.reason) and np.array_equal(a.fourbar, b.fourbar)
+    assert np.abs(a.q - b.q).max() <= 1e-12
+    assert np.abs(a.P - b.P).max() <= 1e-12
+    if strategy != "fixed":
+        assert (np.abs(a.P) < np.asarray(o.tol.eps)).any()  # the path does enter a window
