@@ -594,7 +594,7 @@ def main(argv: list[str] | None = None) -> int:
         if "long" in only and not a.quick:
             bench_long(a.poses, max(1, min(a.repeat, 2)), tmp)
     if "peers" in only and not a.quick:
-        bench_peers(max(1, min(a.repeat, 3)), a.peer_poses)
+        bench_peers(a.repeat, a.peer_poses)
     print(f"\n(bench wall time {time.perf_counter() - t_all:.0f} s)")
     return 0
 
