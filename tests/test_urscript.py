@@ -578,3 +578,18 @@ def test_servo_period_at_least_2ms(tmp_path: Path) -> None:
         export_program(jf, ExportOptions())
     res = export_program(jf, ExportOptions(decimate=2))
     assert "servoj t = 0.002 s" in res.script
+
+
+def test_program_files_get_the_usual_file_mode(tmp_path: Path):
+    """Written as one atomic set like joints.csv: the mode open() gives under the umask (not
+    the 0600 of a bare temporary file), and no temporary left behind."""
+    import os
+    import stat
+
+    files = write_program(export_program(_jf(tmp_path, 40), ExportOptions(layout="rtde")),
+                          tmp_path / "program.script")
+    mask = os.umask(0)
+    os.umask(mask)
+    for f in files:
+        assert stat.S_IMODE(f.stat().st_mode) == 0o666 & ~mask
+    assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".")) == []

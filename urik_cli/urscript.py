@@ -15,8 +15,6 @@ from __future__ import annotations
 
 import hashlib
 import math
-import os
-import tempfile
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -25,6 +23,7 @@ import numpy as np
 from . import __version__
 from .errors import OptionError, OutputError, SafetyError
 from .jointfile import JointFile
+from .outputs import write_files
 from .robots import Robot, get_robot
 from .urscript_text import approach_lines
 from .urscript_text import num as _num
@@ -400,27 +399,13 @@ def _approach(q0: np.ndarray, opts: ExportOptions, servo_t: float) -> list[str]:
 
 
 def write_program(result: ExportResult, out: Path) -> list[Path]:
-    """Write ``out`` (and ``program_stream.py`` beside it for the rtde layout) atomically:
-    each file goes to a temporary file in the same folder, then ``os.replace``."""
+    """Write ``out`` (and ``program_stream.py`` beside it for the rtde layout) as one atomic
+    set (`outputs.write_files`: temporary files, fsync, rename, the usual file mode)."""
     out = Path(out)
-    files = [(out, result.script)]
+    files: dict[Path, str] = {out: result.script}
     if result.streamer is not None:
-        files.append((out.with_name("program_stream.py"), result.streamer))
+        files[out.with_name("program_stream.py")] = result.streamer
     if not out.parent.is_dir():
         raise OutputError("output folder does not exist", where=str(out.parent),
                           fix="create it or choose another -o")
-    written: list[Path] = []
-    for path, text in files:
-        try:
-            fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-            try:
-                with os.fdopen(fd, "w", encoding="ascii", newline="\n") as f:
-                    f.write(text)
-                os.replace(tmp, path)
-            except BaseException:
-                Path(tmp).unlink(missing_ok=True)
-                raise
-        except OSError as e:
-            raise OutputError(f"cannot write: {e.strerror}", where=str(path)) from None
-        written.append(path)
-    return written
+    return write_files(files)
