@@ -148,3 +148,37 @@ def test_smooth_q_within_speed_limits() -> None:
     q = smooth_q(2000)
     step = np.abs(np.diff(q, axis=0)).max()
     assert step <= math.pi / 500  # ur5e: 180 deg/s
+
+
+def test_blocks_read_as_one_file_and_errors_name_the_file_line(tmp_path: Path,
+                                                             monkeypatch) -> None:
+    """Long files are read in blocks of lines: tiny blocks give the same trajectory, and a
+    bad row in a later block (or at a block boundary) is named by its line in the file."""
+    import urik_cli.jointfile as jfmod
+
+    q = smooth_q(50)
+    path = write_trajectory(tmp_path, q, events={17: "jump", 49: "singular_leave"})
+    whole = read_joint_file(path)
+    monkeypatch.setattr(jfmod, "_BLOCK_BYTES", 300)  # ~1-2 rows per block
+    small = read_joint_file(path)
+    for f in ("q", "t", "indices", "steps"):
+        np.testing.assert_array_equal(getattr(small, f), getattr(whole, f))
+    assert small.events == whole.events and small.events[17] == "jump"
+    lines = path.read_text().splitlines()
+    for line, col, value, match in [(40, 2, "0.0", r":40, column 2 \(t\)"),
+                                    (33, 1, "3", r":33, column 1 \(step\)"),
+                                    (45, 6, "nan", r":45, column 6 \(q4\)"),
+                                    (29, 10, "2", r":29, column 10 \(j\)")]:
+        bad = list(lines)
+        cells = bad[line - 1].split(",")
+        cells[col - 1] = value
+        bad[line - 1] = ",".join(cells)
+        path.write_text("\n".join(bad) + "\n")
+        with pytest.raises(InputError, match=match):
+            read_joint_file(path)
+    path.write_bytes(("\n".join(lines[:37]) + "\n" + lines[37] + "\u00e9\n").encode("utf-8"))
+    with pytest.raises(InputError, match=r"non-ASCII byte") as e:
+        read_joint_file(path)
+    assert str(e.value).startswith(f"{path}:38"), str(e.value)
+    path.write_text("\r\n".join(lines) + "\r\n")  # CRLF line ends
+    np.testing.assert_array_equal(read_joint_file(path).q, whole.q)

@@ -111,58 +111,83 @@ def _check_report(doc: dict[str, Any], p: Path) -> None:
 def read_joint_file(path: str | Path) -> JointFile:
     """Read ``joints.csv`` (and ``report.json`` from the same folder, if present).
 
-    Numeric columns go through ``np.loadtxt`` (100k rows in ~0.2 s); only when that fails is
-    the file rescanned line by line to name the bad line and column. Rejects with
-    :class:`InputError`: a wrong header, a wrong column count, non-numbers, NaN/inf (naming
-    row and joint), steps not 0..N-1, t not increasing, branch indices not ±1, unknown events.
+    Read in blocks of lines (bounded memory on long trajectories): numeric columns go through
+    ``np.loadtxt``; only when a block fails is it rescanned line by line to name the bad line
+    and column. Rejects with :class:`InputError`: a wrong header, a wrong column count,
+    non-numbers, NaN/inf (naming row and joint), steps not 0..N-1, t not increasing, branch
+    indices not ±1, unknown events.
     """
     p = Path(path)
     try:
-        raw = p.read_bytes()
+        f = p.open("rb")
     except OSError as e:
         raise InputError(f"cannot read joint file: {e.strerror}", where=str(p),
                          fix="give the joints.csv written by `urik solve`") from None
-    try:
-        text = raw.decode("ascii")
-    except UnicodeDecodeError as e:
-        line = raw[: e.start].count(b"\n") + 1
-        raise InputError("non-ASCII byte", where=f"{p}:{line}") from None
-    text = text.replace("\r\n", "\n")
-    head, sep, body = text.partition("\n")
-    if head != HEADER:
-        raise InputError(f"header is {head[:80]!r}", where=f"{p}:1",
-                         fix=f"the first line must be exactly {HEADER}")
-    lines = body.split("\n")
-    if lines and lines[-1] == "":
-        lines.pop()
-    if not lines:
+    parts: list[tuple[np.ndarray, ...]] = []
+    events: list[str] = []
+    with f:
+        head = _ascii(p, [_strip_eol(f.readline())], 1)[0]
+        if head != HEADER:
+            raise InputError(f"header is {head[:80]!r}", where=f"{p}:1",
+                             fix=f"the first line must be exactly {HEADER}")
+        n = 0
+        t_prev = None
+        while block := f.readlines(_BLOCK_BYTES):
+            lines = [_strip_eol(ln) for ln in block]
+            num, ev = _parse_block(p, lines, n + 2)
+            _check_rows(p, num, ev, n, t_prev)
+            parts.append((num[:, 1].copy(), num[:, 2:8].copy(), num[:, 8:11].astype(np.int64),
+                          num[:, 0].astype(np.int64)))
+            events += ev
+            n += num.shape[0]
+            t_prev = float(num[-1, 1])
+    if not parts:
         raise InputError("no joint rows after the header", where=f"{p}:2")
-    num = _parse_numbers(p, body, lines)
-    events = [ln[ln.rfind(",") + 1:] for ln in lines]
-    _check_rows(p, num, events)
-    q = np.ascontiguousarray(num[:, 2:8])
+    t, q, ind, steps = (np.concatenate(c) for c in zip(*parts, strict=True))
     report = read_report(p.parent / "report.json")
-    return JointFile(q=q, t=np.ascontiguousarray(num[:, 1]),
-                     indices=num[:, 8:11].astype(np.int64), events=events, report=report,
-                     path=p, steps=num[:, 0].astype(np.int64))
+    return JointFile(q=q, t=t, indices=ind, events=events, report=report, path=p, steps=steps)
 
 
-def _parse_numbers(p: Path, body: str, lines: list[str]) -> np.ndarray:
-    try:
-        num = np.loadtxt(io.StringIO(body), delimiter=",", usecols=range(_N_NUM),
-                         dtype=np.float64, ndmin=2, comments=None)
-        # loadtxt ignores extra columns and blank lines: enforce 15 columns on every line.
-        if num.shape[0] == len(lines) and all(ln.count(",") == _N_NUM for ln in lines):
-            return num
-    except ValueError:
-        pass
-    _scan_for_error(p, lines)
+_BLOCK_BYTES = 4 << 20  # lines per block of `read_joint_file`: ~20,000 joints.csv rows
+
+
+def _strip_eol(line: bytes) -> bytes:
+    if line.endswith(b"\r\n"):
+        return line[:-2]
+    return line[:-1] if line.endswith(b"\n") else line
+
+
+def _ascii(p: Path, lines: list[bytes], first_line: int) -> list[str]:
+    """Lines as text; a non-ASCII byte is an error naming its line."""
+    blob = b"\n".join(lines)
+    if not blob.isascii():
+        bad = next(r for r, ln in enumerate(lines) if not ln.isascii())
+        raise InputError("non-ASCII byte", where=f"{p}:{first_line + bad}")
+    return blob.decode("ascii").split("\n")
+
+
+def _parse_block(p: Path, lines: list[bytes], first_line: int) -> tuple[np.ndarray, list[str]]:
+    """Numbers (n, 14) and event texts of a block of joints.csv lines (line ends stripped)."""
+    blob = b"\n".join(lines)
+    if blob.isascii() and all(ln.count(b",") == _N_NUM for ln in lines):
+        try:
+            num = np.loadtxt(io.BytesIO(blob), delimiter=",", usecols=range(_N_NUM),
+                             dtype=np.float64, ndmin=2, comments=None, encoding="ascii")
+        except ValueError:
+            num = None
+        if num is not None and num.shape[0] == len(lines):
+            events = [""] * len(lines)  # most rows have none: decode only the others
+            for r, ln in enumerate(lines):
+                if not ln.endswith(b","):
+                    events[r] = ln[ln.rfind(b",") + 1:].decode("ascii")
+            return num, events
+    _scan_for_error(p, _ascii(p, lines, first_line), first_line)
     raise InputError("cannot parse the joint rows", where=str(p))  # pragma: no cover
 
 
-def _scan_for_error(p: Path, lines: list[str]) -> None:
+def _scan_for_error(p: Path, lines: list[str], first_line: int) -> None:
     """Slow path: find the first bad line/column and raise naming it."""
-    for ln_no, ln in enumerate(lines, start=2):
+    for ln_no, ln in enumerate(lines, start=first_line):
         cells = ln.split(",")
         if len(cells) != len(COLUMNS):
             raise InputError(f"{len(cells)} columns, expected {len(COLUMNS)}",
@@ -176,7 +201,9 @@ def _scan_for_error(p: Path, lines: list[str]) -> None:
                                  where=f"{p}:{ln_no}, column {c} ({name})") from None
 
 
-def _check_rows(p: Path, num: np.ndarray, events: list[str]) -> None:
+def _check_rows(p: Path, num: np.ndarray, events: list[str], first: int = 0,
+                t_prev: float | None = None) -> None:
+    """Checks of rows ``first`` .. of joints.csv (``t_prev``: t of the row before them)."""
     n = num.shape[0]
     bad = ~np.isfinite(num)
     if bad.any():
@@ -185,29 +212,31 @@ def _check_rows(p: Path, num: np.ndarray, events: list[str]) -> None:
         what = f"{name} is {num[r, c]!r}"
         if 2 <= c < 8:
             what = f"joint {name} is {num[r, c]!r} (not a finite angle)"
-        raise InputError(what, where=f"{p}:{r + 2}, column {c + 1} ({name})",
+        raise InputError(what, where=f"{p}:{first + r + 2}, column {c + 1} ({name})",
                          fix="joints.csv must hold finite values only: re-run `urik solve`")
     steps = num[:, 0]
-    wrong = np.flatnonzero(steps != np.arange(n))
+    wrong = np.flatnonzero(steps != np.arange(first, first + n))
     if wrong.size:
         r = int(wrong[0])
-        raise InputError(f"step is {steps[r]!r}, expected {r}", where=f"{p}:{r + 2}, column 1 "
-                         "(step)", fix="steps must count 0, 1, 2, ... without gaps")
-    if n > 1:
-        back = np.flatnonzero(np.diff(num[:, 1]) <= 0)
-        if back.size:
-            r = int(back[0]) + 1
-            raise InputError(f"t = {num[r, 1]!r} does not increase from {num[r - 1, 1]!r}",
-                             where=f"{p}:{r + 2}, column 2 (t)")
+        raise InputError(f"step is {steps[r]!r}, expected {first + r}",
+                         where=f"{p}:{first + r + 2}, column 1 (step)",
+                         fix="steps must count 0, 1, 2, ... without gaps")
+    t = num[:, 1] if t_prev is None else np.concatenate([[t_prev], num[:, 1]])
+    back = np.flatnonzero(np.diff(t) <= 0)
+    if back.size:
+        r = int(back[0]) + (1 if t_prev is None else 0)  # row in this block
+        before = num[r - 1, 1] if r > 0 else t_prev
+        raise InputError(f"t = {num[r, 1]!r} does not increase from {before!r}",
+                         where=f"{p}:{first + r + 2}, column 2 (t)")
     ijk = num[:, 8:11]
     off = np.argwhere(np.abs(ijk) != 1)
     if off.size:
         r, c = (int(v) for v in off[0])
         raise InputError(f"{COLUMNS[8 + c]} = {ijk[r, c]!r}, expected -1 or 1",
-                         where=f"{p}:{r + 2}, column {9 + c} ({COLUMNS[8 + c]})")
+                         where=f"{p}:{first + r + 2}, column {9 + c} ({COLUMNS[8 + c]})")
     for r in (i for i, e in enumerate(events) if e):
         for kind in events[r].split("|"):
             if kind not in EVENT_KINDS:
                 raise InputError(f"unknown event {kind!r}",
-                                 where=f"{p}:{r + 2}, column 15 (event)",
+                                 where=f"{p}:{first + r + 2}, column 15 (event)",
                                  fix=f"events are {', '.join(sorted(EVENT_KINDS))}")

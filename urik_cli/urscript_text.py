@@ -17,8 +17,16 @@ def num(x: float) -> str:
 
 
 def num_list(values: np.ndarray) -> str:
-    """A URScript list literal of the values (flattened)."""
-    return "[" + ", ".join(num(v) for v in np.asarray(values).ravel().tolist()) + "]"
+    """A URScript list literal of the values (flattened), each as `num` writes it. orjson
+    formats the shortest round-trip digits in C (as repr does); a list with an exponent in it
+    (|x| < 1e-4 or huge) goes value by value through `num`."""
+    import orjson
+
+    flat = np.ascontiguousarray(values, dtype=np.float64).ravel()
+    text = orjson.dumps(flat, option=orjson.OPT_SERIALIZE_NUMPY).decode("ascii")
+    if "e" in text or "E" in text:
+        return "[" + ", ".join(num(v) for v in flat.tolist()) + "]"
+    return text.replace(",", ", ")
 
 
 def approach_lines(q0: np.ndarray, accel: float, speed: float, arrival_tol: float,
