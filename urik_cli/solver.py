@@ -164,7 +164,7 @@ def _candidate_set(ind: tuple[int, int, int], P8: NDArray[np.float64], eps: NDAr
     crossed in the same step, the current branch's q_init may be near only one of them, while
     the candidate across it is near the other.) Unreachable poses (clamped) are handled the same
     way: the factor that vanishes at the clamp frees its index; if none does, all 8 compete."""
-    start = 4 * (ind[0] < 0) + 2 * (ind[1] < 0) + (ind[2] < 0)
+    start = _row(ind)
     seen = {start}
     todo = [start]
     # row bit for each factor: P1 <-> k (bit 0), P2 <-> j (bit 1), P3 <-> i (bit 2)
@@ -185,7 +185,7 @@ def _rows_for(ind: tuple[int, int, int], P8: NDArray[np.float64], r8: NDArray[np
     """`_candidate_set`, widened to every branch when none of its candidates reaches the pose
     while another branch does (a crossing next to a second singular set can leave the current
     branch out of reach one step before its own factor enters its window)."""
-    b = 4 * (ind[0] < 0) + 2 * (ind[1] < 0) + (ind[2] < 0)
+    b = _row(ind)
     rows = _candidate_set(ind, P8, eps, bool(r8[b] == REASON_OK))
     if not any(r8[c] == REASON_OK for c in rows) and any(v == REASON_OK for v in r8):
         return list(range(8))

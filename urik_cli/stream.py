@@ -36,12 +36,12 @@ from numpy.typing import NDArray
 from orjson import dumps as _dumps
 
 from .errors import PathFileError
-from .kinematics import BRANCHES, REASON_OK, ik_branch, tool_matrix, wrap_angle
+from .kinematics import REASON_OK, ik_branch, tool_matrix, wrap_angle
 from .paths import FAR_LIMIT, ORIENTATION_COLUMNS, ORTHO_FIX, ORTHO_REFUSE, _columns, _sniff
 from .report import EVENT_KINDS, JOINTS_HEADER
 from .robots import Robot
 from .rotations import orthonormality_error, orthonormalize
-from .solver import SolveOptions, _candidate_set, _Walker, choose_start
+from .solver import _BRANCH_TUPLES, SolveOptions, _candidate_set, _Walker, choose_start
 from .tolerances import STEP_MARGIN, epsilon
 
 __all__ = ["ik_scalar", "OnlineSolver", "Streamer", "run_stream", "measure_latency",
@@ -57,7 +57,6 @@ _S5_EXACT = 1e-13
 _QUAT_ZERO = 1e-3
 _ORDER = {k: n for n, k in enumerate(EVENT_KINDS)}
 _NO_JUMP = [False] * 6
-_BRANCH_LIST = [tuple(int(v) for v in b) for b in BRANCHES.tolist()]
 
 _sin, _cos, _atan2, _sqrt = math.sin, math.cos, math.atan2, math.sqrt
 _np_arctan2 = np.arctan2
@@ -235,14 +234,14 @@ class OnlineSolver:
             if qf is not None:
                 return (tuple(qf.tolist()), tuple(Pf.tolist()), REASON_OK,
                         (cur[0], cur[1], kf), True)
-        sols = [self._ik(m, b[0], b[1], b[2], True) for b in _BRANCH_LIST]
+        sols = [self._ik(m, b[0], b[1], b[2], True) for b in _BRANCH_TUPLES]
         q8 = np.array([s[0] for s in sols])
         P8 = np.array([s[1] for s in sols])
         r8 = np.array([s[2] for s in sols], dtype=np.int8)
         rows = _candidate_set(cur, P8, self._eps_np, r == REASON_OK)
         best = w.pick(idx, rows, q8, r8)
         qb, Pb, rb = sols[best]
-        return qb, Pb, rb, tuple(int(v) for v in BRANCHES[best]), False
+        return qb, Pb, rb, _BRANCH_TUPLES[best], False
 
 
 class Streamer:
