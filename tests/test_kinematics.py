@@ -162,6 +162,10 @@ def test_fk_components_are_the_entries_of_fk(rng):
     E = fk_components(r, q)
     assert E.shape == (3, 4, 4, 6) and E.flags.c_contiguous
     np.testing.assert_array_equal(E, pose_components(fk(r, q)))
+    tool = [0.01, -0.02, 0.15, 0.1, -0.2, 0.3]  # with a tool: E @ T_tool on the entries
+    Et = fk_components(r, q, tool)
+    np.testing.assert_allclose(np.moveaxis(Et, (0, 1), (-2, -1)),
+                               (fk(r, q) @ tool_matrix(tool))[..., :3, :], rtol=0, atol=1e-15)
 
 
 def test_wrap_to_pi_inplace_is_bit_equal_and_in_place(rng):

@@ -8,7 +8,7 @@ import pytest
 from scipy.spatial.transform import Rotation, Slerp
 
 from urik_cli import report
-from urik_cli.kinematics import fk, tool_matrix
+from urik_cli.kinematics import fk
 from urik_cli.robots import get_robot
 
 TOOL = [0.01, -0.02, 0.15, 0.1, -0.2, 0.3]
@@ -74,10 +74,3 @@ def test_step_checks_match_whole_array_differences(rng):
     np.testing.assert_array_equal(rows, np.abs(dq).argmax(axis=0))
     assert jump[29, 2] and not jump[12, 4] and over[12, 4]
 
-
-def test_tool_entries_equal_the_matrix_product(rng):
-    r = get_robot("ur20")
-    q = rng.uniform(-3, 3, (9, 6))
-    E = report._fk_entries(r, q, TOOL)
-    T = fk(r, q) @ tool_matrix(TOOL)
-    np.testing.assert_allclose(np.moveaxis(E, 2, 0), T[:, :3, :], rtol=0, atol=1e-15)

@@ -189,17 +189,16 @@ def _cos_sin(x: FloatArray) -> tuple[FloatArray, FloatArray]:
 def fk(robot: Robot, q: ArrayLike, tool: ArrayLike | None = None) -> FloatArray:
     """Forward kinematics: joints (..., 6) [rad] -> T06 (..., 4, 4), or the TCP pose
     ``T06 @ tool`` when a tool offset is given (see `tool_matrix`)."""
-    E = fk_components(robot, q)
+    E = fk_components(robot, q, tool)
     T = np.zeros(E.shape[2:] + (4, 4))
     T[..., :3, :] = np.moveaxis(E, (0, 1), (-2, -1))
     T[..., 3, 3] = 1.0
-    Tt = tool_matrix(tool)
-    return T if Tt is None else T @ Tt
+    return T
 
 
-def fk_components(robot: Robot, q: ArrayLike) -> FloatArray:
-    """`fk` (no tool) as the entries of the top 3 rows of T06, (3, 4, ...) contiguous, the
-    layout of `pose_components`.
+def fk_components(robot: Robot, q: ArrayLike, tool: ArrayLike | None = None) -> FloatArray:
+    """`fk` as the entries of the top 3 rows of T06 (or of ``T06 @ tool``), (3, 4, ...)
+    contiguous, the layout of `pose_components`.
 
     Closed form of the Table I chain (equal to `fk_chain` to rounding): in frame 1 the arm is
     the planar 3R (q2, q3, q4) plus d4 along z1; frames 4..6 follow from q234, q5, q6."""
@@ -234,7 +233,14 @@ def fk_components(robot: Robot, q: ArrayLike) -> FloatArray:
         E[1, col] = v[0] * s1 - v[2] * c1
         E[2, col] = v[1]
     E[2, 3] += d1
-    return E
+    Tt = tool_matrix(tool)
+    if Tt is None:
+        return E
+    out = np.empty_like(E)  # E @ Tt on entries (the bottom row of both is [0, 0, 0, 1])
+    for c in range(4):
+        out[:, c] = E[:, 0] * Tt[0, c] + E[:, 1] * Tt[1, c] + E[:, 2] * Tt[2, c]
+    out[:, 3] += E[:, 3]
+    return out
 
 
 @dataclass(frozen=True)

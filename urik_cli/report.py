@@ -23,7 +23,6 @@ from .kinematics import (
     branch_index,
     fk_components,
     pose_components,
-    tool_matrix,
 )
 from .robots import Robot
 from .rotations import (
@@ -82,19 +81,6 @@ class Analysis:
 _BLOCK = 8192  # rows per block of the FK-based checks (bounded memory; the block stays in cache)
 
 
-def _fk_entries(robot: Robot, q: NDArray[np.float64], tool) -> NDArray[np.float64]:
-    """TCP poses of joints ``q`` (n, 6) as entries (3, 4, n) (`fk_components` then the tool)."""
-    E = fk_components(robot, q)
-    Tt = tool_matrix(tool)
-    if Tt is None:
-        return E
-    out = np.empty_like(E)
-    for c in range(4):
-        out[:, c] = E[:, 0] * Tt[0, c] + E[:, 1] * Tt[1, c] + E[:, 2] * Tt[2, c]
-    out[:, 3] += E[:, 3]
-    return out
-
-
 def _residuals(F: NDArray[np.float64], E: NDArray[np.float64]
                ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Position [m] and orientation [rad] distance of poses given as entries (3, 4, n)."""
@@ -112,7 +98,7 @@ def _pose_errors(robot: Robot, q: NDArray[np.float64], T_req: NDArray[np.float64
     pos, rot = np.empty(N), np.empty(N)
     for a in range(0, N, _BLOCK):
         b = min(a + _BLOCK, N)
-        pos[a:b], rot[a:b] = _residuals(_fk_entries(robot, q[a:b], tool),
+        pos[a:b], rot[a:b] = _residuals(fk_components(robot, q[a:b], tool),
                                         pose_components(T_req[a:b]))
     return pos, rot
 
@@ -136,7 +122,7 @@ def _midpoint_deviation(robot: Robot, q: NDArray[np.float64], T_req: NDArray[np.
         mid = np.empty((3, 4, b - a))
         mid[:, :3] = quat_entries_to_matrix_entries(qa + np.where(same, qb, -qb))
         mid[:, 3] = 0.5 * (E[:, 3, 1:] + E[:, 3, :-1])
-        pos, rot = _residuals(_fk_entries(robot, 0.5 * (q[a + 1:b + 1] + q[a:b]), tool), mid)
+        pos, rot = _residuals(fk_components(robot, 0.5 * (q[a + 1:b + 1] + q[a:b]), tool), mid)
         skip = exclude[a + 1:b + 1] | exclude[a:b]
         pos[skip] = 0.0
         rot[skip] = 0.0
