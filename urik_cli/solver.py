@@ -240,9 +240,7 @@ class _Walker:
         reach = [r8[b] == REASON_OK for b in rows]
         if n == 0 or len(rows) == 1:
             return next((b for b, ok in zip(rows, reach) if ok), rows[0])
-        ref = self.q_out[n - 1].tolist()
-        if self.predicted and n >= 2:
-            ref = [p + wrap_angle(p - o) for p, o in zip(ref, self.q_out[n - 2].tolist())]
+        ref = self.reference(n).tolist()
         only_reach = any(reach)
         best, best_d = rows[0], math.inf
         for b, ok in zip(rows, reach):
