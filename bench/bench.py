@@ -214,10 +214,7 @@ def sample_setup(yaml_path: Path):
     pp = read_yaml_path(yaml_path)
     robot = get_robot(pp.robot or "ur5e")
     kw: dict = {"tol": epsilon(robot, pp.fc if pp.fc is not None else 500.0)}
-    if pp.start and "indices" in pp.start:
-        kw["start_indices"] = tuple(int(v) for v in pp.start["indices"])
-    elif pp.start and "q" in pp.start:
-        kw["start_q"] = tuple(float(v) for v in pp.start["q"])
+    kw["start_indices"], kw["start_q"], _ = pp.start_posture()
     return robot, pp, kw
 
 

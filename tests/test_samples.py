@@ -130,19 +130,6 @@ def test_wrist_arc_gives_q5_from_pi3_to_minus_pi3() -> None:
     assert float(np.max(np.abs(qj[-1, [1, 2, 3, 5]] - q0[[1, 2, 3, 5]]))) > 0.5
 
 
-def _sample_options(pp, robot, strategy: str, select: str):
-    from urik_cli.solver import SolveOptions
-    from urik_cli.tolerances import epsilon
-
-    kw: dict = {}
-    if pp.start and "indices" in pp.start:
-        kw["start_indices"] = tuple(int(v) for v in pp.start["indices"])
-    elif pp.start and "q" in pp.start:
-        kw["start_q"] = tuple(float(v) for v in pp.start["q"])
-    return SolveOptions(tol=epsilon(robot, pp.fc or 500.0), strategy=strategy, select=select,
-                        **kw)
-
-
 @pytest.mark.parametrize("name", sorted(COUNTS))
 @pytest.mark.parametrize("strategy,select", [("switch", "predicted"), ("switch", "previous"),
                                              ("nearest", "predicted"), ("fixed", "predicted")])
@@ -150,11 +137,14 @@ def test_fast_solver_equals_the_per_pose_oracle_on_the_sample(name: str, strateg
                                                               select: str) -> None:
     """Every row of the vectorised `solve` equals the per-pose `solve_reference` on the
     paper's paths (singular windows, branch switches, the 4-bar, unreachable poses)."""
-    from urik_cli.solver import solve, solve_reference
+    from urik_cli.solver import SolveOptions, solve, solve_reference
+    from urik_cli.tolerances import epsilon
 
     pp = read_yaml_path(SAMPLES / f"{name}.yaml")
     robot = get_robot(pp.robot or "ur5e")
-    o = _sample_options(pp, robot, strategy, select)
+    indices, q0, _ = pp.start_posture()
+    o = SolveOptions(tol=epsilon(robot, pp.fc or 500.0), strategy=strategy, select=select,
+                     start_indices=indices, start_q=q0)
     a, b = solve(robot, pp.T, o, pp.tool), solve_reference(robot, pp.T, o, pp.tool)
     assert np.array_equal(a.indices, b.indices)
     assert np.array_equal(a.reason, b.reason) and np.array_equal(a.fourbar, b.fourbar)

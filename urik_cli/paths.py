@@ -113,6 +113,16 @@ class PosePath:
         """(N, 3) TCP positions [m]."""
         return self.T[:, :3, 3]
 
+    def start_posture(self) -> tuple[tuple[int, ...] | None, tuple[float, ...] | None, str]:
+        """The start the file gives: ``(indices, None, "start.indices")`` or
+        ``(None, q, "start.q")`` (indices win), else ``(None, None, "")``."""
+        st = self.start or {}
+        if "indices" in st:
+            return tuple(int(v) for v in st["indices"]), None, "start.indices"
+        if "q" in st:
+            return None, tuple(float(v) for v in st["q"]), "start.q"
+        return None, None, ""
+
 
 # --------------------------------------------------------------------------- dispatch
 

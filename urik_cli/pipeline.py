@@ -102,13 +102,9 @@ def solve_path(path: str | Path, req: SolveRequest,
     else:
         tool = pp.tool
     start_indices, start_q, start_src = req.start_indices, req.start_q, ""
-    if start_indices is None and start_q is None and pp.start:
-        if "indices" in pp.start:
-            start_indices = tuple(int(v) for v in pp.start["indices"])
-            start_src = f"{path.name}: start.indices"
-        elif "q" in pp.start:
-            start_q = tuple(float(v) for v in pp.start["q"])
-            start_src = f"{path.name}: start.q"
+    if start_indices is None and start_q is None:
+        start_indices, start_q, key = pp.start_posture()
+        start_src = f"{path.name}: {key}" if key else ""
     if start_q is not None and len(start_q) != 6:
         raise OptionError(f"--start-q needs 6 joint values, got {len(start_q)}",
                           fix="e.g. --start-q 0,-1.57,1.57,-1.57,-1.57,0")
