@@ -43,6 +43,22 @@ def test_csv_twin_equals_yaml(name: str) -> None:
     assert float(np.max(rotation_angle(c.T[:, :3, :3], y.T[:, :3, :3]))) < 1e-12
 
 
+def _split_csv(text: str) -> tuple[list[str], np.ndarray]:
+    """Comment and header lines as text, the numeric body as an array."""
+    lines = text.splitlines()
+    n_head = next(n for n, line in enumerate(lines) if line.startswith("t,")) + 1
+    body = np.array([[float(c) for c in line.split(",")] for line in lines[n_head:]])
+    return lines[:n_head], body
+
+
+# The sample CSVs hold the sampled poses at full precision, and the YAML sampler goes through
+# numpy's sin/cos/tan/arccos, whose SIMD kernels round differently in the last ulp on different
+# CPUs (AVX-512 vs AVX2 vs arm64 NEON). A committed CSV is therefore compared to a fresh one
+# within a few ulp, never byte for byte; byte identity is asserted on one machine only.
+_ULP_RTOL = 4 * np.finfo(float).eps  # 8.9e-16 relative: 4 ulp
+_ULP_ATOL = 1e-15  # absolute floor for values near zero (metres, radians)
+
+
 def test_make_csv_is_deterministic_and_current(tmp_path: Path) -> None:
     import importlib.util
 
@@ -53,8 +69,25 @@ def test_make_csv_is_deterministic_and_current(tmp_path: Path) -> None:
     for name in COUNTS:
         p = read_yaml_path(SAMPLES / f"{name}.yaml")
         text = mod.csv_text(p, f"{name}.yaml")
-        assert text == mod.csv_text(p, f"{name}.yaml")
-        assert text == (SAMPLES / f"{name}.csv").read_text(encoding="utf-8"), name
+        assert text == mod.csv_text(p, f"{name}.yaml")  # same machine: same bytes
+        head, body = _split_csv(text)
+        head_c, body_c = _split_csv((SAMPLES / f"{name}.csv").read_text(encoding="utf-8"))
+        assert head == head_c, name
+        assert body.shape == body_c.shape, name
+        close = np.isclose(body, body_c, rtol=_ULP_RTOL, atol=_ULP_ATOL)
+        assert close.all(), (name, np.argwhere(~close)[:5].tolist(),
+                             float(np.max(np.abs(body - body_c))))
+
+
+def test_the_csv_comparison_tolerates_ulps_and_catches_a_real_change() -> None:
+    """The tolerance above is a few ulp: an AVX2/AVX-512 difference passes, a 1e-12 edit or a
+    changed row count does not."""
+    _, body = _split_csv((SAMPLES / "wrist_arc.csv").read_text(encoding="utf-8"))
+    ulps = np.nextafter(body, np.inf)
+    assert np.isclose(ulps, body, rtol=_ULP_RTOL, atol=_ULP_ATOL).all()
+    edited = body.copy()
+    edited[500, 3] += 1e-12
+    assert not np.isclose(edited, body, rtol=_ULP_RTOL, atol=_ULP_ATOL).all()
 
 
 def test_peg_in_hole_geometry_and_tool_comment() -> None:
