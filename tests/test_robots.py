@@ -219,3 +219,39 @@ def test_missing_and_broken_files_raise_robot_error(tmp_path):
     with pytest.raises(RobotError) as e:
         load_robot_file(_write(tmp_path, "dh: {d1: [0.1\n"))
     assert "YAML" in e.value.what
+
+
+# -- acceleration limits ----------------------------------------------------------------------
+
+@pytest.mark.parametrize("name", ROBOT_NAMES)
+def test_every_builtin_carries_six_positive_finite_accelerations(name):
+    a = get_robot(name).accels
+    assert a.shape == (6,)
+    assert np.all(np.isfinite(a)) and np.all(a > 0)
+    # UR's ROS 2 description: 180 deg/s^2 on every joint; above movej's default 1.4 rad/s^2.
+    np.testing.assert_allclose(a, [math.pi] * 6, rtol=1e-15)
+    assert np.all(a > 1.4)
+    assert get_robot(name).as_dict()["qddot_max"] == list(get_robot(name).qddot_max)
+
+
+@pytest.mark.parametrize("bad", [(0.0,) * 6, (-1.0,) * 6, (math.inf,) * 6, (math.nan,) * 6,
+                                 (1.0,) * 5])
+def test_robot_constructor_rejects_bad_accelerations(bad):
+    with pytest.raises(RobotError, match="qddot_max"):
+        Robot("x", 0.1, -0.4, -0.3, 0.1, 0.1, 0.1, qddot_max=bad)
+
+
+def test_robot_file_accelerations_one_or_six_values_in_its_unit(tmp_path):
+    r = load_robot_file(_write(tmp_path, VALID + "  qddot_max: 90\n"))
+    np.testing.assert_allclose(r.accels, [math.pi / 2] * 6)
+    r = load_robot_file(_write(tmp_path, VALID + "  qddot_max: [90, 90, 180, 180, 360, 360]\n"))
+    np.testing.assert_allclose(r.accels, np.radians([90, 90, 180, 180, 360, 360]))
+    r = load_robot_file(_write(tmp_path, VALID))  # default when absent: pi rad/s^2
+    np.testing.assert_allclose(r.accels, [math.pi] * 6)
+
+
+@pytest.mark.parametrize("value", ["0", "-2", "[1, 2, 3]", "fast"])
+def test_robot_file_bad_accelerations_are_refused_by_key(tmp_path, value):
+    with pytest.raises(RobotError) as e:
+        load_robot_file(_write(tmp_path, VALID + f"  qddot_max: {value}\n"))
+    assert "qddot_max" in str(e.value)

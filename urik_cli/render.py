@@ -35,12 +35,13 @@ def robots_table(robots: list[Robot], as_json: bool) -> None:
     if as_json:
         _json([r.as_dict() for r in robots])
         return
-    t = Table(title="Built-in robots (distal DH, metres; speeds deg/s)")
-    for c in ("name", "d1", "a2", "a3", "d4", "d5", "d6", "max speed q1..q6"):
+    t = Table(title="Built-in robots (distal DH, metres; speeds deg/s, accelerations deg/s²)")
+    for c in ("name", "d1", "a2", "a3", "d4", "d5", "d6", "max speed q1..q6", "max accel q1..q6"):
         t.add_column(c, justify="right" if c != "name" else "left")
     for r in robots:
         t.add_row(r.name, *(f"{getattr(r, k):g}" for k in ("d1", "a2", "a3", "d4", "d5", "d6")),
-                  " ".join(f"{math.degrees(v):.0f}" for v in r.qdot_max))
+                  " ".join(f"{math.degrees(v):.0f}" for v in r.qdot_max),
+                  " ".join(f"{math.degrees(v):.0f}" for v in r.qddot_max))
     _OUT.print(t)
 
 
@@ -55,9 +56,11 @@ def robot_detail(r: Robot, as_json: bool) -> None:
     t.add_column("alpha [rad]", justify="right")
     t.add_column("q_min..q_max [deg]", justify="right")
     t.add_column("max speed [deg/s]", justify="right")
+    t.add_column("max accel [deg/s²]", justify="right")
     for h in range(6):
         t.add_row(f"q{h + 1}", f"{r.dh_a[h]:g}", f"{r.dh_d[h]:g}", f"{r.dh_alpha[h]:.4f}",
-                  f"{_deg(r.q_min[h])} .. {_deg(r.q_max[h])}", f"{math.degrees(r.qdot_max[h]):.0f}")
+                  f"{_deg(r.q_min[h])} .. {_deg(r.q_max[h])}", f"{math.degrees(r.qdot_max[h]):.0f}",
+                  f"{math.degrees(r.qddot_max[h]):.0f}")
     _OUT.print(t)
     _OUT.print(f"source: {escape(r.source)}")
     for n in r.notes:

@@ -1,4 +1,4 @@
-"""Robot models: UR-like DH parameters (Table I of the paper), joint limits and joint speeds."""
+"""Robot models: UR-like DH parameters (Table I of the paper) and joint limits (q, speed, accel)."""
 
 from __future__ import annotations
 
@@ -24,7 +24,9 @@ class Robot:
     """A UR-like 6R arm in distal DH form (Table I: a1=a4=a5=a6=0, d2=d3=0,
     alpha = [pi/2, 0, 0, pi/2, -pi/2, 0]).
 
-    Lengths in [m]; ``q_min``/``q_max`` in [rad] (shape (6,)); ``qdot_max`` in [rad/s] (shape (6,)).
+    Lengths in [m]; ``q_min``/``q_max`` in [rad] (shape (6,)); ``qdot_max`` in [rad/s] (shape (6,));
+    ``qddot_max`` in [rad/s^2] (shape (6,)): the joint accelerations urik lets through (see
+    ``_ACCEL`` for where the defaults come from).
     """
 
     name: str
@@ -37,6 +39,7 @@ class Robot:
     q_min: tuple[float, ...] = (-2 * math.pi,) * 6
     q_max: tuple[float, ...] = (2 * math.pi,) * 6
     qdot_max: tuple[float, ...] = (math.pi,) * 6
+    qddot_max: tuple[float, ...] = (math.pi,) * 6
     source: str = ""
     notes: tuple[str, ...] = field(default=())
 
@@ -55,7 +58,7 @@ class Robot:
         if self.d6 == 0.0:
             raise RobotError("d6 = 0 makes q5 undefined in eq. (6)", where=f"{self.name}: dh.d6",
                              fix="d6 is the flange offset along z5 (UR5e: 0.0996 m)")
-        for key in ("q_min", "q_max", "qdot_max"):
+        for key in ("q_min", "q_max", "qdot_max", "qddot_max"):
             v = getattr(self, key)
             if len(v) != 6:
                 raise RobotError(f"{key} needs 6 values, got {len(v)}",
@@ -66,6 +69,9 @@ class Robot:
         if any(not (s > 0 and math.isfinite(s)) for s in self.qdot_max):
             raise RobotError("every joint speed limit must be > 0 and finite",
                              where=f"{self.name}: limits.qdot_max", fix="e.g. qdot_max: 3.14")
+        if any(not (a > 0 and math.isfinite(a)) for a in self.qddot_max):
+            raise RobotError("every joint acceleration limit must be > 0 and finite",
+                             where=f"{self.name}: limits.qddot_max", fix="e.g. qddot_max: 3.14")
 
     @property
     def dh_a(self) -> np.ndarray:
@@ -94,6 +100,11 @@ class Robot:
     def speeds(self) -> np.ndarray:
         return np.array(self.qdot_max, dtype=float)
 
+    @property
+    def accels(self) -> np.ndarray:
+        """qddot_max [rad/s^2], shape (6,)."""
+        return np.array(self.qddot_max, dtype=float)
+
     def as_dict(self) -> dict[str, Any]:
         return {
             "name": self.name,
@@ -101,6 +112,7 @@ class Robot:
             "q_min": list(self.q_min),
             "q_max": list(self.q_max),
             "qdot_max": list(self.qdot_max),
+            "qddot_max": list(self.qddot_max),
             "source": self.source,
             "notes": list(self.notes),
         }
@@ -128,6 +140,18 @@ _SPEED_UR20 = tuple(_D(v) for v in (120, 120, 150, 210, 210, 210))
 # joint speed, chosen so that eq. (17) and the jump bound are conservative, not optimistic.
 _SPEED_UR15 = tuple(_D(v) for v in (120,) * 6)
 
+# Joint accelerations: UR publishes none (its controller limits torque, and setpoints that
+# accelerate too hard end in "Invalid setpoints: Sudden stop"). UR's ROS 2 description
+# (Universal_Robots_ROS2_Description config/ur5e/joint_limits.yaml) sets max_acceleration
+# 180 deg/s^2 = pi rad/s^2 on every joint "because MoveIt's time-optimal trajectory generation
+# needs one"; its files for other models leave acceleration limits off. urik takes pi rad/s^2 on
+# every joint of every model: it is the only figure UR itself puts in a limits file, it is above
+# URScript's movej default (a = 1.4 rad/s^2), so ordinary motions pass, and well below what would
+# let a servoj target reverse a joint in one period. The paper's wrist arc (a cubic of 2*pi/3 rad
+# in 2 s) peaks at 6*(2*pi/3)/2^2 = pi rad/s^2 exactly, so a lower default would refuse Fig. 7.
+# Override per run (--qddot-max) or per robot file (limits.qddot_max).
+_ACCEL = (math.pi,) * 6
+
 _SRC_DH = (
     "UR article 'DH parameters for calculations of kinematics and dynamics'; cross-checked "
     "against Universal_Robots_ROS2_Description config/{m}/default_kinematics.yaml and the "
@@ -138,7 +162,7 @@ _SRC_DH = (
 def _r(name: str, d1: float, a2: float, a3: float, d4: float, d5: float, d6: float,
        speed: tuple[float, ...], limits: tuple[tuple[float, ...], tuple[float, ...]] = _LIMITS,
        src: str = _SRC_DH, notes: tuple[str, ...] = ()) -> Robot:
-    return Robot(name, d1, a2, a3, d4, d5, d6, limits[0], limits[1], speed,
+    return Robot(name, d1, a2, a3, d4, d5, d6, limits[0], limits[1], speed, _ACCEL,
                  src.format(m=name), notes)
 
 
@@ -247,12 +271,16 @@ def load_robot_file(path: str | Path) -> Robot:
     if isinstance(speeds, (int, float)):
         speeds = [speeds] * 6
     qdot = tuple(conv(v) for v in speeds)
+    accels = lim.get("qddot_max", [math.degrees(_ACCEL[0]) if deg else _ACCEL[0]] * 6)
+    if isinstance(accels, (int, float)):
+        accels = [accels] * 6
+    qddot = tuple(conv(v) for v in accels)
     try:
         return Robot(
             str(doc.get("name", p.stem)),
             float(dh["d1"]), float(dh["a2"]), float(dh["a3"]),
             float(dh["d4"]), float(dh["d5"]), float(dh["d6"]),
-            q_min, q_max, qdot, source=str(p),
+            q_min, q_max, qdot, qddot, source=str(p),
         )
     except RobotError as e:  # name the file and key, not the robot
         key = (e.where or "").split(": ", 1)[-1] if e.where and ": " in e.where else ""
