@@ -102,8 +102,6 @@ def _csv(names: list[str], data: np.ndarray) -> str:
         ",".join(repr(float(v)) for v in row) + "\n" for row in data)
 
 
-BASE = sample_csv()  # 60 poses of the wrist arc (t, x, y, z, rx, ry, rz), reachable
-_NAMES, _DATA = _table(BASE)
 
 
 def _with_cell(row: int, col: str, cell: str) -> str:
@@ -182,9 +180,35 @@ segments:
   - arc:
       centre: [-0.4919, -0.1333, 0.5875]
       axis: [-1.0, 0.0, 0.0]
-      angle: -pi/24
+      angle: -pi/720
       duration: 0.1
 """
+# (pi/720 rad in 0.1 s on a cubic law peaks at 6*(pi/720)/0.1^2 = 2.6 rad/s^2, within the
+# default qddot_max = pi rad/s^2: the arm starts and ends at rest, so the inputs below fail only
+# where their case says.)
+
+
+def _yaml_csv(text: str) -> str:
+    """The CSV (t, x, y, z, rx, ry, rz, full precision) of a YAML path spec, through urik's
+    loader."""
+    import tempfile
+
+    from urik_cli.paths import pose_rows, read_yaml_path
+
+    with tempfile.TemporaryDirectory() as d:
+        (Path(d) / "base.yaml").write_text(text, encoding="utf-8")
+        p = read_yaml_path(Path(d) / "base.yaml")
+    rows = np.concatenate([p.t[:, None], pose_rows(p.T)], axis=1)
+    lines = ["# the wrist arc of samples/wrist_arc.yaml, pi/720 rad in 60 samples",
+             "# robot ur5e", "# start indices 1,1,1", "t,x,y,z,rx,ry,rz"]
+    lines += [",".join(repr(float(v) + 0.0) for v in r) for r in rows.tolist()]
+    return "\n".join(lines) + "\n"
+
+
+# 60 poses of a short wrist arc from rest to rest (t, x, y, z, rx, ry, rz), reachable; within
+# every limit, accelerations included.
+BASE = _yaml_csv(YAML.replace("duration: 0.1", "duration: 0.118"))
+_NAMES, _DATA = _table(BASE)
 
 ROBOT_OK = """\
 name: myarm
@@ -380,7 +404,7 @@ CASES: list[Case] = [
     Case("yaml-empty", "empty YAML file", {"p.yaml": ""}, _solve("p.yaml"), 2,
          ("p.yaml", "empty file")),
     Case("yaml-bad-angle", "YAML angle `two pi`",
-         {"p.yaml": YAML.replace("angle: -pi/24", "angle: two pi")}, _solve("p.yaml"), 2,
+         {"p.yaml": YAML.replace("angle: -pi/720", "angle: two pi")}, _solve("p.yaml"), 2,
          ("p.yaml: segments[0].arc.angle", "-pi/2")),
     Case("yaml-zero-axis", "YAML arc axis [0, 0, 0]",
          {"p.yaml": YAML.replace("axis: [-1.0, 0.0, 0.0]", "axis: [0, 0, 0]")},

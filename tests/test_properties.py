@@ -304,12 +304,20 @@ def test_fast_solver_equals_the_per_pose_oracle(c: Case, strategy: str, select: 
 @given(cases())
 def test_analyse_finds_no_jump_on_the_switch_result(c: Case):
     """Property 6: the report of the ``switch`` result has no jump, no speed or joint-limit
-    violation, nothing unreachable: ok."""
+    violation, nothing unreachable. These paths are built within the speed limits only (they
+    start and end in motion), so the one violation allowed is acceleration, and it is flagged
+    exactly where the second difference of q (at rest before and after) exceeds qddot_max."""
     tr = solve(c.robot, c.T, c.opts())
     an = analyse(c.robot, c.T, c.t, tr, c.tol)
     kinds = {e["kind"] for e in an.events}
     assert "jump" not in kinds and "speed_limit" not in kinds, (_stats(c), an.violations)
-    assert an.ok, (_stats(c), an.violations)
+    assert not kinds & {"joint_limit", "unreachable"}, (_stats(c), an.violations)
+    qq = np.vstack([tr.q[:1], tr.q, tr.q[-1:]])
+    acc = np.abs(np.diff(qq, 2, axis=0)) * FC**2
+    over = acc > c.robot.accels * (1 + 1e-6)
+    assert ("accel_limit" in kinds) == bool(over.any()), _stats(c)
+    assert an.ok == (not over.any()), (_stats(c), an.violations)
+    np.testing.assert_allclose(an.max_joint_accel, acc.max(axis=0), rtol=1e-9, atol=1e-9)
     assert an.fk_position <= 1e-9
 
 

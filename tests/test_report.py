@@ -74,3 +74,20 @@ def test_step_checks_match_whole_array_differences(rng):
     np.testing.assert_array_equal(rows, np.abs(dq).argmax(axis=0))
     assert jump[29, 2] and not jump[12, 4] and over[12, 4]
 
+
+
+# -- acceleration: the blocked check against the plain second difference ----------------------
+
+@pytest.mark.parametrize("n", [1, 2, 7, 8, 50])
+def test_accel_checks_match_the_plain_differences_with_rest_at_both_ends(rng, n):
+    q = _smooth_q(rng, n, step=0.002)
+    fc = 500.0
+    bound = np.full(6, 200.0)
+    over, max_a, rows, max_j = report._accel_checks(q, fc, bound)
+    qq = np.vstack([q[:1], q, q[-1:]])  # at rest before row 0 and after the last
+    acc = np.diff(qq, 2, axis=0) * fc**2
+    jerk = np.diff(np.vstack([np.zeros(6), acc, np.zeros(6)]), axis=0) * fc
+    np.testing.assert_allclose(max_a, np.abs(acc).max(axis=0), rtol=1e-12, atol=1e-9)
+    np.testing.assert_array_equal(rows, np.abs(acc).argmax(axis=0))
+    np.testing.assert_array_equal(over, np.abs(acc) > bound)
+    np.testing.assert_allclose(max_j, np.abs(jerk).max(axis=0), rtol=1e-12, atol=1e-6)

@@ -205,6 +205,7 @@ def solve(
     fc: Annotated[float | None, typer.Option("--fc", help="Control rate f_c [Hz] (default: "
                                                 "the file's, else 500).")] = None,
     qdot_max: Annotated[str | None, typer.Option("--qdot-max", help="Max joint speed [rad/s], one or six values.")] = None,
+    qddot_max: Annotated[str | None, typer.Option("--qddot-max", help="Max joint acceleration [rad/s^2], one or six values (default: the robot's, pi).")] = None,
     eps: Annotated[str | None, typer.Option("--eps", help="Override e1,e2,e3.")] = None,
     eps_wrist: Annotated[float | None, typer.Option("--eps-wrist", help="eps' (default 1e-9).")] = None,
     start_indices: Annotated[str | None, typer.Option("--start-indices", help="i,j,k e.g. --start-indices=1,-1,1")] = None,
@@ -230,6 +231,7 @@ def solve(
     req = SolveRequest(
         strategy=strategy, select=select, robot=robot, robot_file=robot_file, fc=fc,
         qdot_max=_floats(qdot_max, "--qdot-max", (1, 6), "3.1416"),
+        qddot_max=_floats(qddot_max, "--qddot-max", (1, 6), "3.1416"),
         eps=_floats(eps, "--eps", 3, "6.283e-3,6.283e-3,2.23e-2"),  # type: ignore[arg-type]
         eps_wrist=eps_wrist, start_indices=_indices(start_indices),
         start_q=_floats(start_q, "--start-q", 6, "0,-1.57,1.57,-1.57,-1.57,0"),

@@ -21,7 +21,7 @@ COLUMNS = tuple(HEADER.split(","))
 #: Event kinds a row may carry (``|``-joined in the ``event`` column).
 EVENT_KINDS = frozenset({
     "singular_enter", "singular_leave", "branch_switch", "fourbar", "unreachable", "jump",
-    "speed_limit", "joint_limit",
+    "speed_limit", "accel_limit", "joint_limit",
 })
 _N_NUM = 14  # step .. P3
 

@@ -33,6 +33,7 @@ class SolveRequest:
     robot_file: Path | None = None
     fc: float | None = None
     qdot_max: tuple[float, ...] | None = None
+    qddot_max: tuple[float, ...] | None = None
     eps: tuple[float, float, float] | None = None
     eps_wrist: float | None = None
     start_indices: tuple[int, int, int] | None = None
@@ -96,7 +97,7 @@ def solve_path(path: str | Path, req: SolveRequest,
     robot, how = resolve_robot(req.robot, req.robot_file, pp.robot)
     notes.append(f"robot {robot.name} {how}")
     fc = req.fc if req.fc is not None else (pp.fc if pp.fc is not None else 500.0)
-    tol = epsilon(robot, fc, req.qdot_max, req.eps, req.eps_wrist)
+    tol = epsilon(robot, fc, req.qdot_max, req.eps, req.eps_wrist, req.qddot_max)
     if req.tool is not None:
         tool = tool_matrix(np.asarray(req.tool, dtype=float))
     else:

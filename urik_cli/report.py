@@ -1,5 +1,6 @@
 """What a solved trajectory does: events (singular windows, branch switches, 4-bar steps,
-unreachable ranges, jumps, speed and joint-limit violations), continuity and accuracy figures,
+unreachable ranges, jumps, speed, acceleration and joint-limit violations), continuity and
+accuracy figures,
 and the ``report.json`` / ``joints.csv`` outputs."""
 
 from __future__ import annotations
@@ -38,7 +39,7 @@ __all__ = ["EVENT_KINDS", "Analysis", "analyse", "build_report", "joints_csv_tex
            "JOINTS_HEADER", "runs"]
 
 EVENT_KINDS = ("singular_enter", "singular_leave", "branch_switch", "fourbar", "unreachable",
-               "jump", "speed_limit", "joint_limit")
+               "jump", "speed_limit", "accel_limit", "joint_limit")
 JOINTS_HEADER = "step,t,q1,q2,q3,q4,q5,q6,i,j,k,P1,P2,P3,event"
 _FACTOR_OF_INDEX = ("P3", "P2", "P1")  # i <-> P3, j <-> P2, k <-> P1 (Sec. II-B)
 _JOINT = ("q1", "q2", "q3", "q4", "q5", "q6")
@@ -72,6 +73,12 @@ class Analysis:
     midpoint: dict[str, Any]
     violations: list[str]
     warnings: list[str] = field(default_factory=list)
+    #: per joint: the largest |acceleration| [rad/s^2] and |jerk| [rad/s^3] at f_c (rest before
+    #: row 0 and after the last row included), the limit applied, and the worst row.
+    max_joint_accel: NDArray[np.float64] = field(default_factory=lambda: np.zeros(6))
+    max_joint_jerk: NDArray[np.float64] = field(default_factory=lambda: np.zeros(6))
+    accel_limit: NDArray[np.float64] = field(default_factory=lambda: np.zeros(6))
+    worst_accel: dict[str, Any] = field(default_factory=dict)
 
     @property
     def ok(self) -> bool:
@@ -164,6 +171,43 @@ def _step_checks(q: NDArray[np.float64], bound: NDArray[np.float64]
     return over, is_jump, max_step, rows
 
 
+def _accel_checks(q: NDArray[np.float64], fc: float, bound: NDArray[np.float64]
+                  ) -> tuple[NDArray[np.bool_], NDArray[np.float64], NDArray[np.intp],
+                             NDArray[np.float64]]:
+    """Acceleration of each row n, a_n = (q[n+1] - 2 q[n] + q[n-1]) f_c^2, with the arm at rest
+    before row 0 and after the last (q[-1] = q[0], q[N] = q[N-1]): a_0 is the start from rest,
+    a_{N-1} the stop into the final hold. Returns ``over`` (N, 6) (|a| > bound), the largest
+    |a| per joint, the first row where it occurs, and the largest |jerk| (a_n - a_{n-1}) f_c
+    per joint (a_{-1} = a_N = 0). In blocks of rows: bounded memory."""
+    N = q.shape[0]
+    f2 = fc * fc
+    over = np.empty((N, 6), dtype=bool)
+    max_a = np.zeros(6)
+    rows = np.zeros(6, dtype=np.intp)
+    max_j = np.zeros(6)
+    a_prev = np.zeros(6)  # acceleration of the row before the block (0: at rest)
+    for a in range(0, N, _BLOCK):
+        b = min(a + _BLOCK, N)
+        seg = q[max(a - 1, 0):min(b + 1, N)]
+        if a == 0:
+            seg = np.vstack([q[:1], seg])
+        if b == N:
+            seg = np.vstack([seg, q[-1:]])
+        dq = np.diff(seg, axis=0)  # rows a-1..b: steps into a..b
+        acc = np.diff(dq, axis=0) * f2  # rows a..b-1
+        jerk = np.abs(np.diff(np.vstack([a_prev, acc]), axis=0)) * fc
+        max_j = np.maximum(max_j, jerk.max(axis=0))
+        a_prev = acc[-1].copy()
+        np.abs(acc, out=acc)
+        np.greater(acc, bound, out=over[a:b])
+        r = acc.argmax(axis=0)
+        m = acc[r, np.arange(6)]
+        better = m > max_a
+        max_a[better], rows[better] = m[better], r[better] + a
+    max_j = np.maximum(max_j, np.abs(a_prev) * fc)  # into the hold: a_N = 0
+    return over, max_a, rows, max_j
+
+
 def analyse(robot: Robot, T_req: NDArray[np.float64], t: NDArray[np.float64], traj: Trajectory,
             tol: Tolerances, tool=None) -> Analysis:
     """Events and figures of a trajectory against the requested TCP poses ``T_req`` (N, 4, 4).
@@ -172,6 +216,8 @@ def analyse(robot: Robot, T_req: NDArray[np.float64], t: NDArray[np.float64], tr
     does), so the bound per step is qdot_max / f_c * (1 + STEP_MARGIN) per joint. A step over
     the bound is a ``jump`` when the one-step change of velocity alone exceeds the bound (a
     discontinuity), otherwise a ``speed_limit`` (a continuous path asking for too much speed).
+    Every row's acceleration (second difference times f_c^2, the arm at rest before row 0 and
+    after the last) over qddot_max * (1 + STEP_MARGIN) is an ``accel_limit``.
     """
     q, P, ind = traj.q, traj.P, traj.indices
     N = q.shape[0]
@@ -273,6 +319,36 @@ def analyse(robot: Robot, T_req: NDArray[np.float64], t: NDArray[np.float64], tr
     else:
         max_step = np.zeros(6)
         worst = {"step": 0, "joint": "q1", "value": 0.0, "limit": float(bound[0])}
+    qdd = np.asarray(tol.qddot_max if tol.qddot_max else robot.qddot_max, dtype=float)
+    a_bound = qdd * (1.0 + STEP_MARGIN)
+    a_over, max_acc, a_rows, max_jerk = _accel_checks(q, fc, a_bound)
+
+    def acc_max(a: int, b: int, h: int) -> float:  # max |a| over rows a..b of joint h
+        seg = q[max(a - 1, 0):b + 2, h]
+        seg = np.concatenate([q[:1, h], seg] if a == 0 else [seg])
+        if b == N - 1:
+            seg = np.concatenate([seg, q[-1:, h]])
+        return float(np.abs(np.diff(seg, 2)).max() * fc * fc)
+
+    for h in range(6):
+        for a, b in runs(a_over[:, h]):
+            ev(a, "accel_limit", joint=_JOINT[h], end=b, value=acc_max(a, b, h),
+               limit=float(qdd[h]))
+            for n in range(a + 1, b + 1):
+                if "accel_limit" not in per_row[n]:
+                    per_row[n].append("accel_limit")
+    ha = int(np.argmax(max_acc / a_bound))
+    worst_acc = {"step": int(a_rows[ha]), "joint": _JOINT[ha], "value": float(max_acc[ha]),
+                 "limit": float(qdd[ha])}
+    if a_over.any():
+        bad_rows = np.flatnonzero(a_over.any(axis=1))
+        where = ("the start from rest" if bad_rows[0] == 0 else
+                 "the stop into the final hold" if bad_rows[0] == N - 1 else
+                 f"step {int(bad_rows[0])}")
+        violations.append(
+            f"{bad_rows.size} row(s) over the joint acceleration limit (worst "
+            f"{worst_acc['value']:.4g} rad/s^2 on {worst_acc['joint']} at step "
+            f"{worst_acc['step']}, limit {worst_acc['limit']:.4g}); first at {where}")
     lo, hi = robot.lower, robot.upper
     outside = (q < lo) | (q > hi)
     for h in range(6):
@@ -291,7 +367,9 @@ def analyse(robot: Robot, T_req: NDArray[np.float64], t: NDArray[np.float64], tr
     for n, kinds in per_row.items():
         row_events[n] = "|".join(sorted(kinds, key=EVENT_KINDS.index))
     return Analysis(events, row_events, unreachable, max_step, max_step * fc, bound, worst,
-                    fk_pos, fk_rot, fb_res, mid, violations, warnings)
+                    fk_pos, fk_rot, fb_res, mid, violations, warnings,
+                    max_joint_accel=max_acc, max_joint_jerk=max_jerk, accel_limit=qdd,
+                    worst_accel=worst_acc)
 
 
 def build_report(robot: Robot, traj: Trajectory, an: Analysis, tol: Tolerances, *,
@@ -329,6 +407,10 @@ def build_report(robot: Robot, traj: Trajectory, an: Analysis, tol: Tolerances, 
         "worst_step": an.worst_step,
         "max_joint_speed": an.max_joint_speed.tolist(),
         "joint_speed_limit": list(tol.qdot_max),
+        "max_joint_accel": an.max_joint_accel.tolist(),
+        "joint_accel_limit": an.accel_limit.tolist(),
+        "worst_accel": an.worst_accel,
+        "max_joint_jerk": an.max_joint_jerk.tolist(),
         "max_fk_error": {"position": an.fk_position, "orientation": an.fk_orientation},
         "fourbar_fk_error": an.fourbar_residual,
         "midpoint_deviation": an.midpoint,

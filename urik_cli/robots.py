@@ -11,12 +11,37 @@ import numpy as np
 
 from .errors import RobotError
 
-__all__ = ["Robot", "BUILTIN", "get_robot", "load_robot_file", "robot_names", "HOME_Q"]
+__all__ = ["Robot", "BUILTIN", "get_robot", "load_robot_file", "robot_names", "HOME_Q",
+           "implausible", "MAX_PLAUSIBLE"]
 
 _D = math.radians
 
 #: The "home" configuration of a UR arm as shipped (all joints 0 except shoulder/wrist1 at -pi/2).
 HOME_Q = np.array([0.0, -math.pi / 2, 0.0, -math.pi / 2, 0.0, 0.0])
+
+
+#: Largest limit urik believes for a UR-like arm, per key [rad, rad/s, rad/s^2]. Joint range:
+#: +-10 turns (the bound urik puts on UR3 wrist 3, which is unlimited). Speed: 4*pi rad/s, twice
+#: the fastest published UR joint (360 deg/s). Acceleration: 100 rad/s^2, about 30x the default
+#: pi rad/s^2 (at 500 Hz one period then changes a joint's speed by 0.2 rad/s). Beyond them a
+#: value is far more likely a unit slip (deg/s typed as rad/s) than an arm.
+MAX_PLAUSIBLE = {"q": 20 * math.pi, "qdot_max": 4 * math.pi, "qddot_max": 100.0}
+_UNIT = {"q": "rad", "qdot_max": "rad/s", "qddot_max": "rad/s^2"}
+
+
+def implausible(key: str, values) -> str | None:
+    """Why a limit (``q_min``/``q_max``/``qdot_max``/``qddot_max``, rad-based) cannot be a UR
+    arm's, with the likely cause; None if every value is plausible."""
+    kind = "q" if key in ("q_min", "q_max") else key
+    top = MAX_PLAUSIBLE[kind] * (1 + 1e-12)
+    for h, v in enumerate(values):
+        v = float(v)
+        if abs(v) > top:
+            hint = ("; degrees typed as radians?" if abs(math.radians(v)) <= top
+                    else "; a unit slip or a typo?")
+            return (f"{key}[{h}] = {v:g} {_UNIT[kind]} is beyond any UR-like arm (urik "
+                    f"accepts |value| <= {MAX_PLAUSIBLE[kind]:.4g} {_UNIT[kind]}){hint}")
+    return None
 
 
 @dataclass(frozen=True)
@@ -72,6 +97,11 @@ class Robot:
         if any(not (a > 0 and math.isfinite(a)) for a in self.qddot_max):
             raise RobotError("every joint acceleration limit must be > 0 and finite",
                              where=f"{self.name}: limits.qddot_max", fix="e.g. qddot_max: 3.14")
+        for key in ("q_min", "q_max", "qdot_max", "qddot_max"):
+            why = implausible(key, getattr(self, key))
+            if why:
+                raise RobotError(why, where=f"{self.name}: limits.{key}",
+                                 fix="give radians (rad/s, rad/s^2), or units: {angles: deg}")
 
     @property
     def dh_a(self) -> np.ndarray:

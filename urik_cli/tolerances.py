@@ -8,7 +8,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .errors import OptionError
-from .robots import Robot
+from .robots import Robot, implausible
 
 __all__ = ["Tolerances", "factor_gradient_bounds", "epsilon", "EPS_WRIST_DEFAULT", "STEP_MARGIN"]
 
@@ -48,6 +48,9 @@ class Tolerances:
     fc: float
     qdot_max: tuple[float, ...]
     source: str
+    #: joint acceleration limits [rad/s^2] the trajectory is checked against (6 values; empty:
+    #: the robot's own ``qddot_max``).
+    qddot_max: tuple[float, ...] = ()
 
     def as_dict(self) -> dict:
         return {
@@ -55,6 +58,7 @@ class Tolerances:
             "eps_wrist": self.eps_wrist,
             "fc": self.fc,
             "qdot_max": list(self.qdot_max),
+            "qddot_max": list(self.qddot_max),
             "source": self.source,
         }
 
@@ -75,6 +79,25 @@ def resolve_qdot_max(robot: Robot, qdot_max: ArrayLike | None) -> np.ndarray:
     if not np.all(np.isfinite(v)) or np.any(v <= 0):
         raise OptionError("--qdot-max must be positive (rad/s), one value or six",
                           fix="e.g. --qdot-max 3.1416")
+    why = implausible("qdot_max", v)
+    if why:
+        raise OptionError(f"--qdot-max: {why}", where="--qdot-max", fix="e.g. --qdot-max 3.1416")
+    return v
+
+
+def resolve_qddot_max(robot: Robot, qddot_max: ArrayLike | None) -> np.ndarray:
+    """Joint acceleration limits [rad/s^2] (6,): the robot's own, or a scalar/6-vector
+    override."""
+    if qddot_max is None:
+        return robot.accels
+    v = np.broadcast_to(np.asarray(qddot_max, dtype=float), (6,)).copy()
+    if not np.all(np.isfinite(v)) or np.any(v <= 0):
+        raise OptionError("--qddot-max must be positive (rad/s^2), one value or six",
+                          fix="e.g. --qddot-max 3.1416")
+    why = implausible("qddot_max", v)
+    if why:
+        raise OptionError(f"--qddot-max: {why}", where="--qddot-max",
+                          fix="e.g. --qddot-max 3.1416")
     return v
 
 
@@ -84,12 +107,15 @@ def epsilon(
     qdot_max: ArrayLike | None = None,
     eps: ArrayLike | None = None,
     eps_wrist: float | None = None,
+    qddot_max: ArrayLike | None = None,
 ) -> Tolerances:
     """eps_n = sum_h max|dPn/dq_h| * qdot_max_h / f_c (eq. 17), each joint with its own limit.
 
-    ``eps`` (3 values) and ``eps_wrist`` override the computed values."""
+    ``eps`` (3 values) and ``eps_wrist`` override the computed values; ``qddot_max`` the
+    robot's acceleration limits (checked by `urik_cli.report.analyse`, not used by eq. 17)."""
     fc = _check_fc(fc)
     qd = resolve_qdot_max(robot, qdot_max)
+    qdd = resolve_qddot_max(robot, qddot_max)
     if eps is not None:
         e = np.asarray(eps, dtype=float).reshape(-1)
         if e.shape != (3,) or not np.all(np.isfinite(e)) or np.any(e < 0):
@@ -107,4 +133,5 @@ def epsilon(
     ew = EPS_WRIST_DEFAULT if eps_wrist is None else float(eps_wrist)
     if not np.isfinite(ew) or ew < 0:
         raise OptionError("--eps-wrist must be a small non-negative number", fix="e.g. 1e-9")
-    return Tolerances(val, ew, fc, tuple(float(x) for x in qd), source)
+    return Tolerances(val, ew, fc, tuple(float(x) for x in qd), source,
+                      tuple(float(x) for x in qdd))
