@@ -14,11 +14,18 @@ from urik_cli.jointfile import HEADER, read_joint_file
 from urik_cli.robots import HOME_Q, get_robot
 
 
-def smooth_q(n: int, fc: float = 500.0, amp: float = 0.3, omega: float = 1.5) -> np.ndarray:
-    """q(t) = q0 + A sin(w t) per joint, phases differ; peak speed A*w < every UR joint limit."""
-    t = np.arange(n) / fc
-    phase = np.arange(6) * 0.7
-    return HOME_Q + amp * np.sin(omega * t[:, None] + phase) - amp * np.sin(phase)
+def smooth_q(n: int, fc: float = 500.0, amp: float = 0.3) -> np.ndarray:
+    """Rest to rest: q0 + A_h (1 - cos(pi t / T)) / 2 over T = (n - 1) / fc, a different A_h per
+    joint (|A_h| <= amp), scaled down on short paths so that the peak acceleration
+    A pi^2 / (2 T^2) stays <= 1 rad/s^2 (and the speed far below every UR joint limit)."""
+    q0 = np.asarray(HOME_Q, dtype=float)
+    if n < 2:
+        return np.tile(q0, (max(n, 0), 1))
+    T = (n - 1) / fc
+    A = amp * np.array([1.0, -0.8, 0.6, -0.9, 0.7, -0.5])
+    A *= min(1.0, 2 * T * T / (math.pi**2 * amp))
+    tau = np.arange(n) / (n - 1)
+    return q0 + np.outer(0.5 * (1 - np.cos(math.pi * tau)), A)
 
 
 def write_trajectory(folder: Path, q: np.ndarray, *, fc: float = 500.0, robot: str = "ur5e",

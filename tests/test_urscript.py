@@ -104,16 +104,16 @@ def test_arrival_check_halts_before_servo(tmp_path: Path) -> None:
 
 def test_decimation_keeps_last_row(tmp_path: Path) -> None:
     jf = _jf(tmp_path, 1000)
-    res = export_program(jf, ExportOptions(decimate=7))
+    res = export_program(jf, ExportOptions(decimate=4))
     servo = _servo(Machine(parse(res.script)).run())
-    n = math.ceil(1000 / 7) + 1  # rows 0, 7, ..., 994 and the last (999)
-    hold = math.ceil(0.2 / 0.014 - 1e-9) + 1
+    n = math.ceil(1000 / 4) + 1  # rows 0, 4, ..., 996 and the last (999)
+    hold = math.ceil(0.2 / 0.008 - 1e-9) + 1
     assert res.n_servo == n and len(servo) == n + hold
     q = np.array([s[0] for s in servo[:n]])
-    np.testing.assert_array_equal(q[:-1], jf.q[::7])
+    np.testing.assert_array_equal(q[:-1], jf.q[::4])
     np.testing.assert_array_equal(q[-1], jf.q[-1])
-    assert servo[0][1][2] == pytest.approx(0.014)
-    assert hold * 0.014 >= 0.2
+    assert servo[0][1][2] == pytest.approx(0.008)
+    assert hold * 0.008 >= 0.2
 
 
 def test_single_row_is_movej_and_hold(tmp_path: Path) -> None:
@@ -516,22 +516,101 @@ def test_report_problems_refused(tmp_path: Path) -> None:
 
 
 def test_time_column_must_match_fc(tmp_path: Path) -> None:
-    jf = read_joint_file(write_trajectory(tmp_path, smooth_q(40, fc=250.0), fc=500.0,
+    jf = read_joint_file(write_trajectory(tmp_path, smooth_q(40, fc=250.0, amp=1e-3), fc=500.0,
                                           t=np.arange(40) / 250.0))
     err = _refused(jf, ExportOptions(), tmp_path / "p.script")
     assert "column t" in err.where
 
 
+def _fast_q1(n: int = 2000, frac: float = 0.5) -> np.ndarray:
+    """Rest to rest on q1 only (cubic law), peak speed ``frac`` * qdot_max of the UR5e."""
+    T = (n - 1) / 500.0
+    A = frac * math.pi * T / 1.5
+    s = np.arange(n) / (n - 1)
+    q = np.tile(np.asarray(smooth_q(1)[0]), (n, 1))
+    q[:, 0] += A * (3 * s**2 - 2 * s**3)
+    return q
+
+
 def test_decimated_jump_bound_scales(tmp_path: Path) -> None:
-    jf = _jf(tmp_path, 300)
+    jf = read_joint_file(write_trajectory(tmp_path, _fast_q1()))
     robot = get_robot("ur5e")
     check_safe(jf, robot, 500.0, 1e-6)
-    every = dataclasses.replace(jf, q=jf.q[::10], t=jf.t[::10], indices=jf.indices[::10],
-                                events=jf.events[::10], steps=jf.steps[::10], report=None)
-    with pytest.raises(SafetyError):  # rows 10 periods apart: too far for one period
+    every = dataclasses.replace(jf, q=jf.q[::4], t=jf.t[::4], indices=jf.indices[::4],
+                                events=jf.events[::4], steps=jf.steps[::4], report=None)
+    with pytest.raises(SafetyError, match="steps|accelerates"):  # 4 periods apart, 1 assumed
         check_safe(every, robot, 500.0, 1e-6)
-    check_safe(every, robot, 50.0, 1e-6)
-    export_program(jf, ExportOptions(decimate=10))  # bound scaled with N: accepted
+    check_safe(every, robot, 125.0, 1e-6)
+    export_program(jf, ExportOptions(decimate=4))  # bound scaled with N: accepted
+
+
+@pytest.mark.parametrize(("fc", "decimate", "where"), [
+    (0.001, 1, "--fc"), (500.0, 100, "--decimate"), (500.0, 5, "--decimate"), (100.0, 1, "--fc"),
+])
+def test_servo_period_longer_than_8ms_refused(tmp_path: Path, fc, decimate, where) -> None:
+    """servoj chases each target: t = 1000 s (--fc 0.001) or 0.2 s (--decimate 100) would ask
+    the arm to lunge at targets radians apart. Refused whatever the speeds then look like."""
+    q = smooth_q(200, fc=fc, amp=1e-4)
+    jf = read_joint_file(write_trajectory(tmp_path, q, fc=fc))
+    with pytest.raises(OptionError, match="8 ms") as e:
+        export_program(jf, ExportOptions(decimate=decimate))
+    assert e.value.where == where
+    assert not (tmp_path / "program.script").exists()
+
+
+def test_servo_period_of_8ms_accepted(tmp_path: Path) -> None:
+    jf = read_joint_file(write_trajectory(tmp_path, smooth_q(100, fc=125.0), fc=125.0))
+    assert export_program(jf, ExportOptions()).servo_t == 0.008
+
+
+def test_start_from_rest_at_speed_refused_at_the_servo_period(tmp_path: Path) -> None:
+    """After the approach movej the arm is still: a first servoj target 0.9 qdot_max/fc away is
+    an acceleration of 0.9 * pi * 500 rad/s^2 (within the speed limit)."""
+    q = np.tile(np.asarray(smooth_q(1)[0]), (100, 1))
+    q[:, 0] += np.arange(100) * 0.9 * math.pi / 500.0
+    jf = read_joint_file(write_trajectory(tmp_path, q))
+    err = _refused(jf, ExportOptions(), tmp_path / "p.script")
+    assert "q1" in err.what and "starting from rest" in err.what and "step 0)" in err.where
+
+
+def test_stop_into_the_hold_refused(tmp_path: Path) -> None:
+    q = _fast_q1(1000, 0.3)[:700]  # rest start, cut while still moving: the hold stops it dead
+    jf = read_joint_file(write_trajectory(tmp_path, q))
+    err = _refused(jf, ExportOptions(), tmp_path / "p.script")
+    assert "stopping into the final hold" in err.what and "step 699)" in err.where
+
+
+def test_zigzag_within_speed_refused_for_acceleration(tmp_path: Path) -> None:
+    """+-0.98 qdot_max/fc every row on all joints: each step within the jump bound, each row a
+    reversal at ~3000 rad/s^2. The joints.csv (hand-made, events empty) says nothing of it."""
+    robot = get_robot("ur5e")
+    q = np.asarray(smooth_q(1)[0]) + np.outer((-1.0) ** np.arange(300) * 0.5,
+                                              0.98 * robot.speeds / 500.0)
+    q[0] = q[1] = q[2]  # (the first steps small, so that the row named is a reversal)
+    jf = read_joint_file(write_trajectory(tmp_path, q))
+    err = _refused(jf, ExportOptions(), tmp_path / "p.script")
+    assert "accelerates" in err.what and "between its neighbours" in err.what
+
+
+def test_decimated_rows_checked_for_acceleration_at_their_period(tmp_path: Path) -> None:
+    """Rows 4 periods apart zig-zag within the 4-period speed bound: refused at t = 8 ms."""
+    robot = get_robot("ur5e")
+    q = np.asarray(smooth_q(1)[0]) + np.outer((-1.0) ** np.arange(100) * 0.5,
+                                              0.9 * robot.speeds / 125.0)
+    q[:3] = q[3]
+    every = read_joint_file(write_trajectory(tmp_path, q, fc=125.0))
+    with pytest.raises(SafetyError, match="accelerates"):
+        check_safe(dataclasses.replace(every, report=None), robot, 125.0, 1e-6)
+
+
+def test_approach_faster_than_the_robot_refused(tmp_path: Path) -> None:
+    import dataclasses as dc
+
+    slow = dc.replace(get_robot("ur5e"), qddot_max=(0.3,) * 6)
+    jf = _jf(tmp_path, 50)
+    with pytest.raises(OptionError, match="approach-accel"):
+        export_program(dataclasses.replace(jf, report=None),
+                       ExportOptions(robot=slow, fc=500.0, approach_accel=0.5))
 
 
 @pytest.mark.parametrize("kw", [

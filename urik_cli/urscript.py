@@ -32,7 +32,7 @@ from .urscript_text import num_list as _list
 __all__ = [
     "ExportOptions", "ExportResult", "check_safe", "decimate", "export_program",
     "write_program", "q_checksum", "CHUNK_ROWS", "ARRIVAL_TOL", "STOP_ACCEL",
-    "WARN_SAMPLES", "WARN_BYTES",
+    "WARN_SAMPLES", "WARN_BYTES", "MAX_SERVO_T",
 ]
 
 #: Rows per embedded list literal: 600 numbers, ~12 kB per line.
@@ -49,6 +49,14 @@ WARN_SAMPLES = 5000
 WARN_BYTES = 1_000_000
 #: Default step margin when the report gives none (report.json ``step_margin``).
 DEFAULT_MARGIN = 1e-6
+#: [s] The longest servoj period (t) exported: 8 ms, the CB3 controller period, the longest at
+#: which any UR controller runs servoj natively. servoj is a P-gain position servo with a
+#: lookahead filter, not an interpolator: it chases each target as hard as its gain allows, so
+#: the speed and acceleration a program asks for are the ones of its target sequence only while
+#: a new target arrives about every controller period. With t = 0.2 s (--decimate 100) or 1000 s
+#: (--fc 0.001) the arm would lunge at each target and then wait. Slower data: re-solve the
+#: path at >= 125 Hz.
+MAX_SERVO_T = 0.008
 _FC_REL_TOL = 1e-9
 
 
@@ -178,7 +186,9 @@ def check_safe(jf: JointFile, robot: Robot, fc: float, margin: float) -> None:
     Report checks: the report's robot and ``fc`` must be ``robot`` and ``fc``; no unreachable
     poses; ``ok`` true. Row checks, reporting the first offending row and joint: values finite;
     ``q_min <= q <= q_max``; |q[n+1] - q[n]| <= qdot_max / fc * (1 + margin) per joint (the
-    jump bound: one control period at full joint speed); no ``jump``/``unreachable`` event.
+    jump bound: one control period at full joint speed); |q[n+1] - 2 q[n] + q[n-1]| fc^2 <=
+    qddot_max * (1 + margin), the arm at rest before row 0 (after the approach movej) and after
+    the last row (the final hold); no ``jump``/``unreachable`` event.
     For a decimated trajectory pass ``fc / N``: the bound then scales with N.
     """
     fix_solve = "re-solve the path (urik solve) and export that output"
@@ -208,7 +218,7 @@ def check_safe(jf: JointFile, robot: Robot, fc: float, margin: float) -> None:
     q = jf.q
     names = [f"q{h + 1}" for h in range(6)]
     # Each check: (first row, message) so that the earliest offending row is the one named.
-    found: list[tuple[int, int, str, str]] = []
+    found: list[tuple] = []  # (sort row, priority, what, fix[, row named])
     bad = ~np.isfinite(q)
     if bad.any():
         r, h = (int(v) for v in np.argwhere(bad)[0])
@@ -229,13 +239,40 @@ def check_safe(jf: JointFile, robot: Robot, fc: float, margin: float) -> None:
             found.append((r + 1, 2, f"joint {names[h]} steps {step[r, h]!r} rad from the "
                           f"previous row, more than qdot_max/fc*(1+margin) = {bound[h]!r} rad "
                           f"(a jump at {robot.speeds[h]!r} rad/s, fc {fc!r} Hz)", fix_solve))
+    acc_row = _first_accel_over(q, robot, fc, margin)
+    if acc_row is not None:
+        r, h, a = acc_row
+        when = ("starting from rest after the approach movej" if r == 0 else
+                "stopping into the final hold" if r == jf.n - 1 else "between its neighbours")
+        # sorted as the step into row r + 1: a jump there is named as the jump it is
+        found.append((r + 1, 2.5, f"joint {names[h]} accelerates {a:.6g} rad/s^2 {when}, more than "
+                      f"qddot_max*(1+margin) = {robot.qddot_max[h] * (1 + margin):.6g} rad/s^2 "
+                      f"(servoj period {1 / fc:.6g} s)", fix_solve, r))
     for r, ev in enumerate(jf.events):
         if ev and ("jump" in ev.split("|") or "unreachable" in ev.split("|")):
             found.append((r, 3, f"row carries event '{ev}'", fix_solve))
             break
     if found:
-        r, _, what, fix = min(found)
+        first = min(found, key=lambda f: (f[0], f[1]))
+        r, what, fix = first[-1] if len(first) > 4 else first[0], first[2], first[3]
         raise SafetyError(what, where=_where(jf, r), fix=fix)
+
+
+def _first_accel_over(q: np.ndarray, robot: Robot, fc: float, margin: float
+                      ) -> tuple[int, int, float] | None:
+    """First (row, joint, |a|) whose acceleration at servo period 1/fc exceeds the robot's
+    qddot_max * (1 + margin): a_n = (q[n+1] - 2 q[n] + q[n-1]) fc^2, the arm at rest at row 0
+    before (after the approach movej) and at the last row after (the final hold)."""
+    if q.shape[0] < 2:
+        return None
+    qq = np.vstack([q[:1], q, q[-1:]])
+    with np.errstate(invalid="ignore", over="ignore"):
+        acc = np.abs(np.diff(np.diff(qq, axis=0), axis=0)) * (fc * fc)
+        over = acc > robot.accels * (1.0 + margin)
+    if not over.any():
+        return None
+    r, h = (int(v) for v in np.argwhere(over)[0])
+    return r, h, float(acc[r, h])
 
 
 def _resolve(jf: JointFile, opts: ExportOptions) -> tuple[Robot, float, list[str]]:
@@ -266,11 +303,21 @@ def _resolve(jf: JointFile, opts: ExportOptions) -> tuple[Robot, float, list[str
 
 
 def _check_timing(jf: JointFile, fc: float, servo_t: float) -> None:
-    """servoj t must be >= the 2 ms e-Series period; the t column must be spaced 1/fc (else
-    servoj would replay the path at the wrong speed)."""
+    """servoj t must be >= the 2 ms e-Series period and <= MAX_SERVO_T (8 ms); the t column
+    must be spaced 1/fc (else servoj would replay the path at the wrong speed)."""
     if servo_t < 0.002 - 1e-12:
         raise OptionError(f"servoj t = {servo_t!r} s is shorter than the 2 ms controller period",
                           where="--fc", fix="use fc <= 500 Hz or --decimate")
+    if servo_t > MAX_SERVO_T * (1 + 1e-9):
+        where = "--decimate" if servo_t * fc > 1 + 1e-9 else "--fc"
+        raise OptionError(
+            f"servoj t = {servo_t:.6g} s (f_c {fc:.6g} Hz, decimation {servo_t * fc:.6g}) is "
+            f"longer than "
+            f"{MAX_SERVO_T * 1e3:g} ms: servoj chases each target as hard as its gain allows, "
+            "it does not interpolate between targets that far apart", where=where,
+            fix=(f"use --decimate <= {max(1, math.floor(MAX_SERVO_T * fc + 1e-9))}"
+                 if where == "--decimate" and MAX_SERVO_T * fc >= 1 else
+                 "re-solve the path at >= 125 Hz (urik solve --fc 500) and export that"))
     if jf.n > 1:
         dt = np.diff(jf.t)
         off = np.flatnonzero(np.abs(dt * fc - 1.0) > 1e-6)
@@ -281,14 +328,27 @@ def _check_timing(jf: JointFile, fc: float, servo_t: float) -> None:
                               fix="export with the fc the path was sampled at")
 
 
+def _check_approach(opts: ExportOptions, robot: Robot) -> None:
+    """The approach movej (a, v of the leading joint) must be within every joint's limits."""
+    if opts.approach_accel > float(robot.accels.min()):
+        raise OptionError(f"--approach-accel {opts.approach_accel!r} rad/s^2 is above "
+                          f"{robot.name}'s lowest qddot_max {float(robot.accels.min())!r}",
+                          where="--approach-accel", fix="give a lower --approach-accel")
+    if opts.approach_speed > float(robot.speeds.min()):
+        raise OptionError(f"--approach-speed {opts.approach_speed!r} rad/s is above "
+                          f"{robot.name}'s lowest qdot_max {float(robot.speeds.min())!r}",
+                          where="--approach-speed", fix="give a lower --approach-speed")
+
+
 def export_program(jf: JointFile, opts: ExportOptions) -> ExportResult:
     """Check ``jf`` (:func:`check_safe`, on the full and on the decimated rows) and build the
     program text(s). No I/O. Raises ``SafetyError`` / ``OptionError``; never emits NaN."""
     robot, fc, notes = _resolve(jf, opts)
     margin = float((jf.report or {}).get("step_margin", DEFAULT_MARGIN))
-    check_safe(jf, robot, fc, margin)
     N = opts.decimate
     servo_t = N / fc
+    _check_approach(opts, robot)
+    check_safe(jf, robot, fc, margin)
     _check_timing(jf, fc, servo_t)
     dj = decimate(jf, N)
     if N > 1:
