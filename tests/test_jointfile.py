@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 from pathlib import Path
@@ -42,11 +43,14 @@ def write_trajectory(folder: Path, q: np.ndarray, *, fc: float = 500.0, robot: s
         cells += ["1", "-1", "1", "0.4", "-0.1", "0.3", events.get(s, "")]
         rows.append(",".join(cells))
     path = folder / "joints.csv"
-    path.write_text("\n".join(rows) + "\n", encoding="ascii")
+    text = "\n".join(rows) + "\n"
+    path.write_text(text, encoding="ascii")
     if report is not False:
         r = get_robot(robot)
         doc = {
-            "robot": r.name, "robot_dh": r.as_dict()["dh"], "strategy": "switch", "fc": fc,
+            "joints_csv": {"rows": n, "sha256": hashlib.sha256(text.encode()).hexdigest()},
+            "robot": r.name, "robot_model": r.model(),
+            "robot_dh": r.as_dict()["dh"], "strategy": "switch", "fc": fc,
             "eps": [1e-3, 1e-3, 1e-3], "eps_wrist": 1e-9, "steps": n, "step_margin": 1e-6,
             "ok": True, "events": [], "unreachable": [],
             "max_joint_step": [0.0] * 6, "max_joint_speed": [0.0] * 6,

@@ -62,6 +62,12 @@ def _solve_like_cli(text: str, robot=UR5E, *, start_indices=None, start_q=None, 
     return pp, traj, an
 
 
+def _no_accel(row_events: list[str]) -> list[str]:
+    """solve's row events without ``accel_limit``, which the stream does not emit (the stream's
+    own acceleration handling is issue 12 item 5: stop, not flag)."""
+    return ["|".join(k for k in e.split("|") if k != "accel_limit") for e in row_events]
+
+
 def _assert_same_as_solve(text: str, robot=UR5E, **kw):
     out = _stream(text, robot, **kw)
     num, events = _parse(out)
@@ -72,7 +78,7 @@ def _assert_same_as_solve(text: str, robot=UR5E, **kw):
     np.testing.assert_allclose(num[:, 2:8], traj.q, rtol=0, atol=1e-12)
     np.testing.assert_array_equal(num[:, 8:11], traj.indices)
     np.testing.assert_allclose(num[:, 11:14], traj.P, rtol=0, atol=1e-12)
-    assert events == an.row_events
+    assert events == _no_accel(an.row_events)
     return num, events, traj
 
 
@@ -240,7 +246,7 @@ def test_joint_limit_event_when_a_joint_leaves_its_limits():
     first_out = int(np.argmax(num[:, 7] > 1.0))
     assert first_out > 0 and "joint_limit" in events[first_out]
     assert sum("joint_limit" in e for e in events) == 1
-    assert events == an.row_events
+    assert events == _no_accel(an.row_events)
 
 
 def test_output_is_deterministic():
@@ -351,7 +357,7 @@ def test_cli_stream_through_typer_runner():
     pp, traj, an = _solve_like_cli(text, start_indices=idx, tool=(0.0, 0.0, 0.05))
     np.testing.assert_allclose(num[:, 2:8], traj.q, rtol=0, atol=1e-12)
     np.testing.assert_array_equal(num[:, 8:11], traj.indices)
-    assert events == an.row_events
+    assert events == _no_accel(an.row_events)
     # and the library raises the project's error for bad input through the runner too
     res = CliRunner().invoke(app, ["stream"], input="x,y,z,rx,ry,rz\n0.4,zz,0.3,3.1,0,0\n")
     assert isinstance(res.exception, InputError)

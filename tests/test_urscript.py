@@ -142,14 +142,23 @@ def test_large_program_warns(tmp_path: Path) -> None:
                               ExportOptions(decimate=2)).warnings
 
 
-def test_no_report_defaults_with_note(tmp_path: Path) -> None:
+@pytest.mark.parametrize("given", [{}, {"fc": 500.0}, {"robot": "ur5e"}])
+def test_no_report_refused_unless_robot_and_fc_given(tmp_path: Path, given: dict) -> None:
+    """Without report.json nothing says which arm and rate the rows were solved for: a UR10e
+    trajectory exported as a UR5e (the old default) is checked against the wrong limits."""
     jf = _jf(tmp_path, 10, report=False)
-    res = export_program(jf, ExportOptions())
-    assert any("ur5e" in w for w in res.warnings) and any("500" in w for w in res.warnings)
+    kw = {k: (get_robot(v) if k == "robot" else v) for k, v in given.items()}
+    with pytest.raises(OptionError, match="no report.json") as e:
+        export_program(jf, ExportOptions(**kw))
+    for opt in ("--robot", "--fc"):
+        assert (opt in e.value.what) == (opt.strip("-") not in given)
+
+
+def test_no_report_with_robot_and_fc_exports(tmp_path: Path) -> None:
     res125 = export_program(read_joint_file(
         write_trajectory(tmp_path / "b", smooth_q(10, fc=125.0), fc=125.0, report=False)),
-        ExportOptions(fc=125.0))
-    assert "0.008, 0.2" in res125.script
+        ExportOptions(robot=get_robot("ur5e"), fc=125.0))
+    assert "0.008, 0.2" in res125.script and not res125.warnings
 
 
 # ---------------------------------------------------------------- rtde layout

@@ -13,7 +13,8 @@ import numpy as np
 
 from .errors import InputError
 
-__all__ = ["HEADER", "EVENT_KINDS", "JointFile", "read_joint_file", "read_report"]
+__all__ = ["HEADER", "EVENT_KINDS", "JointFile", "read_joint_file", "read_report",
+           "robot_from_report", "check_binding"]
 
 #: The exact header line of ``joints.csv``.
 HEADER = "step,t,q1,q2,q3,q4,q5,q6,i,j,k,P1,P2,P3,event"
@@ -44,6 +45,8 @@ class JointFile:
     report: dict[str, Any] | None
     path: Path
     steps: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    #: SHA-256 (hex) of the joints.csv bytes read ("" for an in-memory trajectory).
+    sha256: str = ""
 
     def __post_init__(self) -> None:
         n = self.q.shape[0]
@@ -123,16 +126,22 @@ def read_joint_file(path: str | Path) -> JointFile:
     except OSError as e:
         raise InputError(f"cannot read joint file: {e.strerror}", where=str(p),
                          fix="give the joints.csv written by `urik solve`") from None
+    import hashlib
+
     parts: list[tuple[np.ndarray, ...]] = []
     events: list[str] = []
+    digest = hashlib.sha256()
     with f:
-        head = _ascii(p, [_strip_eol(f.readline())], 1)[0]
+        first = f.readline()
+        digest.update(first)
+        head = _ascii(p, [_strip_eol(first)], 1)[0]
         if head != HEADER:
             raise InputError(f"header is {head[:80]!r}", where=f"{p}:1",
                              fix=f"the first line must be exactly {HEADER}")
         n = 0
         t_prev = None
         while block := f.readlines(_BLOCK_BYTES):
+            digest.update(b"".join(block))
             lines = [_strip_eol(ln) for ln in block]
             num, ev = _parse_block(p, lines, n + 2)
             _check_rows(p, num, ev, n, t_prev)
@@ -145,7 +154,8 @@ def read_joint_file(path: str | Path) -> JointFile:
         raise InputError("no joint rows after the header", where=f"{p}:2")
     t, q, ind, steps = (np.concatenate(c) for c in zip(*parts, strict=True))
     report = read_report(p.parent / "report.json")
-    return JointFile(q=q, t=t, indices=ind, events=events, report=report, path=p, steps=steps)
+    return JointFile(q=q, t=t, indices=ind, events=events, report=report, path=p, steps=steps,
+                     sha256=digest.hexdigest())
 
 
 _BLOCK_BYTES = 4 << 20  # lines per block of `read_joint_file`: ~20,000 joints.csv rows
@@ -240,3 +250,115 @@ def _check_rows(p: Path, num: np.ndarray, events: list[str], first: int = 0,
                 raise InputError(f"unknown event {kind!r}",
                                  where=f"{p}:{first + r + 2}, column 15 (event)",
                                  fix=f"events are {', '.join(sorted(EVENT_KINDS))}")
+
+
+# --------------------------------------------------------------------------------------------
+# what report.json binds: the joints.csv beside it and the robot model it was solved for
+
+
+def check_binding(jf: JointFile, where: str) -> None:
+    """Refuse (``SafetyError``) a joints.csv that is not the one its report was written with:
+    the report's ``joints_csv`` rows and SHA-256 (and ``steps``) must be this file's."""
+    from .errors import SafetyError
+
+    rep = jf.report
+    if rep is None:
+        return
+    fix = "re-solve the path (urik solve) and export that output, joints.csv unedited"
+    b = rep.get("joints_csv")
+    if not isinstance(b, dict) or not isinstance(b.get("sha256"), str) \
+            or isinstance(b.get("rows"), bool) or not isinstance(b.get("rows"), int):
+        raise SafetyError("the report does not bind its joints.csv (no joints_csv rows and "
+                          "sha256: written by an older urik, or edited)",
+                          where=f"{where}: joints_csv", fix=fix)
+    if b["rows"] != jf.n or rep.get("steps", jf.n) != jf.n:
+        raise SafetyError(f"{jf.path.name} has {jf.n} rows but the report was written for "
+                          f"{b['rows']} (steps {rep.get('steps')!r})",
+                          where=f"{where}: joints_csv.rows", fix=fix)
+    if jf.sha256 and b["sha256"] != jf.sha256:
+        raise SafetyError(f"{jf.path.name} has SHA-256 {jf.sha256[:16]}... but the report was "
+                          f"written for {b['sha256'][:16]}...: joints.csv changed after "
+                          "urik solve", where=f"{where}: joints_csv.sha256", fix=fix)
+
+
+def robot_from_report(doc: dict[str, Any], where: str, *, strict: bool = True):
+    """The robot a report was solved for, from its ``robot_model`` (DH, limits, SHA-256).
+
+    Refused (``InputError``): a model missing or not a valid arm (implausible limits included),
+    a SHA-256 that does not match its parameters (an edited report), a model named like a
+    built-in robot with other parameters, a top-level ``robot`` other than the model's name.
+    ``strict=False`` (figures only) accepts a report without ``robot_model``: the built-in
+    named by ``robot``, or ``robot_dh`` with default limits."""
+    from .errors import RobotError
+    from .robots import BUILTIN, Robot, builtin_key
+
+    fix = "re-run `urik solve` to rewrite report.json"
+    name = doc.get("robot")
+    model = doc.get("robot_model")
+    if model is None and not strict:
+        if not isinstance(name, str) or not name:
+            raise InputError("no robot name", where=f"{where}: robot", fix=fix)
+        key = builtin_key(name)
+        if key is not None:
+            return BUILTIN[key] if BUILTIN[key].name == name else _renamed(BUILTIN[key], name)
+        dh = doc.get("robot_dh")
+        if not isinstance(dh, dict):
+            raise InputError(f"robot '{name}' is not built in and robot_dh is missing",
+                             where=f"{where}: robot_dh", fix=fix)
+        model = {"name": name, "dh": dh}
+    if not isinstance(model, dict):
+        raise InputError("the report names no robot model (robot_model missing: written by an "
+                         "older urik, or edited)", where=f"{where}: robot_model", fix=fix)
+    dh = model.get("dh")
+    try:
+        if not isinstance(dh, dict):
+            raise TypeError("dh is not a mapping")
+        kw = {k: _six(model[k], f"robot_model.{k}") for k in
+              ("q_min", "q_max", "qdot_max", "qddot_max") if k in model or strict}
+        robot = Robot(str(model.get("name", name)),
+                      *(_num(dh.get(k), f"robot_model.dh.{k}") for k in
+                        ("d1", "a2", "a3", "d4", "d5", "d6")), **kw)
+    except KeyError as e:
+        raise InputError(f"robot_model has no {e.args[0]}", where=f"{where}: robot_model",
+                         fix=fix) from None
+    except (TypeError, ValueError) as e:
+        raise InputError(f"robot_model is not a robot: {e}", where=f"{where}: robot_model",
+                         fix=fix) from None
+    except RobotError as e:
+        key = (e.where or "").split(": ", 1)[-1].removeprefix("limits.")
+        raise InputError(e.what, where=f"{where}: robot_model.{key}", fix=fix) from None
+    if not strict:
+        return robot
+    if model.get("sha256") != robot.model()["sha256"]:
+        raise InputError("robot_model's SHA-256 is not the SHA-256 of its parameters: the "
+                         "report was edited", where=f"{where}: robot_model.sha256", fix=fix)
+    if name != robot.name:
+        raise InputError(f"robot is {name!r} but robot_model is {robot.name!r}",
+                         where=f"{where}: robot", fix=fix)
+    key = builtin_key(robot.name)
+    if key is not None:
+        diff = robot.differs_from(BUILTIN[key])
+        if diff:
+            raise InputError(f"the report's robot '{robot.name}' is not the built-in {key}: "
+                             f"{', '.join(diff[:4])} differ", where=f"{where}: robot_model",
+                             fix="export with the robot file it was solved for, renamed "
+                                 "(e.g. my_" + key + "), and re-solve")
+    return robot
+
+
+def _renamed(robot, name: str):
+    from dataclasses import replace
+
+    return replace(robot, name=name)
+
+
+def _num(v: Any, key: str) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise ValueError(f"{key} = {v!r} is not a finite number")
+    return float(v)
+
+
+def _six(v: Any, key: str) -> tuple[float, ...]:
+    if not isinstance(v, list) or len(v) != 6:
+        raise ValueError(f"{key} must be 6 numbers")
+    return tuple(_num(x, f"{key}[{h}]") for h, x in enumerate(v))

@@ -13,7 +13,14 @@ import numpy as np
 from .errors import InputError, OptionError
 from .kinematics import tool_matrix
 from .outputs import ensure_dir, write_files
-from .report import Analysis, analyse, build_report, joints_csv_chunks, report_json_text
+from .report import (
+    Analysis,
+    analyse,
+    build_report,
+    joints_csv_chunks,
+    joints_csv_digest,
+    report_json_text,
+)
 from .robots import Robot, get_robot, load_robot_file
 from .solver import SolveOptions, Trajectory, solve
 from .tolerances import Tolerances, epsilon
@@ -120,7 +127,7 @@ def solve_path(path: str | Path, req: SolveRequest,
     an = analyse(robot, T, t, traj, tol, tool)
     stage("analysed")
     report = build_report(robot, traj, an, tol, source=str(path), t=t, tool=tool,
-                          notes=tuple(notes))
+                          notes=tuple(notes), joints=joints_csv_digest(t, traj, an.row_events))
     return SolveRun(path, robot, tol, T, t, tool, traj, an, report, tuple(notes))
 
 

@@ -23,8 +23,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import InputError, OptionError, OutputError
-from .jointfile import read_report
-from .robots import BUILTIN, Robot, get_robot
+from .jointfile import read_report, robot_from_report
+from .robots import BUILTIN, Robot
 
 __all__ = [
     "FigureInfo",
@@ -143,24 +143,10 @@ def _read_report(path: Path) -> dict[str, Any]:
 
 
 def _robot_from_report(doc: Mapping[str, Any], where: str) -> Robot:
-    name = doc.get("robot")
-    if not isinstance(name, str) or not name:
-        raise InputError("no robot name", where=f"{where}: robot",
-                         fix="re-run `urik solve` to rewrite report.json")
-    key = name.strip().lower().replace("-", "").replace("_", "")
-    if key in BUILTIN:
-        robot = get_robot(name)
-    else:
-        dh = doc.get("robot_dh")
-        if not isinstance(dh, Mapping):
-            raise InputError(f"robot '{name}' is not built in and robot_dh is missing",
-                             where=f"{where}: robot_dh",
-                             fix="re-run `urik solve` to rewrite report.json")
-        try:
-            robot = Robot(name, **{k: float(dh[k]) for k in ("d1", "a2", "a3", "d4", "d5", "d6")})
-        except (KeyError, TypeError, ValueError) as e:
-            raise InputError(f"robot_dh is incomplete or not numeric ({e})",
-                             where=f"{where}: robot_dh") from None
+    """The report's robot model (`urik_cli.jointfile.robot_from_report`, lenient on reports
+    without ``robot_model``), with the limits the run checked (``q_min``, ``q_max``,
+    ``qdot_max`` at the top level) drawn as the figures' limit lines."""
+    robot = robot_from_report(dict(doc), where, strict=False)
     over: dict[str, tuple[float, ...]] = {}
     for key in ("q_min", "q_max", "qdot_max"):
         v = doc.get(key)

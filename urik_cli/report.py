@@ -35,7 +35,7 @@ from .solver import Trajectory
 from .tolerances import STEP_MARGIN, Tolerances
 
 __all__ = ["EVENT_KINDS", "Analysis", "analyse", "build_report", "joints_csv_text",
-           "joints_csv_chunks",
+           "joints_csv_chunks", "joints_csv_digest",
            "JOINTS_HEADER", "runs"]
 
 EVENT_KINDS = ("singular_enter", "singular_leave", "branch_switch", "fourbar", "unreachable",
@@ -372,20 +372,39 @@ def analyse(robot: Robot, T_req: NDArray[np.float64], t: NDArray[np.float64], tr
                     worst_accel=worst_acc)
 
 
+def joints_csv_digest(t: NDArray[np.float64], traj: Trajectory, row_events: list[str]
+                      ) -> dict[str, Any]:
+    """``{"rows": N, "sha256": ...}`` of the ``joints.csv`` bytes `joints_csv_chunks` yields:
+    what binds report.json to its joints.csv (`urik export-urscript` recomputes both)."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for chunk in joints_csv_chunks(t, traj, row_events):
+        h.update(chunk.encode("ascii"))
+    return {"rows": int(traj.q.shape[0]), "sha256": h.hexdigest()}
+
+
 def build_report(robot: Robot, traj: Trajectory, an: Analysis, tol: Tolerances, *,
                  source: str, t: NDArray[np.float64], tool=None,
-                 notes: tuple[str, ...] = ()) -> dict[str, Any]:
-    """The ``report.json`` document (schema: schemas/report.schema.json)."""
+                 notes: tuple[str, ...] = (), joints: dict[str, Any] | None = None
+                 ) -> dict[str, Any]:
+    """The ``report.json`` document (schema: schemas/report.schema.json). ``joints``: the
+    `joints_csv_digest` of the joints.csv written beside it (computed here when None)."""
     N = traj.q.shape[0]
     fc = tol.fc
+    if joints is None:
+        joints = joints_csv_digest(t, traj, an.row_events)
     return {
         "urik_version": __version__,
         "source": source,
+        "joints_csv": joints,
         "robot": robot.name,
+        "robot_model": robot.model(),
         "robot_dh": {k: getattr(robot, k) for k in ("d1", "a2", "a3", "d4", "d5", "d6")},
         "q_min": list(robot.q_min),
         "q_max": list(robot.q_max),
         "qdot_max": list(tol.qdot_max),
+        "qddot_max": list(an.accel_limit.tolist()),
         "tool": None if tool is None else np.asarray(tool).tolist(),
         "strategy": traj.strategy,
         "select": traj.select,

@@ -12,7 +12,7 @@ import numpy as np
 from .errors import RobotError
 
 __all__ = ["Robot", "BUILTIN", "get_robot", "load_robot_file", "robot_names", "HOME_Q",
-           "implausible", "MAX_PLAUSIBLE"]
+           "implausible", "MAX_PLAUSIBLE", "builtin_key"]
 
 _D = math.radians
 
@@ -42,6 +42,27 @@ def implausible(key: str, values) -> str | None:
             return (f"{key}[{h}] = {v:g} {_UNIT[kind]} is beyond any UR-like arm (urik "
                     f"accepts |value| <= {MAX_PLAUSIBLE[kind]:.4g} {_UNIT[kind]}){hint}")
     return None
+
+
+_MODEL_LIMITS = ("q_min", "q_max", "qdot_max", "qddot_max")
+
+
+def _sha256(doc: dict[str, Any]) -> str:
+    import hashlib
+    import json
+
+    text = json.dumps(doc, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(text.encode("ascii")).hexdigest()
+
+
+def _close(a: float, b: float) -> bool:
+    return abs(float(a) - float(b)) <= 1e-12 * max(1.0, abs(float(b)))
+
+
+def builtin_key(name: str) -> str | None:
+    """The built-in model ``name`` denotes (case, ``-`` and ``_`` ignored), else None."""
+    key = name.strip().lower().replace("-", "").replace("_", "")
+    return key if key in BUILTIN else None
 
 
 @dataclass(frozen=True)
@@ -134,6 +155,28 @@ class Robot:
     def accels(self) -> np.ndarray:
         """qddot_max [rad/s^2], shape (6,)."""
         return np.array(self.qddot_max, dtype=float)
+
+    def model(self) -> dict[str, Any]:
+        """The parameters that make the arm (DH and limits, no name or source) with their
+        SHA-256: what report.json records as ``robot_model`` and `urik export-urscript` checks."""
+        doc: dict[str, Any] = {
+            "dh": {k: float(getattr(self, k)) for k in ("d1", "a2", "a3", "d4", "d5", "d6")},
+            **{k: [float(v) for v in getattr(self, k)] for k in _MODEL_LIMITS},
+        }
+        return {"name": self.name, **doc, "sha256": _sha256(doc)}
+
+    def differs_from(self, other: Robot) -> list[str]:
+        """Keys (``dh.d1``, ``qdot_max[2]``, ...) whose values differ from ``other``'s
+        (relative 1e-12: a degree file converted to radians still matches)."""
+        out = []
+        for k in ("d1", "a2", "a3", "d4", "d5", "d6"):
+            if not _close(getattr(self, k), getattr(other, k)):
+                out.append(f"dh.{k}")
+        for k in _MODEL_LIMITS:
+            out += [f"{k}[{h}]" for h, (a, b) in enumerate(zip(getattr(self, k),
+                                                               getattr(other, k)))
+                    if not _close(a, b)]
+        return out
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -306,7 +349,7 @@ def load_robot_file(path: str | Path) -> Robot:
         accels = [accels] * 6
     qddot = tuple(conv(v) for v in accels)
     try:
-        return Robot(
+        robot = Robot(
             str(doc.get("name", p.stem)),
             float(dh["d1"]), float(dh["a2"]), float(dh["a3"]),
             float(dh["d4"]), float(dh["d5"]), float(dh["d6"]),
@@ -315,3 +358,22 @@ def load_robot_file(path: str | Path) -> Robot:
     except RobotError as e:  # name the file and key, not the robot
         key = (e.where or "").split(": ", 1)[-1] if e.where and ": " in e.where else ""
         raise RobotError(e.what, where=f"{p}: {key}" if key else str(p), fix=e.fix) from None
+    _not_a_builtin_in_disguise(robot, p, "name" in doc)
+    return robot
+
+
+def _not_a_builtin_in_disguise(robot: Robot, p: Path, named: bool) -> None:
+    """A robot file whose name is a built-in model's must carry that model's parameters:
+    reports, programs and their headers name the robot, and a reader takes ``ur5e`` for a
+    UR5e."""
+    key = builtin_key(robot.name)
+    if key is None:
+        return
+    diff = robot.differs_from(BUILTIN[key])
+    if diff:
+        shown = ", ".join(diff[:4]) + (f" and {len(diff) - 4} more" if len(diff) > 4 else "")
+        raise RobotError(
+            f"the robot is named '{robot.name}' like the built-in {key}, but its {shown} "
+            f"differ from {key}'s",
+            where=f"{p}: {'name' if named else '(name from the file name)'}",
+            fix=f"give it its own name (e.g. name: my_{key}), or use --robot {key}")

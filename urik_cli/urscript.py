@@ -22,9 +22,10 @@ import numpy as np
 
 from . import __version__
 from .errors import OptionError, OutputError, SafetyError
-from .jointfile import JointFile
+from .jointfile import JointFile, check_binding, robot_from_report
 from .outputs import write_files
-from .robots import Robot, get_robot
+from .robots import Robot
+from .tolerances import STEP_MARGIN
 from .urscript_text import approach_lines
 from .urscript_text import num as _num
 from .urscript_text import num_list as _list
@@ -47,8 +48,6 @@ STOP_ACCEL = 4.0
 #: 1,000-2,500 motion lines; list literals are far denser, but a multi-MB program is untested.
 WARN_SAMPLES = 5000
 WARN_BYTES = 1_000_000
-#: Default step margin when the report gives none (report.json ``step_margin``).
-DEFAULT_MARGIN = 1e-6
 #: [s] The longest servoj period (t) exported: 8 ms, the CB3 controller period, the longest at
 #: which any UR controller runs servoj natively. servoj is a P-gain position servo with a
 #: lookahead filter, not an interpolator: it chases each target as hard as its gain allows, so
@@ -154,32 +153,6 @@ def _where(jf: JointFile, row: int) -> str:
     return f"{jf.path.name}:{jf.line_of(row)} (step {int(jf.steps[row])})"
 
 
-def _report_robot_agrees(report: dict, robot: Robot) -> str | None:
-    """None if the report's robot is ``robot``, else why not."""
-    name = report.get("robot")
-    dh = report.get("robot_dh")
-    if isinstance(dh, dict):
-        for key in ("d1", "a2", "a3", "d4", "d5", "d6"):
-            v = dh.get(key)
-            ref = getattr(robot, key)
-            if not isinstance(v, (int, float)) or abs(v - ref) > 1e-9 * max(1.0, abs(ref)):
-                return f"the report's robot_dh.{key} = {v!r} but {robot.name} has {ref!r}"
-        if name is not None and name != robot.name and name not in _same_arm(robot):
-            return f"the report was solved for {name!r}, not {robot.name!r}"
-        return None
-    if name is not None and name != robot.name:
-        return f"the report was solved for {name!r}, not {robot.name!r}"
-    return None
-
-
-def _same_arm(robot: Robot) -> set[str]:
-    from .robots import BUILTIN
-    return {r.name for r in BUILTIN.values()
-            if (r.d1, r.a2, r.a3, r.d4, r.d5, r.d6, r.q_min, r.q_max, r.qdot_max)
-            == (robot.d1, robot.a2, robot.a3, robot.d4, robot.d5, robot.d6, robot.q_min,
-                robot.q_max, robot.qdot_max)}
-
-
 def check_safe(jf: JointFile, robot: Robot, fc: float, margin: float) -> None:
     """Refuse (``SafetyError``, exit 1) a trajectory that must not reach the arm.
 
@@ -194,10 +167,21 @@ def check_safe(jf: JointFile, robot: Robot, fc: float, margin: float) -> None:
     fix_solve = "re-solve the path (urik solve) and export that output"
     rep = jf.report
     if rep is not None:
-        why = _report_robot_agrees(rep, robot)
-        if why:
-            raise SafetyError(why, where=f"{jf.path.parent / 'report.json'}: robot",
-                              fix="export with the robot the path was solved for")
+        where = str(jf.path.parent / "report.json")
+        check_binding(jf, where)
+        solved_for = robot_from_report(rep, where)
+        diff = robot.differs_from(solved_for)
+        if diff:
+            raise SafetyError(
+                f"the report was solved for {solved_for.name!r}, not this {robot.name!r} "
+                f"({', '.join(diff[:4])}{' ...' if len(diff) > 4 else ''} differ)",
+                where=f"{where}: robot_model",
+                fix="export with the robot the path was solved for (or no --robot)")
+        m = rep.get("step_margin", STEP_MARGIN)
+        if m != STEP_MARGIN:
+            raise SafetyError(f"the report's step_margin is {m!r}, not urik's {STEP_MARGIN!r}: "
+                              "the report was edited", where=f"{where}: step_margin",
+                              fix=fix_solve)
         rfc = rep.get("fc")
         if rfc is not None and abs(rfc - fc) > _FC_REL_TOL * fc:
             raise SafetyError(f"the report was solved at fc = {rfc!r} Hz, not {fc!r} Hz",
@@ -276,30 +260,30 @@ def _first_accel_over(q: np.ndarray, robot: Robot, fc: float, margin: float
 
 
 def _resolve(jf: JointFile, opts: ExportOptions) -> tuple[Robot, float, list[str]]:
-    notes: list[str] = []
-    rep = jf.report or {}
-    robot = opts.robot
-    if robot is None:
-        if isinstance(rep.get("robot"), str):
-            try:
-                robot = get_robot(rep["robot"])
-            except Exception:
-                raise OptionError(f"the report's robot {rep['robot']!r} is not built in",
-                                  where="--robot",
-                                  fix="give --robot-file with the robot it was solved for") \
-                    from None
-        else:
-            robot = get_robot("ur5e")
-            notes.append("no report.json robot: assuming ur5e (give --robot to change)")
+    """The robot and fc to export with: the report's (``--robot``/``--fc`` must then agree, in
+    `check_safe`), or, without report.json, both given explicitly: a wrong guess would export a
+    trajectory checked against another arm's limits."""
+    rep = jf.report
+    if rep is None:
+        missing = [o for o, v in (("--robot", opts.robot), ("--fc", opts.fc)) if v is None]
+        if missing:
+            raise OptionError(
+                f"no report.json beside {jf.path.name}: the robot and rate it was solved for "
+                f"are unknown ({' and '.join(missing)} not given)",
+                where=str(jf.path.parent / "report.json"),
+                fix="export the folder urik solve wrote, or give both --robot (or "
+                    "--robot-file) and --fc")
+        return opts.robot, float(opts.fc), []  # type: ignore[arg-type]
+    where = str(jf.path.parent / "report.json")
+    robot = opts.robot or robot_from_report(rep, where)
     fc = opts.fc
     if fc is None:
         rfc = rep.get("fc")
-        if isinstance(rfc, (int, float)) and not isinstance(rfc, bool):
-            fc = float(rfc)
-        else:
-            fc = 500.0
-            notes.append("no report.json fc: assuming 500 Hz (give --fc to change)")
-    return robot, float(fc), notes
+        if not isinstance(rfc, (int, float)) or isinstance(rfc, bool):
+            raise OptionError("the report has no fc", where=f"{where}: fc",
+                              fix="re-run urik solve, or give --fc")
+        fc = float(rfc)
+    return robot, float(fc), []
 
 
 def _check_timing(jf: JointFile, fc: float, servo_t: float) -> None:
@@ -344,7 +328,7 @@ def export_program(jf: JointFile, opts: ExportOptions) -> ExportResult:
     """Check ``jf`` (:func:`check_safe`, on the full and on the decimated rows) and build the
     program text(s). No I/O. Raises ``SafetyError`` / ``OptionError``; never emits NaN."""
     robot, fc, notes = _resolve(jf, opts)
-    margin = float((jf.report or {}).get("step_margin", DEFAULT_MARGIN))
+    margin = STEP_MARGIN
     N = opts.decimate
     servo_t = N / fc
     _check_approach(opts, robot)
