@@ -16,6 +16,7 @@ from __future__ import annotations
 import contextlib
 import io
 import json
+import math
 import os
 import re
 import traceback
@@ -27,8 +28,8 @@ import numpy as np
 
 from urik_cli.rotations import rotvec_to_matrix
 
-__all__ = ["Case", "Result", "CASES", "SAMPLES", "run_cli", "run_case", "sample_csv", "message",
-           "error_lines", "OUT"]
+__all__ = ["Case", "Result", "CASES", "EXPORT_CASES", "EXPORT_IN", "SAMPLES", "run_cli",
+           "run_case", "sample_csv", "message", "error_lines", "OUT"]
 
 SAMPLES = Path(__file__).resolve().parents[1] / "samples"
 OUT = "out"
@@ -523,3 +524,201 @@ def run_case(case: Case, cwd: Path) -> Result:
     prepare(case, cwd)
     return run_cli(case.args, cwd)
 
+
+
+# --------------------------------------------------------------------------- export-urscript
+# Each case starts from a real `urik solve` output folder ``in/`` (BASE solved), then edits it
+# the way the case says, and exports ``in/joints.csv`` to ``in/program.script``. A refusal
+# (exit 1: unsafe data, exit 2: bad input or option) must write nothing into ``in/``.
+
+EXPORT_IN = "in"
+_JOINTS_HEAD = "step,t,q1,q2,q3,q4,q5,q6,i,j,k,P1,P2,P3,event"
+_Q0 = np.array([0.0, -math.pi / 2, 0.0, -math.pi / 2, 0.0, 0.0]) + 0.3
+
+
+def _joints_text(q: np.ndarray, fc: float = 500.0) -> str:
+    """A hand-made joints.csv of joint rows ``q`` (branch and factor columns made up)."""
+    rows = [_JOINTS_HEAD]
+    for n in range(q.shape[0]):
+        rows.append(",".join([str(n), repr(n / fc)] + [repr(float(v)) for v in q[n]]
+                             + ["1", "1", "1", "0.5", "0.5", "0.5", ""]))
+    return "\n".join(rows) + "\n"
+
+
+def _zigzag() -> np.ndarray:  # +-0.98 qdot_max/f_c on every joint, every row (UR5e: pi rad/s)
+    q = _Q0 + np.outer((-1.0) ** np.arange(200) * 0.5, [0.98 * math.pi / 500] * 6)
+    q[:3] = q[3]
+    return q
+
+
+def _ramp(v: float, n: int = 200) -> np.ndarray:  # constant speed v [rad/s] on q1 from row 0
+    return _Q0 + np.outer(np.arange(n) * v / 500, [1, 0, 0, 0, 0, 0])
+
+
+def _rest_to_rest(n: int = 200, amp: float = 0.003) -> np.ndarray:
+    s = np.arange(n) / (n - 1)
+    return _Q0 + np.outer(amp * (3 * s**2 - 2 * s**3), [1, -1, 1, -1, 1, -1])
+
+
+def _solved(cwd: Path, *extra: str) -> None:
+    (cwd / "p.csv").write_text(BASE, encoding="utf-8")
+    r = run_cli(["solve", "p.csv", "--out", EXPORT_IN, "--quiet", *extra], cwd)
+    assert r.code == 0, r.stdout + r.stderr
+
+
+def _edit_joints(fn: Callable[[list[str]], list[str]]) -> Callable[[Path], None]:
+    def go(cwd: Path) -> None:
+        _solved(cwd)
+        p = cwd / EXPORT_IN / "joints.csv"
+        p.write_text("\n".join(fn(p.read_text().splitlines())) + "\n")
+    return go
+
+
+def _cut_with_spike(lines: list[str]) -> list[str]:
+    lines = lines[:41]  # header + 40 of the 60 rows
+    cells = lines[20].split(",")
+    cells[6] = repr(float(cells[6]) + 0.005)
+    lines[20] = ",".join(cells)
+    return lines
+
+
+def _nudge(lines: list[str]) -> list[str]:
+    cells = lines[30].split(",")
+    cells[3] = repr(float(cells[3]) + 1e-9)
+    lines[30] = ",".join(cells)
+    return lines
+
+
+def _edit_report(fn: Callable[[dict], None], *extra: str) -> Callable[[Path], None]:
+    def go(cwd: Path) -> None:
+        _solved(cwd, *extra)
+        p = cwd / EXPORT_IN / "report.json"
+        doc = json.loads(p.read_text())
+        fn(doc)
+        p.write_text(json.dumps(doc, indent=2))
+    return go
+
+
+def _resign(key: str, value: list[float]) -> Callable[[dict], None]:
+    """Raise a robot_model limit and recompute the model's SHA-256 as an editor would."""
+    def fn(doc: dict) -> None:
+        import hashlib
+
+        m = doc["robot_model"]
+        m[key] = value
+        body = {k: m[k] for k in ("dh", "q_min", "q_max", "qdot_max", "qddot_max")}
+        m["sha256"] = hashlib.sha256(json.dumps(body, sort_keys=True, separators=(",", ":"))
+                                     .encode()).hexdigest()
+    return fn
+
+
+def _no_report(cwd: Path) -> None:
+    _solved(cwd)
+    (cwd / EXPORT_IN / "report.json").unlink()
+
+
+def _hand(q: np.ndarray, nan_row: int | None = None) -> Callable[[Path], None]:
+    def go(cwd: Path) -> None:
+        (cwd / EXPORT_IN).mkdir()
+        lines = _joints_text(q).splitlines()
+        if nan_row is not None:
+            cells = lines[nan_row + 1].split(",")
+            cells[3] = "nan"
+            lines[nan_row + 1] = ",".join(cells)
+        (cwd / EXPORT_IN / "joints.csv").write_text("\n".join(lines) + "\n")
+    return go
+
+
+def _speed_up(n: int = 250, acc: float = 2.0) -> np.ndarray:
+    """From rest at ``acc`` rad/s^2 on q1 for n rows: the last row moves at acc*(n-1)/fc."""
+    t = np.arange(n) / 500
+    return _Q0 + np.outer(0.5 * acc * t**2, [1, 0, 0, 0, 0, 0])
+
+
+def _export(*extra: str) -> tuple[str, ...]:
+    return ("export-urscript", f"{EXPORT_IN}/joints.csv", "-o", f"{EXPORT_IN}/program.script",
+            *extra)
+
+
+_UR5E_DH = "dh: {d1: 0.1625, a2: -0.425, a3: -0.3922, d4: 0.1333, d5: 0.0997, d6: 0.0996}\n"
+_EXPLICIT = ("--robot", "ur5e", "--fc", "500")
+
+EXPORT_CASES: list[Case] = [
+    Case("x-ok", "the folder urik solve wrote, untouched", {}, _export(), 0, written=True,
+         prepare=_solved),
+    Case("x-rows-cut", "joints.csv cut to 40 of 60 rows, a 5 mrad spike on q5 at row 19", {},
+         _export(), 1, ("joints_csv.rows", "40 rows"), prepare=_edit_joints(_cut_with_spike)),
+    Case("x-cell-edited", "one joints.csv cell moved by 1e-9 rad", {}, _export(), 1,
+         ("joints_csv.sha256", "changed after urik solve"), prepare=_edit_joints(_nudge)),
+    Case("x-step-margin", "report.json `step_margin: 0.99`", {}, _export(), 1,
+         ("step_margin", "edited"), prepare=_edit_report(lambda d: d.update(step_margin=0.99))),
+    Case("x-ok-edited", "report.json `ok: false` (a failed run)", {}, _export(), 1,
+         ("ok = false",), prepare=_edit_report(lambda d: d.update(ok=False))),
+    Case("x-no-binding", "report.json without `joints_csv` (older urik, or edited)", {},
+         _export(), 1, ("joints_csv",), prepare=_edit_report(lambda d: d.pop("joints_csv"))),
+    Case("x-no-model", "report.json without `robot_model`", {}, _export(), 2, ("robot_model",),
+         prepare=_edit_report(lambda d: d.pop("robot_model"))),
+    Case("x-model-edited", "report.json robot_model.qdot_max raised to 6 rad/s", {}, _export(),
+         2, ("robot_model.sha256", "edited"),
+         prepare=_edit_report(lambda d: d["robot_model"].update(qdot_max=[6.0] * 6))),
+    Case("x-model-resigned", "robot_model.qdot_max 6 rad/s and its SHA-256 recomputed", {},
+         _export(), 2, ("not the built-in ur5e", "qdot_max[0]"),
+         prepare=_edit_report(_resign("qdot_max", [6.0] * 6))),
+    Case("x-model-implausible", "robot_model.qddot_max 3000 and its SHA-256 recomputed", {},
+         _export(), 2, ("robot_model.qddot_max", "degrees typed as radians"),
+         prepare=_edit_report(_resign("qddot_max", [3000.0] * 6))),
+    Case("x-robot-renamed", "report.json `robot: ur10e` (model left ur5e)", {}, _export(), 2,
+         ("robot",), prepare=_edit_report(lambda d: d.update(robot="ur10e"))),
+    Case("x-other-robot", "`--robot ur10e` for a UR5e solve", {}, _export("--robot", "ur10e"),
+         1, ("ur10e", "robot_model"), prepare=_solved),
+    Case("x-other-fc", "`--fc 125` for a 500 Hz solve", {}, _export("--fc", "125"), 1,
+         ("fc",), prepare=_solved),
+    Case("x-no-report", "report.json deleted", {}, _export(), 2,
+         ("no report.json", "--robot", "--fc"), prepare=_no_report),
+    Case("x-no-report-robot", "report.json deleted, `--robot ur5e` only", {},
+         _export("--robot", "ur5e"), 2, ("--fc not given",), prepare=_no_report),
+    Case("x-no-report-explicit", "report.json deleted, `--robot ur5e --fc 500`", {},
+         _export(*_EXPLICIT), 0, written=True, prepare=_no_report),
+    Case("x-fc-tiny", "a path solved at `--fc 0.001` (servoj t = 1000 s)", {}, _export(), 2,
+         ("--fc", "8 ms"), prepare=lambda cwd: _solved(cwd, "--fc", "0.001")),
+    Case("x-decimate-100", "`--decimate 100` (servoj t = 0.2 s)", {}, _export("--decimate", "100"),
+         2, ("--decimate", "8 ms", "--decimate <= 4"), prepare=_solved),
+    Case("x-decimate-4", "`--decimate 4` (servoj t = 8 ms, the longest accepted)", {},
+         _export("--decimate", "4"), 0, written=True, prepare=_solved),
+    Case("x-zigzag", "hand-made rows zig-zagging +-0.98 qdot_max/f_c (no report, explicit "
+         "robot and fc)", {}, _export(*_EXPLICIT), 1, ("accelerates", "between its neighbours"),
+         prepare=_hand(_zigzag())),
+    Case("x-fast-start", "hand-made rows at 2.98 rad/s from row 0 (from rest after the movej)",
+         {}, _export(*_EXPLICIT), 1, ("starting from rest", "step 0"),
+         prepare=_hand(_ramp(2.98))),
+    Case("x-stop-dead", "hand-made rows from rest at 2 rad/s^2, stopping dead at 1 rad/s", {},
+         _export(*_EXPLICIT), 1, ("final hold", "step 249"), prepare=_hand(_speed_up())),
+    Case("x-jump", "hand-made rows with a 0.1 rad step on q4 at row 120", {},
+         _export(*_EXPLICIT), 1, ("q4", "steps", "step 120"),
+         prepare=_hand(np.vstack([_rest_to_rest()[:120], _rest_to_rest()[120:] +
+                                  [0, 0, 0, 0.1, 0, 0]]))),
+    Case("x-hand-ok", "hand-made rows, rest to rest (no report, explicit robot and fc)", {},
+         _export(*_EXPLICIT), 0, written=True, prepare=_hand(_rest_to_rest())),
+    Case("x-robot-file-builtin-name", "`--robot-file` named `ur5e` with qdot_max 6 rad/s",
+         {"arm.yaml": "name: ur5e\n" + _UR5E_DH + "limits: {qdot_max: 6.0}\n"},
+         _export("--robot-file", "arm.yaml", "--fc", "500"), 2,
+         ("arm.yaml: name", "built-in ur5e", "my_ur5e"), prepare=_hand(_rest_to_rest())),
+    Case("x-robot-file-degrees", "`--robot-file` with `qdot_max: 180` (degrees meant)",
+         {"arm.yaml": "name: my_arm\n" + _UR5E_DH + "limits: {qdot_max: 180}\n"},
+         _export("--robot-file", "arm.yaml", "--fc", "500"), 2,
+         ("arm.yaml: limits.qdot_max", "degrees typed as radians"),
+         prepare=_hand(_rest_to_rest())),
+    Case("x-robot-file-inf", "`--robot-file` with `qdot_max: .inf`",
+         {"arm.yaml": "name: my_arm\n" + _UR5E_DH + "limits: {qdot_max: .inf}\n"},
+         _export("--robot-file", "arm.yaml", "--fc", "500"), 2, ("arm.yaml", "qdot_max"),
+         prepare=_hand(_rest_to_rest())),
+    Case("x-robot-file-accel", "`--robot-file` with `qddot_max: 5000`",
+         {"arm.yaml": "name: my_arm\n" + _UR5E_DH + "limits: {qddot_max: 5000}\n"},
+         _export("--robot-file", "arm.yaml", "--fc", "500"), 2,
+         ("arm.yaml: limits.qddot_max", "beyond any UR-like arm"),
+         prepare=_hand(_rest_to_rest())),
+    Case("x-approach-accel", "`--approach-accel 1.5` (above movej's 1.4 default)", {},
+         _export("--approach-accel", "1.5"), 2, ("--approach-accel",), prepare=_solved),
+    Case("x-nan-cell", "hand-made joints.csv with `nan` in q2", {}, _export(*_EXPLICIT), 2,
+         ("joints.csv:12", "q2"), prepare=_hand(_rest_to_rest(), nan_row=10)),
+]

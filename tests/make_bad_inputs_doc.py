@@ -1,4 +1,5 @@
-"""Write docs/bad-inputs.md: what `urik solve` answers to each case of bad_input_cases.py.
+"""Write docs/bad-inputs.md: what `urik solve` and `urik export-urscript` answer to each case
+of bad_input_cases.py.
 
 Usage: python tests/make_bad_inputs_doc.py [--check]
 (--check: exit 1 when the committed file differs from what this run produces).
@@ -15,7 +16,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from bad_input_cases import CASES, message, run_case  # noqa: E402
+from bad_input_cases import CASES, EXPORT_CASES, error_lines, message, run_case  # noqa: E402
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "bad-inputs.md"
 
@@ -49,7 +50,38 @@ def render() -> str:
         title = case.title + (f" — **bug** (expected exit {case.code})" if case.bug else "")
         cmd = "urik " + " ".join(shlex.quote(a) for a in case.args)
         rows.append(f"| {_cell(title)} | `{_cell(cmd)}` | {code} | {_cell(msg)} |\n")
-    return _HEAD + "".join(rows)
+    return _HEAD + "".join(rows) + _EXPORT_HEAD + "".join(_export_rows())
+
+
+_EXPORT_HEAD = """
+## export-urscript
+
+Each case starts from the folder `in/` that `urik solve p.csv --out in` wrote (or from a
+hand-made `in/joints.csv`), edits it as the input column says, then exports. Exit codes: 0
+program written, 1 refused as unsafe (the data or its binding to report.json), 2 bad input or
+option. A refused export writes nothing.
+
+| input | command | exit | message |
+| --- | --- | --- | --- |
+"""
+
+
+def _export_rows() -> list[str]:
+    rows = []
+    for case in EXPORT_CASES:
+        with tempfile.TemporaryDirectory(prefix="urik-bad-") as d:
+            r = run_case(case, Path(d))
+        if r.crash:
+            msg = message(case, r)
+        elif r.code == 0:
+            out = [ln.strip() for ln in r.stdout.splitlines() if ln.strip()]
+            msg = out[-1] if out else ""
+        else:
+            msg = " ".join(error_lines(r))
+        code = "traceback" if r.code is None else str(r.code)
+        cmd = "urik " + " ".join(shlex.quote(a) for a in case.args)
+        rows.append(f"| {_cell(case.title)} | `{_cell(cmd)}` | {code} | {_cell(msg)} |\n")
+    return rows
 
 
 def main(argv: list[str]) -> int:
@@ -60,7 +92,7 @@ def main(argv: list[str]) -> int:
         return 0 if same else 1
     DOC.parent.mkdir(parents=True, exist_ok=True)
     DOC.write_text(text, encoding="utf-8")
-    print(f"wrote {DOC} ({len(CASES)} cases)")
+    print(f"wrote {DOC} ({len(CASES)} solve cases, {len(EXPORT_CASES)} export-urscript cases)")
     return 0
 
 

@@ -14,7 +14,19 @@ from pathlib import Path
 
 import make_bad_inputs_doc
 import pytest
-from bad_input_cases import BASE, CASES, OUT, YAML, Case, Result, error_lines, run_case, run_cli
+from bad_input_cases import (
+    BASE,
+    CASES,
+    EXPORT_CASES,
+    EXPORT_IN,
+    OUT,
+    YAML,
+    Case,
+    Result,
+    error_lines,
+    run_case,
+    run_cli,
+)
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -57,8 +69,29 @@ def test_case(case: Case, tmp_path: Path) -> None:
         case.check(r)
 
 
+@pytest.mark.parametrize("case", _params(EXPORT_CASES))
+def test_export_case(case: Case, tmp_path: Path) -> None:
+    """export-urscript on an edited solve folder: the exit code, one error line naming the key
+    or row and the fix, and, when refused, nothing written (no program, no temporary file)."""
+    r = run_case(case, tmp_path)
+    _assert_clean(r)
+    assert r.code == case.code, f"exit {r.code}, expected {case.code}\n{r.stderr}{r.stdout}"
+    folder = tmp_path / EXPORT_IN
+    written = sorted(p.name for p in folder.iterdir()
+                     if p.name not in ("joints.csv", "report.json"))
+    if case.code == 0:
+        assert written == ["program.script"], written
+        return
+    assert written == [], f"a refused export wrote {written}"
+    lines = error_lines(r)
+    assert len(lines) == 1 and lines[0].startswith("error:"), r.stderr
+    for w in case.words:
+        assert w in lines[0], f"{w!r} not in the message: {lines[0]}"
+    assert "np.float64" not in lines[0]
+
+
 def test_every_case_id_unique() -> None:
-    ids = [c.id for c in CASES]
+    ids = [c.id for c in CASES + EXPORT_CASES]
     assert len(ids) == len(set(ids))
 
 

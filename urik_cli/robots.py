@@ -338,16 +338,21 @@ def load_robot_file(path: str | Path) -> Robot:
     deg = doc.get("units", {}).get("angles", "rad") == "deg"
     conv = math.radians if deg else float
     lim = doc.get("limits", {})
-    q_min = tuple(conv(v) for v in lim.get("q_min", [-360.0 if deg else -2 * math.pi] * 6))
-    q_max = tuple(conv(v) for v in lim.get("q_max", [360.0 if deg else 2 * math.pi] * 6))
-    speeds = lim.get("qdot_max", [180.0 if deg else math.pi] * 6)
-    if isinstance(speeds, (int, float)):
-        speeds = [speeds] * 6
-    qdot = tuple(conv(v) for v in speeds)
-    accels = lim.get("qddot_max", [math.degrees(_ACCEL[0]) if deg else _ACCEL[0]] * 6)
-    if isinstance(accels, (int, float)):
-        accels = [accels] * 6
-    qddot = tuple(conv(v) for v in accels)
+    # A file named like a built-in takes that model's limits where it gives none (it must
+    # match them anyway: `_not_a_builtin_in_disguise`); other files default to +-2 pi, pi rad/s
+    # and pi rad/s^2 on every joint.
+    key = builtin_key(str(doc.get("name", p.stem)))
+    base = BUILTIN[key] if key else Robot("default", 1, -1, -1, 1, 1, 1)
+
+    def limit(name: str) -> tuple[float, ...]:
+        v = lim.get(name)
+        if v is None:
+            return tuple(getattr(base, name))
+        if isinstance(v, (int, float)):
+            v = [v] * 6
+        return tuple(conv(x) for x in v)
+
+    q_min, q_max, qdot, qddot = (limit(k) for k in ("q_min", "q_max", "qdot_max", "qddot_max"))
     try:
         robot = Robot(
             str(doc.get("name", p.stem)),

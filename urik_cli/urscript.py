@@ -206,12 +206,12 @@ def check_safe(jf: JointFile, robot: Robot, fc: float, margin: float) -> None:
     bad = ~np.isfinite(q)
     if bad.any():
         r, h = (int(v) for v in np.argwhere(bad)[0])
-        found.append((r, 0, f"joint {names[h]} is {q[r, h]!r}", "remove non-finite values"))
+        found.append((r, 0, f"joint {names[h]} is {float(q[r, h])!r}", "remove non-finite values"))
     with np.errstate(invalid="ignore"):
         out = (q < robot.lower) | (q > robot.upper)
     if out.any():
         r, h = (int(v) for v in np.argwhere(out)[0])
-        found.append((r, 1, f"joint {names[h]} = {q[r, h]!r} rad is outside {robot.name}'s "
+        found.append((r, 1, f"joint {names[h]} = {float(q[r, h])!r} rad is outside {robot.name}'s "
                       f"limits [{robot.q_min[h]!r}, {robot.q_max[h]!r}]", fix_solve))
     if jf.n > 1:
         bound = robot.speeds / fc * (1.0 + margin)
@@ -220,9 +220,10 @@ def check_safe(jf: JointFile, robot: Robot, fc: float, margin: float) -> None:
             over = step > bound
         if over.any():
             r, h = (int(v) for v in np.argwhere(over)[0])
-            found.append((r + 1, 2, f"joint {names[h]} steps {step[r, h]!r} rad from the "
-                          f"previous row, more than qdot_max/fc*(1+margin) = {bound[h]!r} rad "
-                          f"(a jump at {robot.speeds[h]!r} rad/s, fc {fc!r} Hz)", fix_solve))
+            found.append((r + 1, 2, f"joint {names[h]} steps {float(step[r, h])!r} rad from the "
+                          "previous row, more than qdot_max/fc*(1+margin) = "
+                          f"{float(bound[h])!r} rad (a jump at {float(robot.speeds[h])!r} rad/s, "
+                          f"fc {fc!r} Hz)", fix_solve))
     acc_row = _first_accel_over(q, robot, fc, margin)
     if acc_row is not None:
         r, h, a = acc_row
@@ -307,7 +308,8 @@ def _check_timing(jf: JointFile, fc: float, servo_t: float) -> None:
         off = np.flatnonzero(np.abs(dt * fc - 1.0) > 1e-6)
         if off.size:
             r = int(off[0]) + 1
-            raise SafetyError(f"t steps {dt[r - 1]!r} s but fc = {fc!r} Hz needs {1 / fc!r} s",
+            raise SafetyError(f"t steps {float(dt[r - 1])!r} s but fc = {fc!r} Hz needs "
+                              f"{1 / fc!r} s",
                               where=_where(jf, r) + ", column t",
                               fix="export with the fc the path was sampled at")
 
