@@ -103,3 +103,17 @@ def reference_frames(robot, q: np.ndarray) -> list[np.ndarray]:
     for t in range(6):
         out.append(out[-1] @ dh_reference(a[t], d[t], alpha[t], float(q[t])))
     return out
+
+
+def sigma_min(robot, q: np.ndarray) -> float:
+    """Smallest singular value of the geometric Jacobian (base frame, [v; w]) at one joint
+    vector, from `reference_frames`: how well a pose pins the joints down (|dq| <= |dx| /
+    sigma_min)."""
+    F = reference_frames(robot, q)
+    o6 = F[6][:3, 3]
+    J = np.zeros((6, 6))
+    for i in range(6):
+        z, o = F[i][:3, 2], F[i][:3, 3]
+        J[:3, i] = np.cross(z, o6 - o)
+        J[3:, i] = z
+    return float(np.linalg.svd(J, compute_uv=False)[-1])
