@@ -10,6 +10,7 @@ __all__ = [
     "OptionError",
     "OutputError",
     "SafetyError",
+    "CalibrationError",
     "EXIT_OK",
     "EXIT_VIOLATION",
     "EXIT_BAD_INPUT",
@@ -56,6 +57,10 @@ class PathFileError(InputError):
 
 class OptionError(InputError):
     """A command-line option out of its domain."""
+
+
+class CalibrationError(InputError):
+    """A calibration file (controller deltas or ROS kinematics YAML) that cannot be used."""
 
 
 class OutputError(InputError):
