@@ -1,0 +1,367 @@
+"""Kinematics of a calibrated arm: FK by the full DH product, its Jacobian, IK on all 8
+branches (the nominal closed form, eqs. 1-12, refined by damped Newton steps), and the
+calibrated analogues of the Jacobian factors P1..P3 (eqs. 13-14).
+
+A calibrated arm is not exactly UR-like (its joints 2-4 are not exactly parallel), so the
+closed form is exact only for the nominal arm; it serves as the seed of each branch.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from . import kinematics as nom
+from .calibration import Calibration
+
+__all__ = [
+    "IK_TOL_M",
+    "IK_TOL_RAD",
+    "REASON_NOT_REFINED",
+    "REASON_TEXT",
+    "CalibratedIK",
+    "fk",
+    "fk_frames",
+    "jacobian",
+    "det_jacobian",
+    "factors",
+    "classify",
+    "pose_residual",
+    "refine",
+    "corrected_seed",
+    "ik",
+]
+
+FloatArray = NDArray[np.float64]
+
+#: Refinement targets of `refine` [m] and [rad].
+IK_TOL_M = 1e-12
+IK_TOL_RAD = 1e-12
+#: Reason code (beside kinematics.REASON_*): the nominal closed form reaches the pose on this
+#: branch, the calibrated arm does not (the iteration ends on a fold, det J_cal = 0).
+REASON_NOT_REFINED = 4
+REASON_TEXT = dict(nom.REASON_TEXT)
+REASON_TEXT[REASON_NOT_REFINED] = ("calibrated: no solution on this branch within tolerance "
+                                   "(a fold of the calibrated arm, det J = 0)")
+#: Damped-Newton iterations at most (converged rows stop after 2-4).
+_MAX_IT = 30
+#: Iterations at most from a clamped seed (a pose out of the nominal arm's reach).
+_FAR_IT = 8
+#: Levenberg-Marquardt bias added to the damping 0.5*|e|^2 (Sugihara's rule): keeps steps
+#: bounded where J loses rank, vanishes in effect at convergence (quadratic rate kept).
+_BIAS = 1e-14
+#: |product of the other two factors| below which a calibrated factor falls back to the
+#: nominal one (near a double singularity the ratio of determinants says nothing).
+_RATIO_FLOOR = 0.05
+
+
+def fk_frames(cal: Calibration, q: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The chain of the DH product ``prod_t Rz(q_t + theta_t) Tz(d_t) Tx(a_t) Rx(alpha_t)``
+    for joints (N, 6): axes ``Z`` (6, 3, N) and origins ``O`` (6, 3, N) of frames 0..5 (joint t
+    turns about Z[t-1] through O[t-1]), and the flange pose ``E`` (3, 4, N) (columns x, y, z, p).
+    Columns of the rotations, updated in place of a matrix product:
+    ``X' = c X + s Y, W = -s X + c Y, p' = p + a X' + d Z, Y' = ca W + sa Z, Z' = -sa W + ca Z``.
+    """
+    q = np.asarray(q, dtype=float)
+    qt = q.T + cal.theta[:, None]  # (6, N)
+    N = q.shape[0]
+    a, d, al = cal.a, cal.d, cal.alpha
+    X = np.zeros((3, N))
+    Y = np.zeros((3, N))
+    Z = np.zeros((3, N))
+    X[0], Y[1], Z[2] = 1.0, 1.0, 1.0
+    p = np.zeros((3, N))
+    Zs = np.empty((6, 3, N))
+    Os = np.empty((6, 3, N))
+    c_all, s_all = np.cos(qt), np.sin(qt)
+    for t in range(6):
+        Zs[t], Os[t] = Z, p
+        c, s = c_all[t], s_all[t]
+        ca, sa = math.cos(al[t]), math.sin(al[t])
+        Xn = c * X + s * Y
+        W = c * Y - s * X
+        p = p + a[t] * Xn + d[t] * Z
+        Yn = ca * W + sa * Z
+        Z = ca * Z - sa * W
+        X, Y = Xn, Yn
+    E = np.empty((3, 4, N))
+    E[:, 0], E[:, 1], E[:, 2], E[:, 3] = X, Y, Z, p
+    return Zs, Os, E
+
+
+def fk(cal: Calibration, q: ArrayLike, tool: ArrayLike | None = None) -> FloatArray:
+    """Calibrated forward kinematics: joints (..., 6) -> T06 (..., 4, 4) (``T06 @ tool`` with a
+    tool offset, see `kinematics.tool_matrix`)."""
+    q = np.asarray(q, dtype=float)
+    lead = q.shape[:-1]
+    _, _, E = fk_frames(cal, q.reshape(-1, 6))
+    T = np.zeros((E.shape[-1], 4, 4))
+    T[:, :3, :] = np.moveaxis(E, -1, 0)
+    T[:, 3, 3] = 1.0
+    Tt = nom.tool_matrix(tool)
+    if Tt is not None:
+        T = T @ Tt
+    return T.reshape(lead + (4, 4))
+
+
+def jacobian(cal: Calibration, q: ArrayLike) -> FloatArray:
+    """Geometric Jacobian (N, 6, 6) of the flange in the base frame: rows (v, omega), column t
+    ``(Z_{t-1} x (p - O_{t-1}), Z_{t-1})``."""
+    Zs, Os, E = fk_frames(cal, np.asarray(q, dtype=float).reshape(-1, 6))
+    return _jacobian(Zs, Os, E)
+
+
+def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
+    """a x b over axis -2 of (..., 3, N) arrays (component form: np.cross is ~3x slower here)."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0, :] = a[..., 1, :] * b[..., 2, :] - a[..., 2, :] * b[..., 1, :]
+    out[..., 1, :] = a[..., 2, :] * b[..., 0, :] - a[..., 0, :] * b[..., 2, :]
+    out[..., 2, :] = a[..., 0, :] * b[..., 1, :] - a[..., 1, :] * b[..., 0, :]
+    return out
+
+
+def _jacobian(Zs: FloatArray, Os: FloatArray, E: FloatArray) -> FloatArray:
+    J = np.empty((Zs.shape[-1], 6, 6))
+    J[:, :3, :] = _cross(Zs, E[:, 3][None] - Os).transpose(2, 1, 0)
+    J[:, 3:, :] = Zs.transpose(2, 1, 0)
+    return J
+
+
+def det_jacobian(cal: Calibration, q: ArrayLike) -> FloatArray:
+    """det J of the calibrated arm for joints (..., 6) (eq. 13 on the nominal arm)."""
+    q = np.asarray(q, dtype=float)
+    return np.linalg.det(jacobian(cal, q)).reshape(q.shape[:-1])
+
+
+def factors(cal: Calibration, q: ArrayLike) -> FloatArray:
+    """Calibrated factors (P1, P2, P3) (..., 3) for joints (..., 6).
+
+    ``Pn~ = det J_cal / (|a2| a2 a3 prod_{m != n} Pm)`` with the nominal Pm of eq. (14): Pn~
+    = Pn on the nominal arm, and Pn~ crosses zero exactly where the calibrated det J does (next
+    to, not on, the nominal Pn = 0) wherever the other two factors' product is at least
+    ``2 * _RATIO_FLOOR``. Nearer a double singularity the ratio of determinants tells nothing
+    (its error is of the order of the calibration over the other factors), and Pn~ blends
+    linearly into the nominal Pn (reached at ``_RATIO_FLOOR``)."""
+    q = np.asarray(q, dtype=float)
+    r = cal.robot
+    P = nom.factors(r, q)
+    det = det_jacobian(cal, q)
+    k = abs(r.a2) * r.a2 * r.a3
+    out = P.copy()
+    for n in range(3):
+        others = np.prod(np.delete(P, n, axis=-1), axis=-1)
+        w = np.clip(np.abs(others) / _RATIO_FLOOR - 1.0, 0.0, 1.0)
+        safe = np.where(np.abs(others) >= _RATIO_FLOOR, others, 1.0)
+        ratio = np.where(w > 0.0, det / (k * safe), P[..., n])
+        out[..., n] = P[..., n] + w * (ratio - P[..., n])
+    return out
+
+
+def classify(cal: Calibration, q: ArrayLike, eps: ArrayLike = 0.0) -> NDArray[np.int8]:
+    """Branch indices (i, j, k) of joints (..., 6) on the calibrated arm: the rule of
+    `kinematics.classify` on the calibrated factors (0 where |Pn~| <= eps_n)."""
+    P = factors(cal, q)
+    eps = np.broadcast_to(np.asarray(eps, dtype=float), (3,))
+    sgn_a2 = -1.0 if cal.robot.a2 < 0 else 1.0
+    out = np.stack([np.sign(P[..., 2]) * sgn_a2, np.sign(P[..., 1]), np.sign(P[..., 0])],
+                   axis=-1)
+    out[np.abs(P[..., [2, 1, 0]]) <= eps[[2, 1, 0]]] = 0
+    return out.astype(np.int8)
+
+
+def _errors(E: FloatArray, Tg: FloatArray) -> FloatArray:
+    """Pose error (N, 6) of flange entries E (3, 4, N) to goals Tg (3, 4, N): position
+    difference and ``0.5 * sum_c x_c x g_c`` (= sin(angle) * axis of R^T R_goal)."""
+    e = np.empty((E.shape[-1], 6))
+    e[:, :3] = (Tg[:, 3] - E[:, 3]).T
+    w = _cross(E[:, 0], Tg[:, 0]) + _cross(E[:, 1], Tg[:, 1]) + _cross(E[:, 2], Tg[:, 2])
+    e[:, 3:] = 0.5 * w.T
+    return e
+
+
+def pose_residual(cal: Calibration, q: ArrayLike, T: ArrayLike, tool: ArrayLike | None = None
+                  ) -> tuple[FloatArray, FloatArray]:
+    """(position [m], orientation [rad]) distance of ``fk(cal, q, tool)`` to poses ``T``: the
+    origin distance and the angle of R^T R_goal."""
+    F = fk(cal, q, tool)
+    T = np.asarray(T, dtype=float)
+    dp = np.linalg.norm(F[..., :3, 3] - T[..., :3, 3], axis=-1)
+    Rr = np.einsum("...ji,...jk->...ik", F[..., :3, :3], T[..., :3, :3])
+    tr = np.clip((np.trace(Rr, axis1=-2, axis2=-1) - 1.0) * 0.5, -1.0, 1.0)
+    vee = np.stack([Rr[..., 2, 1] - Rr[..., 1, 2], Rr[..., 0, 2] - Rr[..., 2, 0],
+                    Rr[..., 1, 0] - Rr[..., 0, 1]], axis=-1)
+    dr = np.arctan2(0.5 * np.linalg.norm(vee, axis=-1), tr)
+    return dp, dr
+
+
+def refine(cal: Calibration, T06: ArrayLike, q0: ArrayLike, tol_m: float = IK_TOL_M,
+           tol_rad: float = IK_TOL_RAD, max_it: int = _MAX_IT
+           ) -> tuple[FloatArray, FloatArray, FloatArray, NDArray[np.int8]]:
+    """Damped Newton (Levenberg-Marquardt) on the calibrated FK: flange poses (M, 4, 4), seeds
+    (M, 6) -> (q, position residual [m], orientation residual [rad], iterations), all (M, ...).
+
+    Newton's step ``dq = J^-1 e`` first; a step that does not lower |e| is taken back and the
+    row goes on with Levenberg-Marquardt, ``dq = (J^T J + m (0.5 |e|^2 + bias) I)^-1 J^T e``
+    (Sugihara's damping, bounded where J loses rank), m raised tenfold at each refused step and
+    lowered again after good ones. Rows stop once within tolerance (or m > 1e12: stuck).
+    The residuals returned are measured at the returned joints, never claimed."""
+    T06 = np.asarray(T06, dtype=float)
+    Tg_all = np.ascontiguousarray(np.moveaxis(T06.reshape(-1, 4, 4)[:, :3, :], 0, -1))
+    q = np.array(q0, dtype=float, copy=True).reshape(-1, 6)
+    M = q.shape[0]
+    its = np.zeros(M, dtype=np.int8)
+    res_m = np.empty(M)
+    res_w = np.empty(M)
+    act = np.arange(M)
+    mult = np.ones(M)
+    err_prev = np.full(M, np.inf)
+    q_prev = q.copy()
+    I6 = np.eye(6)
+    for it in range(max_it + 1):
+        qa = q[act]
+        Tg = Tg_all[..., act]
+        Zs, Os, E = fk_frames(cal, qa)
+        e = _errors(E, Tg)
+        err = np.einsum("ij,ij->i", e, e)
+        worse = err >= err_prev[act]
+        if worse.any():  # take the step back (its frames again: few rows) and damp more
+            w_rows = act[worse]
+            q[w_rows] = q_prev[w_rows]
+            mult[w_rows] *= 10.0
+            Zw, Ow, Ew = fk_frames(cal, q[w_rows])
+            Zs[..., worse], Os[..., worse], E[..., worse] = Zw, Ow, Ew
+            e[worse] = _errors(Ew, Tg[..., worse])
+            err[worse] = err_prev[w_rows]
+        em = np.sqrt(e[:, 0] ** 2 + e[:, 1] ** 2 + e[:, 2] ** 2)
+        ew = np.sqrt(e[:, 3] ** 2 + e[:, 4] ** 2 + e[:, 5] ** 2)
+        res_m[act], res_w[act] = em, ew
+        stop = ((em <= tol_m) & (ew <= tol_rad)) | (mult[act] > 1e12)
+        if it == max_it or stop.all():
+            break
+        keep = ~stop
+        act = act[keep]
+        Zs, Os, E, e, err = Zs[..., keep], Os[..., keep], E[..., keep], e[keep], err[keep]
+        J = _jacobian(Zs, Os, E)
+        damp = mult[act] > 1.0
+        if damp.any():  # rows whose Newton step was refused: Levenberg-Marquardt
+            dq = np.empty((act.size, 6))
+            nd = ~damp
+            dq[nd] = np.linalg.solve(J[nd], e[nd, :, None])[..., 0]
+            Jd = J[damp]
+            Jt = Jd.transpose(0, 2, 1)
+            lam = (0.5 * err[damp] + _BIAS) * mult[act[damp]]
+            A = Jt @ Jd
+            A += lam[:, None, None] * I6
+            dq[damp] = np.linalg.solve(A, Jt @ e[damp, :, None])[..., 0]
+        else:  # plain Newton: J is square, and regular wherever the step lowers |e|
+            dq = np.linalg.solve(J, e[:, :, None])[..., 0]
+        err_prev[act] = err
+        q_prev[act] = q[act]
+        q[act] += dq
+        its[act] += 1
+        mult[act] = np.maximum(mult[act] * 0.5, 1.0)
+    # e's rotation part is sin(angle) * axis: the angle itself where it is not small
+    big = res_w > 1e-6
+    if big.any():
+        res_m[big], res_w[big] = pose_residual(cal, q[big], T06.reshape(-1, 4, 4)[big])
+    return q, res_m, res_w, its
+
+
+def _inv_rigid(T: FloatArray) -> FloatArray:
+    out = np.zeros_like(T)
+    Rt = np.swapaxes(T[..., :3, :3], -1, -2)
+    out[..., :3, :3] = Rt
+    out[..., :3, 3] = -(Rt @ T[..., :3, 3, None])[..., 0]
+    out[..., 3, 3] = 1.0
+    return out
+
+
+def corrected_seed(cal: Calibration, T06: ArrayLike, q0: ArrayLike, i: ArrayLike,
+                   j: ArrayLike, k: ArrayLike) -> tuple[FloatArray, NDArray[np.bool_]]:
+    """Better seeds (M, 6) on branches (i, j, k) for flange poses T06 (M, 4, 4): with the
+    calibration's effect at the seed, ``C = T_nom(q0)^-1 T_cal(q0)``, the nominal closed form of
+    ``T06 C^-1`` (the nominal pose that the calibrated arm turns into T06, to first order).
+    Seeds 1e-2 rad off come 1e-4 rad close, and poses the calibrated arm reaches a little
+    further than the nominal one get a seed. Returns the seeds and where the closed form reached
+    the corrected pose (elsewhere the seed is ``q0``)."""
+    T06 = np.asarray(T06, dtype=float)
+    q = np.array(q0, dtype=float, copy=True)
+    C = _inv_rigid(nom.fk(cal.robot, q)) @ fk(cal, q)
+    qn, _, reason = nom.ik_branch(cal.robot, T06 @ _inv_rigid(C), i, j, k)
+    ok = reason == nom.REASON_OK
+    q[ok] = (q + nom.wrap_to_pi(qn - q))[ok]  # the closed form wraps: keep the seed's turn
+    return q, ok
+
+
+@dataclass(frozen=True)
+class CalibratedIK:
+    """IK of a stack of poses on the calibrated arm, per branch.
+
+    Shapes: ``q`` (N, B, 6) [rad] (the nominal closed-form solution refined on the calibrated
+    FK, wrapped to (-pi, pi]); ``seed`` (N, B, 6) the nominal solution; ``res_m``, ``res_rad``
+    (N, B) the true pose residuals; ``converged`` (N, B) residuals within (tol_m, tol_rad);
+    ``same_branch`` (N, B): the refined joints classify (calibrated factors, `classify`) on the
+    seed's branch (an index whose factor is within eps counts as kept); ``P`` (N, B, 3) the
+    calibrated factors; ``reason`` (N, B): 0 where refined to tolerance, else the nominal
+    closed form's reason (``kinematics.REASON_*``) or `REASON_NOT_REFINED` where the nominal
+    reached it and the calibrated arm does not (a fold of the calibrated arm, where det J_cal
+    = 0); ``indices`` (B, 3)."""
+
+    q: FloatArray
+    seed: FloatArray
+    res_m: FloatArray
+    res_rad: FloatArray
+    converged: NDArray[np.bool_]
+    same_branch: NDArray[np.bool_]
+    P: FloatArray
+    reason: NDArray[np.int8]
+    indices: NDArray[np.int8]
+    iterations: NDArray[np.int8]
+
+    @property
+    def valid(self) -> NDArray[np.bool_]:
+        """Refined to tolerance and still on its branch."""
+        return self.converged & self.same_branch
+
+
+def ik(cal: Calibration, T: ArrayLike, tool: ArrayLike | None = None,
+       eps: ArrayLike = 0.0, tol_m: float = IK_TOL_M, tol_rad: float = IK_TOL_RAD
+       ) -> CalibratedIK:
+    """All 8 IK branches of TCP poses ``T`` (4, 4) or (N, 4, 4) on the calibrated arm: seeds
+    from the nominal closed form (`kinematics.ik_all`), each refined by `refine`, vectorised
+    over poses and branches."""
+    T = np.asarray(T, dtype=float)
+    if T.ndim == 2:
+        T = T[None]
+    Tt = nom.tool_matrix(tool)
+    T06 = T @ np.linalg.inv(Tt) if Tt is not None else T
+    N = T06.shape[0]
+    q0, _, reason = nom.ik_all(cal.robot, T06)
+    Tb = np.broadcast_to(T06[:, None], (N, 8, 4, 4)).reshape(-1, 4, 4)
+    br = np.broadcast_to(nom.BRANCHES[None], (N, 8, 3)).reshape(-1, 3)
+    seed, reached = corrected_seed(cal, Tb, q0.reshape(-1, 6), br[:, 0], br[:, 1], br[:, 2])
+    # fully refined: what the nominal closed form reaches, directly or after the correction
+    ok = (reason.reshape(-1) == nom.REASON_OK) | reached
+    q = seed
+    dp = np.empty(N * 8)
+    dr = np.empty(N * 8)
+    its = np.zeros(N * 8, dtype=np.int8)
+    if ok.any():
+        q[ok], dp[ok], dr[ok], its[ok] = refine(cal, Tb[ok], seed[ok], tol_m, tol_rad)
+    far = ~ok  # clamped seeds (out of the nominal reach): a few steps, in case it reaches
+    if far.any():
+        q[far], dp[far], dr[far], its[far] = refine(cal, Tb[far], seed[far], tol_m, tol_rad,
+                                                    max_it=_FAR_IT)
+    q = nom.wrap_to_pi(q).reshape(N, 8, 6)
+    P = factors(cal, q)
+    got = classify(cal, q, eps)
+    same = np.all((got == nom.BRANCHES[None]) | (got == 0), axis=-1)
+    conv = ((dp <= tol_m) & (dr <= tol_rad)).reshape(N, 8)
+    code = np.where(conv, nom.REASON_OK,
+                    np.where(reason == nom.REASON_OK, REASON_NOT_REFINED, reason)).astype(np.int8)
+    return CalibratedIK(q=q, seed=q0, res_m=dp.reshape(N, 8), res_rad=dr.reshape(N, 8),
+                        converged=conv, same_branch=same, P=P, reason=code,
+                        indices=nom.BRANCHES, iterations=its.reshape(N, 8))
