@@ -25,6 +25,7 @@ __all__ = [
     "CalibratedIK",
     "fk",
     "fk_frames",
+    "fk_components",
     "jacobian",
     "det_jacobian",
     "factors",
@@ -33,6 +34,8 @@ __all__ = [
     "refine",
     "corrected_seed",
     "ik",
+    "factor_gradient_bounds",
+    "epsilon",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -365,3 +368,53 @@ def ik(cal: Calibration, T: ArrayLike, tool: ArrayLike | None = None,
     return CalibratedIK(q=q, seed=q0, res_m=dp.reshape(N, 8), res_rad=dr.reshape(N, 8),
                         converged=conv, same_branch=same, P=P, reason=code,
                         indices=nom.BRANCHES, iterations=its.reshape(N, 8))
+
+
+def factor_gradient_bounds(cal: Calibration, n_samples: int = 4000) -> FloatArray:
+    """max |dPn~/dq_h| (3, 6) for eq. (17) on the calibrated arm: the nominal arm's analytic
+    bounds (`tolerances.factor_gradient_bounds`), raised where central differences of the
+    calibrated factors over a fixed joint sample (where Pn~ is the ratio of determinants) are
+    larger. Deterministic (fixed seed)."""
+    from .tolerances import factor_gradient_bounds as nominal_bounds
+
+    G = nominal_bounds(cal.robot).copy()
+    q = np.random.default_rng(17).uniform(-math.pi, math.pi, (n_samples, 6))
+    P = nom.factors(cal.robot, q)
+    h = 1e-6
+    for n in range(3):
+        others = np.abs(np.prod(np.delete(P, n, axis=-1), axis=-1))
+        qs = q[others >= 2 * _RATIO_FLOOR]
+        for t in range(6):
+            dq = np.zeros(6)
+            dq[t] = h
+            g = (factors(cal, qs + dq)[:, n] - factors(cal, qs - dq)[:, n]) / (2 * h)
+            G[n, t] = max(G[n, t], float(np.abs(g).max()) if g.size else 0.0)
+    return G
+
+
+def epsilon(cal: Calibration, fc: float = 500.0, qdot_max: ArrayLike | None = None,
+            eps: ArrayLike | None = None, eps_wrist: float | None = None):
+    """`tolerances.epsilon` (eq. 17) with the calibrated arm's factor gradient bounds."""
+    from dataclasses import replace
+
+    from .tolerances import epsilon as nominal_epsilon
+
+    tol = nominal_epsilon(cal.robot, fc, qdot_max, eps, eps_wrist)
+    if eps is not None:
+        return tol
+    val = tuple(float(x) for x in factor_gradient_bounds(cal) @ np.asarray(tol.qdot_max) / tol.fc)
+    return replace(tol, eps=val, source=tol.source + "; factor gradients of the calibrated arm")
+
+
+def fk_components(cal: Calibration, q: ArrayLike, tool: ArrayLike | None = None) -> FloatArray:
+    """`fk` as the entries (3, 4, N) of the top rows of T06 (or ``T06 @ tool``), the layout of
+    `kinematics.fk_components`, for joints (N, 6)."""
+    _, _, E = fk_frames(cal, np.asarray(q, dtype=float).reshape(-1, 6))
+    Tt = nom.tool_matrix(tool)
+    if Tt is None:
+        return E
+    out = np.empty_like(E)
+    for c in range(4):
+        out[:, c] = E[:, 0] * Tt[0, c] + E[:, 1] * Tt[1, c] + E[:, 2] * Tt[2, c]
+    out[:, 3] += E[:, 3]
+    return out

@@ -33,6 +33,7 @@ import json
 import math
 import re
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -74,6 +75,11 @@ _PARALLEL = 1e-14
 _SKEW = 1e-4
 
 
+def _frozen(x: FloatArray) -> FloatArray:
+    x.flags.writeable = False
+    return x
+
+
 @dataclass(frozen=True)
 class Calibration:
     """The calibrated model of one arm: nominal ``robot`` plus per-joint DH deltas (6 each,
@@ -99,22 +105,25 @@ class Calibration:
                 raise CalibrationError(f"{key} needs six finite numbers, got {list(v)}",
                                        where=f"{self.source}: {key}" if self.source else key)
 
-    @property
+    @cached_property
     def theta(self) -> FloatArray:
-        """Joint offsets theta_t - q_t [rad] (6,) (the nominal offsets are 0)."""
-        return np.array(self.delta_theta, dtype=float)
+        """Joint offsets theta_t - q_t [rad] (6,) (the nominal offsets are 0). Read-only."""
+        return _frozen(np.array(self.delta_theta, dtype=float))
 
-    @property
+    @cached_property
     def a(self) -> FloatArray:
-        return self.robot.dh_a + np.array(self.delta_a)
+        """a_t [m] (6,), nominal + delta. Read-only."""
+        return _frozen(self.robot.dh_a + np.array(self.delta_a))
 
-    @property
+    @cached_property
     def d(self) -> FloatArray:
-        return self.robot.dh_d + np.array(self.delta_d)
+        """d_t [m] (6,), nominal + delta. Read-only."""
+        return _frozen(self.robot.dh_d + np.array(self.delta_d))
 
-    @property
+    @cached_property
     def alpha(self) -> FloatArray:
-        return self.robot.dh_alpha + np.array(self.delta_alpha)
+        """alpha_t [rad] (6,), nominal + delta. Read-only."""
+        return _frozen(self.robot.dh_alpha + np.array(self.delta_alpha))
 
     def canonical(self) -> str:
         """The canonical content hashed by `sha256` (JSON, sorted keys, repr floats)."""

@@ -92,6 +92,17 @@ RobotFileOpt = Annotated[Path | None, typer.Option("--robot-file",
 JsonOpt = Annotated[bool, typer.Option("--json", help="Machine-readable output.")]
 ToolOpt = Annotated[str | None, typer.Option(
     "--tool", help="TCP offset from the flange: x,y,z [m] or x,y,z,rx,ry,rz.")]
+CalibrationOpt = Annotated[Path | None, typer.Option(
+    "--calibration", help="The arm's kinematic calibration: the controller's calibration.conf "
+    "(delta_theta, delta_a, delta_d, delta_alpha) or ROS's kinematics YAML.")]
+
+
+def _calibration(path: Path | None, r):
+    if path is None:
+        return None
+    from .calibration import read_calibration
+
+    return read_calibration(path, r)
 
 
 # ---------------------------------------------------------------- robots
@@ -121,6 +132,7 @@ def fk(
     tool: ToolOpt = None,
     deg: Annotated[bool, typer.Option("--deg", help="Joints in degrees.")] = False,
     as_json: JsonOpt = False,
+    calibration: CalibrationOpt = None,
 ) -> None:
     """Forward kinematics: the TCP pose p[x,y,z,rx,ry,rz] (base frame, rotation vector)."""
     import numpy as np
@@ -134,6 +146,13 @@ def fk(
     if deg:
         qv = np.radians(qv)
     Tt = tool_matrix(_tool(tool))
+    cal = _calibration(calibration, r)
+    if cal is not None:
+        from . import calibrated
+
+        render.fk_result(r, qv, calibrated.fk(cal, qv, Tt), calibrated.factors(cal, qv),
+                         as_json, calibration=cal)
+        return
     T = fk_(r, qv, Tt)
     render.fk_result(r, qv, T, factors(r, qv), as_json)
 
@@ -146,6 +165,7 @@ def ik(
     tool: ToolOpt = None,
     fc: Annotated[float, typer.Option("--fc", help="Control rate [Hz] for eps (eq. 17).")] = 500.0,
     as_json: JsonOpt = False,
+    calibration: CalibrationOpt = None,
 ) -> None:
     """The 8 closed-form IK solutions of one pose, indexed by (i, j, k)."""
     import numpy as np
@@ -164,6 +184,15 @@ def ik(
     T[:3, 3] = p[:3]
     Tt = tool_matrix(_tool(tool))
     tol = epsilon(r, fc)
+    cal = _calibration(calibration, r)
+    if cal is not None:
+        from . import calibrated
+
+        tol = calibrated.epsilon(cal, fc)
+        csol = calibrated.ik(cal, T, tool=Tt, eps=tol.eps)
+        render.ik_table(r, T, csol, calibrated.fk(cal, csol.q[0], Tt), tol, as_json,
+                        reason_text=calibrated.REASON_TEXT, calibration=cal)
+        return
     sol = ik_(r, T, tool=Tt)
     Tb = fk_(r, sol.q[0], Tt)
     render.ik_table(r, T, sol, Tb, tol, as_json)
@@ -216,6 +245,7 @@ def solve(
     urscript: Annotated[bool, typer.Option("--urscript", help="Also write program.script.")] = False,
     plot: Annotated[bool, typer.Option("--plot", help="Also write PNG figures.")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Only the verdict line.")] = False,
+    calibration: CalibrationOpt = None,
 ) -> None:
     """Solve pose paths into joint trajectories: joints.csv, report.json (+ program.script)."""
     from . import render
@@ -234,7 +264,7 @@ def solve(
         eps_wrist=eps_wrist, start_indices=_indices(start_indices),
         start_q=_floats(start_q, "--start-q", 6, "0,-1.57,1.57,-1.57,-1.57,0"),
         tool=_tool(tool),
-        units=units, angles=angles, history=history,
+        units=units, angles=angles, history=history, calibration=calibration,
     )
     console = _console()
     worst = 0

@@ -41,6 +41,7 @@ class SolveRequest:
     units: str = "m"
     angles: str = "rad"
     history: int = 2
+    calibration: Path | None = None
 
 
 @dataclass(frozen=True)
@@ -113,13 +114,33 @@ def solve_path(path: str | Path, req: SolveRequest,
     T, t = pp.T, pp.t
     if T.shape[0] == 0:
         raise InputError("the path has no poses", where=str(path))
+    cal = None
+    if req.calibration is not None:
+        from .calibration import read_calibration
+
+        cal = read_calibration(req.calibration, robot)
     traj = solve(robot, T, opts, tool)
     stage("solved")
     _check_all_unreachable(path, traj, req)
-    an = analyse(robot, T, t, traj, tol, tool)
+    kin = cpath = None
+    if cal is not None:
+        from . import calibrated
+        from .calibrated_path import refine_trajectory
+
+        cpath = refine_trajectory(cal, T, traj, tol, tool)
+        traj = cpath.traj
+        kin = lambda qq, tt: calibrated.fk_components(cal, qq, tt)  # noqa: E731
+    an = analyse(robot, T, t, traj, tol, tool, kin)
     stage("analysed")
     report = build_report(robot, traj, an, tol, source=str(path), t=t, tool=tool,
                           notes=tuple(notes))
+    if cpath is not None:
+        report["calibration"] = cpath.report(cal)
+        if cpath.not_refined.size:
+            report["warnings"].append(
+                f"calibrated arm: {cpath.not_refined.size} row(s) not refined to 1e-12 "
+                f"(max residual {cpath.residual['position']:.2g} m); first at step "
+                f"{int(cpath.not_refined[0])}")
     return SolveRun(path, robot, tol, T, t, tool, traj, an, report, tuple(notes))
 
 

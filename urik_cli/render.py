@@ -68,17 +68,29 @@ def _pose6(T: np.ndarray) -> list[float]:
     return [float(v) for v in T[:3, 3]] + [float(v) for v in matrix_to_rotvec(T[:3, :3])]
 
 
-def fk_result(r: Robot, q: np.ndarray, T: np.ndarray, P: np.ndarray, as_json: bool) -> None:
+def _cal_brief(cal) -> dict:
+    return {"source": cal.source, "sha256": cal.sha256, "form": cal.form}
+
+
+def fk_result(r: Robot, q: np.ndarray, T: np.ndarray, P: np.ndarray, as_json: bool,
+              calibration=None) -> None:
     pose = _pose6(T)
     if as_json:
-        _json({"robot": r.name, "q": q.tolist(), "pose": pose, "T": T.tolist(),
-               "P": P.tolist()})
+        doc = {"robot": r.name, "q": q.tolist(), "pose": pose, "T": T.tolist(), "P": P.tolist()}
+        if calibration is not None:
+            doc["calibration"] = _cal_brief(calibration)
+        _json(doc)
         return
+    if calibration is not None:
+        _OUT.print(f"calibrated {r.name}: {escape(calibration.source)} "
+                   f"(sha256 {calibration.sha256[:12]})")
     _OUT.print("p[" + ", ".join(f"{v:.6f}" for v in pose) + "]")
     _OUT.print(f"P1 = {P[0]:+.6f}  P2 = {P[1]:+.6f}  P3 = {P[2]:+.6f}")
 
 
-def ik_table(r: Robot, T: np.ndarray, sol, Tb: np.ndarray, tol, as_json: bool) -> None:
+def ik_table(r: Robot, T: np.ndarray, sol, Tb: np.ndarray, tol, as_json: bool,
+             reason_text: dict | None = None, calibration=None) -> None:
+    reason_text = REASON_TEXT if reason_text is None else reason_text
     eps = np.asarray(tol.eps)
     rows = []
     for b in range(sol.q.shape[1]):
@@ -92,11 +104,20 @@ def ik_table(r: Robot, T: np.ndarray, sol, Tb: np.ndarray, tol, as_json: bool) -
         rows.append({"i": i, "j": j, "k": k, "posture": dict(zip(
             ("shoulder", "wrist", "elbow"), posture_names(i, j, k))),
             "q": q.tolist(), "q_deg": np.degrees(q).tolist(), "P": P.tolist(),
-            "reachable": reason == 0, "reason": REASON_TEXT[reason],
+            "reachable": reason == 0, "reason": reason_text[reason],
             "fk_residual": {"position": res_p, "rotation": res_r}, "singular": sing})
     if as_json:
-        _json({"robot": r.name, "eps": list(tol.eps), "solutions": rows})
+        doc = {"robot": r.name, "eps": list(tol.eps), "solutions": rows}
+        if calibration is not None:
+            doc["calibration"] = _cal_brief(calibration)
+            for b, row in enumerate(rows):
+                row["same_branch"] = bool(sol.same_branch[0, b])
+        _json(doc)
         return
+    if calibration is not None:
+        _OUT.print(f"calibrated {r.name}: {escape(calibration.source)} "
+                   f"(sha256 {calibration.sha256[:12]}); closed form refined to "
+                   "1e-12 m / 1e-12 rad on the calibrated FK")
     t = Table(title=f"IK of p[{', '.join(f'{v:.4f}' for v in _pose6(T))}] on {r.name} "
               "(one column per branch i,j,k)", box=box.SIMPLE_HEAD, padding=(0, 1))
     t.add_column("", style="bold", no_wrap=True)

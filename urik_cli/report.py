@@ -91,20 +91,22 @@ def _residuals(F: NDArray[np.float64], E: NDArray[np.float64]
     return pos, chordal_angle(s2)
 
 
-def _pose_errors(robot: Robot, q: NDArray[np.float64], T_req: NDArray[np.float64], tool
-                 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """FK residual per row: position [m] and orientation [rad], computed in blocks."""
+def _pose_errors(robot: Robot, q: NDArray[np.float64], T_req: NDArray[np.float64], tool,
+                 kin=None) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """FK residual per row: position [m] and orientation [rad], computed in blocks. ``kin(q,
+    tool)`` -> entries (3, 4, n) replaces the nominal `fk_components` (a calibrated arm)."""
     N = q.shape[0]
     pos, rot = np.empty(N), np.empty(N)
+    kin = kin or (lambda qq, tt: fk_components(robot, qq, tt))
     for a in range(0, N, _BLOCK):
         b = min(a + _BLOCK, N)
-        pos[a:b], rot[a:b] = _residuals(fk_components(robot, q[a:b], tool),
+        pos[a:b], rot[a:b] = _residuals(kin(q[a:b], tool),
                                         pose_components(T_req[a:b]))
     return pos, rot
 
 
 def _midpoint_deviation(robot: Robot, q: NDArray[np.float64], T_req: NDArray[np.float64],
-                        tool, exclude: NDArray[np.bool_]) -> dict[str, Any]:
+                        tool, exclude: NDArray[np.bool_], kin=None) -> dict[str, Any]:
     """Largest Cartesian deviation of the joint-space midpoint between consecutive samples from
     the requested path's midpoint (position: mean of the two positions; orientation: the slerp
     half-way rotation, normalize(qa + qb) of the two unit quaternions). What a controller
@@ -113,6 +115,7 @@ def _midpoint_deviation(robot: Robot, q: NDArray[np.float64], T_req: NDArray[np.
     if N < 2:
         return {"position": 0.0, "orientation": 0.0, "step": None}
     best_p, best_r, best_s = 0.0, 0.0, 0
+    kin = kin or (lambda qq, tt: fk_components(robot, qq, tt))
     for a in range(0, N - 1, _BLOCK):
         b = min(a + _BLOCK, N - 1)  # steps a..b-1 join rows n and n+1
         E = pose_components(T_req[a:b + 1])  # rows a..b, each converted once
@@ -122,7 +125,7 @@ def _midpoint_deviation(robot: Robot, q: NDArray[np.float64], T_req: NDArray[np.
         mid = np.empty((3, 4, b - a))
         mid[:, :3] = quat_entries_to_matrix_entries(qa + np.where(same, qb, -qb))
         mid[:, 3] = 0.5 * (E[:, 3, 1:] + E[:, 3, :-1])
-        pos, rot = _residuals(fk_components(robot, 0.5 * (q[a + 1:b + 1] + q[a:b]), tool), mid)
+        pos, rot = _residuals(kin(0.5 * (q[a + 1:b + 1] + q[a:b]), tool), mid)
         skip = exclude[a + 1:b + 1] | exclude[a:b]
         pos[skip] = 0.0
         rot[skip] = 0.0
@@ -165,13 +168,15 @@ def _step_checks(q: NDArray[np.float64], bound: NDArray[np.float64]
 
 
 def analyse(robot: Robot, T_req: NDArray[np.float64], t: NDArray[np.float64], traj: Trajectory,
-            tol: Tolerances, tool=None) -> Analysis:
+            tol: Tolerances, tool=None, kin=None) -> Analysis:
     """Events and figures of a trajectory against the requested TCP poses ``T_req`` (N, 4, 4).
 
     Continuity is judged at execution rate: one sample per control period 1/f_c (what servoj
     does), so the bound per step is qdot_max / f_c * (1 + STEP_MARGIN) per joint. A step over
     the bound is a ``jump`` when the one-step change of velocity alone exceeds the bound (a
     discontinuity), otherwise a ``speed_limit`` (a continuous path asking for too much speed).
+    ``kin(q, tool)`` -> pose entries (3, 4, n) is the arm's FK where it is not the nominal one
+    (a calibrated arm, `calibrated.fk_components`).
     """
     q, P, ind = traj.q, traj.P, traj.indices
     N = q.shape[0]
@@ -204,7 +209,7 @@ def analyse(robot: Robot, T_req: NDArray[np.float64], t: NDArray[np.float64], tr
             ev(n, "branch_switch", factor="+".join(diff), **{
                 "from": [int(v) for v in ind[n - 1]], "to": [int(v) for v in ind[n]]})
     # pose accuracy
-    pos, rot = _pose_errors(robot, q, T_req, tool)
+    pos, rot = _pose_errors(robot, q, T_req, tool, kin)
     for n in np.flatnonzero(traj.fourbar).tolist():
         ev(n, "fourbar", factor="P2", q6=float(q[n, 5]), position_error=float(pos[n]),
            orientation_error=float(rot[n]))
@@ -285,7 +290,7 @@ def analyse(robot: Robot, T_req: NDArray[np.float64], t: NDArray[np.float64], tr
     if unreachable:
         violations.append(f"{int(unreach.sum())} pose(s) out of reach in {len(unreachable)} "
                           f"range(s); first at step {unreachable[0]['start']}")
-    mid = _midpoint_deviation(robot, q, T_req, tool, unreach)
+    mid = _midpoint_deviation(robot, q, T_req, tool, unreach, kin)
     events.sort(key=lambda e: (e["step"], EVENT_KINDS.index(e["kind"])))
     row_events = [""] * N
     for n, kinds in per_row.items():
