@@ -38,9 +38,12 @@ class CalibratedPath:
     ``traj``: joints refined on the calibrated FK, on the branches Algorithm 1 chose for the
     nominal arm (``P``: the calibrated factors); ``nominal_tcp_error``: how far the nominal
     solution would have put the real TCP (max position [m], orientation [rad] and their rows);
-    ``not_refined``: rows (reached by the nominal arm) whose residual stayed above tolerance;
-    ``branch_mismatch``: rows outside every singular window whose refined joints classify on
-    another branch than the nominal row's."""
+    ``not_refined``: rows (reached by the nominal arm) whose residual stayed above tolerance
+    (rows out of the nominal reach that the calibrated arm reaches become reached; the others
+    keep their nominal reason);
+    ``branch_mismatch``: rows whose branch on the calibrated arm (the signs of its factors,
+    ``traj.indices``) is not the one Algorithm 1 chose for the nominal arm (the calibrated
+    singular sets are elsewhere: the real arm switches a few rows earlier or later)."""
 
     traj: Trajectory
     nominal_tcp_error: dict
@@ -99,28 +102,29 @@ def _repair(cal: Calibration, T06: FloatArray, q: FloatArray, res_m: FloatArray,
         return np.flatnonzero(bad) + a
 
     rows = trouble(0)
-    guard = 0
-    while rows.size and guard < N:
+    end = 1  # rows before it are settled: a continuation never goes back past it
+    while rows.size:
         n = int(rows[0])
-        while n >= 2 and not (ok[n - 1] and ok[n - 2] and reached[n - 1] and reached[n - 2]):
+        while n - 2 >= end - 1 and not (ok[n - 1] and ok[n - 2]):
             n -= 1
-        if n < 2:
-            rows = rows[rows > int(rows[0])]
+        if n - 2 < end - 1 or n < 2:  # no two good rows to start from: leave it as it is
+            rows = rows[1:]
             continue
         last = int(rows[rows < n + _REJOIN].max(initial=n))
         m = n
-        while m < N and reached[m]:
+        while m < N:
             seed = 2.0 * q[m - 1] - q[m - 2]
             qm, rm, rr, it = C.refine(cal, T06[m:m + 1], seed[None], max_it=_MAX_IT)
             rejoin = m > last and ok[m] and np.abs(qm[0] - q[m]).max() < 1e-9
             q[m] = q[m - 1] + wrap_to_pi(qm[0] - q[m - 1])
             res_m[m], res_r[m], its[m] = rm[0], rr[0], it[0]
             ok[m] = (rm[0] <= C.IK_TOL_M) & (rr[0] <= C.IK_TOL_RAD)
-            guard += 1
-            if rejoin:
+            if rejoin or not ok[m] and m > last + _REJOIN:
                 break
             m += 1
-        rows = trouble(m) if m < N - 1 else rows[:0]
+        end = m + 1
+        rows = trouble(m)
+        rows = rows[rows > m]
 
 
 def refine_trajectory(cal: Calibration, T: FloatArray, traj: Trajectory, tol: Tolerances,
@@ -133,16 +137,19 @@ def refine_trajectory(cal: Calibration, T: FloatArray, traj: Trajectory, tol: To
     corrected by the calibration's effect at the nominal row), the rows between by the
     nominal row plus the correction interpolated between those; inside the windows by the
     nominal row itself (the closed form is not smooth there; the 4-bar rows keep their
-    extrapolated q6 this way). `calibrated.refine` then runs on the rows at once. Refined joints keep the nominal row's turn (the
-    difference is wrapped), so the trajectory stays as continuous as the calibrated arm allows;
+    extrapolated q6 this way). `calibrated.refine` then runs on the rows at once. Refined
+    joints keep the nominal row's turn (the difference is wrapped); where a step still exceeds
+    qdot_max/f_c or a row stays off, `_repair` continues row by row from the last good rows;
     `report.analyse` with the calibrated FK then checks every step."""
     t0 = time.perf_counter()
     T06 = flange_poses(T, tool)
     q_nom = traj.q
     N = q_nom.shape[0]
     eps = np.asarray(tol.eps)
-    reached = traj.reason == REASON_OK
-    regular = reached & np.all(np.abs(traj.P) >= eps, axis=1) & ~traj.fourbar
+    nominal_ok = traj.reason == REASON_OK
+    regular = nominal_ok & np.all(np.abs(traj.P) >= eps, axis=1) & ~traj.fourbar
+    # rows out of the nominal reach too: the calibrated arm may reach them (a clamped seed)
+    reached = np.ones(N, dtype=bool)
     q = q_nom.copy()
     res_m = np.zeros(N)
     res_r = np.zeros(N)
@@ -186,19 +193,28 @@ def refine_trajectory(cal: Calibration, T: FloatArray, traj: Trajectory, tol: To
     D *= D
     dp = np.sqrt(D[0, 3] + D[1, 3] + D[2, 3])
     dr = chordal_angle(D[:, :3].sum(axis=(0, 1)))
-    pos, at_p = _max_at(dp, reached)
-    rot, at_r = _max_at(dr, reached)
+    pos, at_p = _max_at(dp, nominal_ok)
+    rot, at_r = _max_at(dr, nominal_ok)
     nominal = {"position": pos, "orientation": rot, "position_row": at_p,
                "orientation_row": at_r}
     ok = (res_m <= C.IK_TOL_M) & (res_r <= C.IK_TOL_RAD)
-    not_refined = np.flatnonzero(reached & ~ok)
-    got = C.classify(cal, q, eps)
-    mismatch = np.flatnonzero(regular & ok & np.any((got != traj.indices) & (got != 0), axis=1))
-    residual = {"position": float(res_m[reached].max()) if reached.any() else 0.0,
-                "orientation": float(res_r[reached].max()) if reached.any() else 0.0}
+    not_refined = np.flatnonzero(nominal_ok & ~ok)
+    reason = np.where(ok, REASON_OK, traj.reason).astype(np.int8)  # reached by the real arm
+    # the branch each row is on, on the calibrated arm: the signs of its factors (Sec. II-B),
+    # the nominal row's index where a factor is within eps (undefined there)
+    sgn_a2 = -1.0 if cal.robot.a2 < 0 else 1.0
+    got = np.stack([np.sign(P[:, 2]) * sgn_a2, np.sign(P[:, 1]), np.sign(P[:, 0])], axis=1)
+    got[np.abs(P[:, [2, 1, 0]]) < eps[[2, 1, 0]]] = 0
+    got = got.astype(np.int8)
+    indices = np.where(got != 0, got, traj.indices).astype(np.int8)
+    mismatch = np.flatnonzero(np.any(indices != traj.indices, axis=1))
+    counted = ok | nominal_ok
+    residual = {"position": float(res_m[counted].max()) if counted.any() else 0.0,
+                "orientation": float(res_r[counted].max()) if counted.any() else 0.0}
     dt = time.perf_counter() - t0
     notes = traj.notes + (f"calibrated arm ({cal.source}): {N - not_refined.size} of {N} rows "
                           "refined to 1e-12 m / 1e-12 rad on the calibrated FK",)
-    new = replace(traj, q=q, P=P, solve_seconds=traj.solve_seconds + dt, notes=notes)
+    new = replace(traj, q=q, P=P, reason=reason, indices=indices,
+                  solve_seconds=traj.solve_seconds + dt, notes=notes)
     return CalibratedPath(new, nominal, not_refined, residual, mismatch, int(its.max(initial=0)),
                           dt)
