@@ -67,6 +67,7 @@ TARGETS: dict[str, tuple[float, str, str]] = {
     "stream_p99": (100.0, "us", "<="),
     "long_time": (5.0, "s", "<="),
     "long_mem": (500.0, "MB", "<="),
+    "calibrated_ratio": (3.0, "x", "<="),
 }
 
 
@@ -235,6 +236,66 @@ def bench_samples(repeat: int) -> dict[str, dict[str, float]]:
             res[y.stem][s] = us
             line(f"    {s}", us, "us/pose", s if s in TARGETS else None)
     return res
+
+
+def _ur3_wrist_path() -> tuple[Robot, np.ndarray, dict, object]:
+    """The UR3 of samples/calibration: TCP poses of its calibrated FK along a smooth joint path
+    through its wrist singular set (q5 from 0.25 to -0.25 rad in 2 s at 500 Hz)."""
+    from urik_cli import calibrated
+    from urik_cli.calibration import read_calibration
+
+    robot = get_robot("ur3")
+    cal = read_calibration(SAMPLES / "calibration" / "ur3_2017332424.conf", robot)
+    s = np.linspace(0.0, 1.0, 1001)
+    q = np.stack([0.4 + 0.3 * s, -1.3 + 0.2 * s, 1.4 - 0.3 * s, -1.2 + 0.4 * s, 0.25 - 0.5 * s,
+                  0.2 + 0.6 * s], axis=1)
+    kw = {"tol": epsilon(robot, 500.0), "start_q": tuple(q[0])}
+    return robot, calibrated.fk(cal, q), kw, cal
+
+
+def bench_calibrated(repeat: int) -> None:
+    """`switch` with --calibration (nominal Algorithm 1 + every row refined on the calibrated
+    FK, `calibrated_path.refine_trajectory`) against nominal `switch`, same poses, same run.
+    The samples are UR5e paths; the UR3 calibration's deltas stand in for a UR5e's (no public
+    UR5e calibration here): the paths crossing the nominal wrist singularity exactly are
+    inadmissible on that arm (the singularity unfolds) and go through the row-by-row repair."""
+    from urik_cli.calibrated_path import refine_trajectory
+    from urik_cli.calibration import read_calibration
+
+    section(f"switch with a calibration vs nominal switch, per pose, best of {repeat}")
+    cases = []
+    for y in sorted(SAMPLES.glob("*.yaml")):
+        robot, pp, kw = sample_setup(y)
+        cal = read_calibration(SAMPLES / "calibration" / "ur3_2017332424.conf", robot)
+        cases.append((y.name, robot, pp.T, kw, pp.tool, cal))
+    robot, T, kw, cal = _ur3_wrist_path()
+    cases.append(("UR3 calibrated wrist crossing (admissible)", robot, T, kw, None, cal))
+    for name, robot, T, kw, tool, cal in cases:
+        opts = SolveOptions(strategy="switch", **kw)
+        n = T.shape[0]
+
+        def nominal(r=robot, T=T, o=opts, tool=tool) -> float:
+            t0 = time.perf_counter()
+            solve(r, T, o, tool)
+            return time.perf_counter() - t0
+
+        def calibrated(r=robot, T=T, o=opts, tool=tool, c=cal) -> float:
+            t0 = time.perf_counter()
+            traj = solve(r, T, o, tool)
+            refine_trajectory(c, T, traj, o.tol, tool)
+            return time.perf_counter() - t0
+
+        nominal()
+        calibrated()
+        a = best(nominal, repeat) / n * 1e6
+        b = best(calibrated, repeat) / n * 1e6
+        traj = solve(robot, T, opts, tool)
+        cp = refine_trajectory(cal, T, traj, opts.tol, tool)
+        print(f"  {name} ({n} poses): {cp.not_refined.size} row(s) not refined, nominal TCP "
+              f"error {cp.nominal_tcp_error['position'] * 1e3:.2f} mm")
+        line("    nominal switch", a, "us/pose")
+        line("    calibrated switch", b, "us/pose")
+        line("    ratio calibrated / nominal", b / a, "x", "calibrated_ratio")
 
 
 def bench_stream(repeat: int) -> None:
@@ -556,7 +617,7 @@ def bench_peers(repeat: int, n_poses: int) -> None:
 
 
 # --------------------------------------------------------------------------- main
-SECTIONS = ("samples", "stream", "startup", "marginal", "long", "peers")
+SECTIONS = ("samples", "calibrated", "stream", "startup", "marginal", "long", "peers")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -579,6 +640,8 @@ def main(argv: list[str] | None = None) -> int:
     machine()
     if "samples" in only:
         bench_samples(a.repeat)
+    if "calibrated" in only:
+        bench_calibrated(a.repeat)
     if "stream" in only:
         bench_stream(a.repeat)
         bench_stream_pipe()
