@@ -12,8 +12,9 @@ from numpy.typing import NDArray
 from . import calibrated as C
 from .calibration import Calibration
 from .kinematics import REASON_OK, pose_components, wrap_to_pi
+from .kinematics import factors as nominal_factors
 from .rotations import chordal_angle
-from .solver import Trajectory, flange_poses
+from .solver import SolveOptions, Trajectory, flange_poses, solve
 from .tolerances import Tolerances
 
 __all__ = ["CalibratedPath", "refine_trajectory"]
@@ -25,8 +26,14 @@ _STRIDE = 8
 _MAX_IT = 8
 #: |Pn| below which (or 4 eps_n) a row's calibrated factors are computed for the report.
 _NEAR = 0.05
-#: Rows of trouble closer than this to each other are repaired in one continuation.
-_REJOIN = 4
+#: Good rows outside the singular windows a continuation runs past its trouble before
+#: Algorithm 1 restarts from it.
+_SETTLE = 8
+#: Algorithm 1 restarts after a continuation only if the nominal rows this far ahead are all
+#: reached and clear of the singular windows (else the continuation goes on).
+_LOOKAHEAD = 64
+#: Restarts of Algorithm 1 at most (a path crossing many singular sets).
+_RESTARTS = 32
 
 FloatArray = NDArray[np.float64]
 
@@ -52,6 +59,7 @@ class CalibratedPath:
     branch_mismatch: NDArray[np.intp]
     iterations_max: int
     refine_seconds: float
+    restarts: int = 0
 
     def report(self, cal: Calibration) -> dict:
         """The ``calibration`` entry of report.json."""
@@ -68,6 +76,7 @@ class CalibratedPath:
             "branch_mismatch": {"count": int(self.branch_mismatch.size),
                                 "rows": self.branch_mismatch[:100].tolist()},
             "iterations_max": self.iterations_max,
+            "restarts": self.restarts,
             "refine_seconds": self.refine_seconds,
         }
 
@@ -80,76 +89,75 @@ def _max_at(x: FloatArray, mask: NDArray[np.bool_]) -> tuple[float, int | None]:
     return float(v[n]), n
 
 
-def _repair(cal: Calibration, T06: FloatArray, q: FloatArray, res_m: FloatArray,
-            res_r: FloatArray, its: NDArray[np.int8], reached: NDArray[np.bool_],
-            tol: Tolerances) -> None:
-    """Continuation where the row-wise refinement left a step over qdot_max/f_c or a row off
-    tolerance (where the calibrated arm's singular set is not where the nominal arm's is, the
-    nominal rows seed the wrong side): from the last good row on, row by row, each seeded by
-    the linear extrapolation of the two before it, until the continuation meets the row-wise
-    solution again (within 1e-9 rad) past the trouble. In place."""
+def _repair_once(cal: Calibration, T06: FloatArray, q: FloatArray, res_m: FloatArray,
+                 res_r: FloatArray, its: NDArray[np.int8], tol: Tolerances, start: int
+                 ) -> tuple[int, bool] | None:
+    """Continuation at the first trouble at or after row ``start``: a step over qdot_max/f_c or
+    a row off tolerance (where the calibrated singular set is not where the nominal one is,
+    the nominal rows seed the wrong side). From the last two good rows on, row by row, each
+    seeded by the linear extrapolation of the two before it, until it meets the row-wise
+    solution again (within 1e-9 rad) or has run `_SETTLE` good rows past the trouble, clear of
+    the singular windows of both the calibrated and the nominal factors (|Pn| >= max(2 eps_n,
+    `_NEAR`): a restarted nominal Algorithm 1 must not switch again where the real arm has).
+    In place; returns (last row continued, met again), or None when there is no trouble."""
     N = q.shape[0]
-    if N < 3:
-        return
     bound = np.asarray(tol.qdot_max) / tol.fc
+    eps = np.asarray(tol.eps)
     ok = (res_m <= C.IK_TOL_M) & (res_r <= C.IK_TOL_RAD)
-
-    def trouble(a: int) -> NDArray[np.intp]:
-        step_bad = np.any(np.abs(q[a + 1:] - q[a:-1]) > bound, axis=1)
-        bad = np.zeros(N - a, dtype=bool)
-        bad[1:] |= step_bad
-        bad |= reached[a:] & ~ok[a:]
-        return np.flatnonzero(bad) + a
-
-    rows = trouble(0)
-    end = 1  # rows before it are settled: a continuation never goes back past it
+    a = max(start, 0)
+    if N - a < 2:
+        return None
+    bad = np.zeros(N - a, dtype=bool)  # the step into row a counts (a restart's junction)
+    if a >= 1:
+        bad[:] = np.any(np.abs(q[a:] - q[a - 1:-1]) > bound, axis=1)
+    else:
+        bad[1:] = np.any(np.abs(q[1:] - q[:-1]) > bound, axis=1)
+    bad |= ~ok[a:]
+    rows = np.flatnonzero(bad) + a
     while rows.size:
         n = int(rows[0])
-        while n - 2 >= end - 1 and not (ok[n - 1] and ok[n - 2]):
+        # the two rows before ``a`` are settled (a continuation's last ones): usable
+        while n - 2 > a - 2 and n >= 2 and not (ok[n - 1] and ok[n - 2]):
             n -= 1
-        if n - 2 < end - 1 or n < 2:  # no two good rows to start from: leave it as it is
-            rows = rows[1:]
-            continue
-        last = int(rows[rows < n + _REJOIN].max(initial=n))
-        m = n
-        while m < N:
-            seed = 2.0 * q[m - 1] - q[m - 2]
-            qm, rm, rr, it = C.refine(cal, T06[m:m + 1], seed[None], max_it=_MAX_IT)
-            rejoin = m > last and ok[m] and np.abs(qm[0] - q[m]).max() < 1e-9
-            q[m] = q[m - 1] + wrap_to_pi(qm[0] - q[m - 1])
-            res_m[m], res_r[m], its[m] = rm[0], rr[0], it[0]
-            ok[m] = (rm[0] <= C.IK_TOL_M) & (rr[0] <= C.IK_TOL_RAD)
-            if rejoin or not ok[m] and m > last + _REJOIN:
-                break
-            m += 1
-        end = m + 1
-        rows = trouble(m)
-        rows = rows[rows > m]
+        if n >= 2 and n - 2 >= a - 2 and ok[n - 1] and ok[n - 2]:
+            break
+        rows = rows[1:]  # no two good rows to start from: leave it as it is
+    else:
+        return None
+    last = int(rows[0])
+    good_run = 0
+    m = n
+    while m < N:
+        seed = 2.0 * q[m - 1] - q[m - 2]
+        qm, rm, rr, it = C.refine(cal, T06[m:m + 1], seed[None], max_it=_MAX_IT)
+        rejoin = m > last and ok[m] and np.abs(qm[0] - q[m]).max() < 1e-9
+        q[m] = q[m - 1] + wrap_to_pi(qm[0] - q[m - 1])
+        res_m[m], res_r[m], its[m] = rm[0], rr[0], it[0]
+        ok[m] = (rm[0] <= C.IK_TOL_M) & (rr[0] <= C.IK_TOL_RAD)
+        if rejoin:
+            return m, True
+        clear = np.maximum(2.0 * eps, _NEAR)  # clear of the calibrated and nominal windows
+        if ok[m] and m > last and np.all(np.abs(C.factors(cal, q[m])) >= clear) and np.all(
+                np.abs(nominal_factors(cal.robot, q[m])) >= clear):
+            good_run += 1
+        else:
+            good_run = 0
+            if not ok[m]:
+                last = m
+        if good_run >= _SETTLE:
+            return m, False
+        m += 1
+    return N - 1, False
 
 
-def refine_trajectory(cal: Calibration, T: FloatArray, traj: Trajectory, tol: Tolerances,
-                      tool=None) -> CalibratedPath:
-    """Refine a nominal Algorithm 1 solution ``traj`` of TCP poses ``T`` (N, 4, 4) for the
-    calibrated arm ``cal``.
-
-    Each reached row is seeded on its own branch. Outside the singular windows (|Pn| >= eps_n)
-    every `_STRIDE`-th row by `calibrated.corrected_seed` (the nominal closed form of the pose
-    corrected by the calibration's effect at the nominal row), the rows between by the
-    nominal row plus the correction interpolated between those; inside the windows by the
-    nominal row itself (the closed form is not smooth there; the 4-bar rows keep their
-    extrapolated q6 this way). `calibrated.refine` then runs on the rows at once. Refined
-    joints keep the nominal row's turn (the difference is wrapped); where a step still exceeds
-    qdot_max/f_c or a row stays off, `_repair` continues row by row from the last good rows;
-    `report.analyse` with the calibrated FK then checks every step."""
-    t0 = time.perf_counter()
-    T06 = flange_poses(T, tool)
+def _rowwise(cal: Calibration, T06: FloatArray, traj: Trajectory, eps: FloatArray
+             ) -> tuple[FloatArray, FloatArray, FloatArray, NDArray[np.int8]]:
+    """Every row of ``traj`` refined on its branch at once (see `refine_trajectory`):
+    (q, position residual, orientation residual, iterations)."""
     q_nom = traj.q
     N = q_nom.shape[0]
-    eps = np.asarray(tol.eps)
     nominal_ok = traj.reason == REASON_OK
     regular = nominal_ok & np.all(np.abs(traj.P) >= eps, axis=1) & ~traj.fourbar
-    # rows out of the nominal reach too: the calibrated arm may reach them (a clamped seed)
-    reached = np.ones(N, dtype=bool)
     q = q_nom.copy()
     res_m = np.zeros(N)
     res_r = np.zeros(N)
@@ -165,9 +173,10 @@ def refine_trajectory(cal: Calibration, T: FloatArray, traj: Trajectory, tol: To
         s, _ = C.corrected_seed(cal, T06[key], q_nom[key], ind[:, 0], ind[:, 1], ind[:, 2])
         qk, res_m[key], res_r[key], its[key] = C.refine(cal, T06[key], s, max_it=_MAX_IT)
         q[key] = q_nom[key] + wrap_to_pi(qk - q_nom[key])
-    # 2. the other rows: the correction q - q_nom interpolated between key rows of the same
-    # regular run (it varies smoothly there), the nominal row itself in singular windows
-    rest = reached & ~key
+    # 2. the other rows (out of the nominal reach too: the calibrated arm may reach them from
+    # the clamped seed): the correction q - q_nom interpolated between key rows (it varies
+    # smoothly along a regular run), the nominal row itself in singular windows
+    rest = ~key
     if rest.any():
         seed = q_nom[rest].copy()
         rows = np.flatnonzero(rest)
@@ -179,15 +188,75 @@ def refine_trajectory(cal: Calibration, T: FloatArray, traj: Trajectory, tol: To
                 seed[inside, h] += np.interp(rows[inside], kr, delta[:, h])
         qr, res_m[rest], res_r[rest], its[rest] = C.refine(cal, T06[rest], seed, max_it=_MAX_IT)
         q[rest] = q_nom[rest] + wrap_to_pi(qr - q_nom[rest])
-    _repair(cal, T06, q, res_m, res_r, its, reached, tol)
+    return q, res_m, res_r, its
+
+
+def refine_trajectory(cal: Calibration, T: FloatArray, traj: Trajectory, tol: Tolerances,
+                      tool=None, opts: SolveOptions | None = None) -> CalibratedPath:
+    """Refine a nominal Algorithm 1 solution ``traj`` of TCP poses ``T`` (N, 4, 4) for the
+    calibrated arm ``cal``.
+
+    Each reached row is seeded on its own branch. Outside the singular windows (|Pn| >= eps_n)
+    every `_STRIDE`-th row by `calibrated.corrected_seed` (the nominal closed form of the pose
+    corrected by the calibration's effect at the nominal row), the rows between by the
+    nominal row plus the correction interpolated between those; inside the windows by the
+    nominal row itself (the closed form is not smooth there; the 4-bar rows keep their
+    extrapolated q6 this way). `calibrated.refine` then runs on the rows at once. Refined
+    joints keep the nominal row's turn (the difference is wrapped); where a step still exceeds
+    qdot_max/f_c or a row stays off, `_repair_once` continues row by row from the last good
+    rows; where that continuation does not meet the row-wise solution again (the calibrated
+    arm crossed its singular set elsewhere, onto another branch), Algorithm 1 (``opts``)
+    restarts after it from the branch nearest its last row, and so on. `report.analyse` with
+    the calibrated FK then checks every step."""
+    t0 = time.perf_counter()
+    T06 = flange_poses(T, tool)
+    N = traj.q.shape[0]
+    eps = np.asarray(tol.eps)
+    nominal_ok = traj.reason == REASON_OK
+    part = traj
+    q = np.empty((N, 6))
+    res_m = np.zeros(N)
+    res_r = np.zeros(N)
+    its = np.zeros(N, dtype=np.int8)
+    ind0 = traj.indices.copy()
+    P0 = traj.P.copy()
+    reason0 = traj.reason.copy()
+    fb0 = traj.fourbar.copy()
+    s0 = 0
+    restarts = 0
+    while True:
+        sl = slice(s0, N)
+        q[sl], res_m[sl], res_r[sl], its[sl] = _rowwise(cal, T06[sl], part, eps)
+        ind0[sl], P0[sl], reason0[sl], fb0[sl] = part.indices, part.P, part.reason, part.fourbar
+        s = s0
+        while True:
+            got = _repair_once(cal, T06, q, res_m, res_r, its, tol, s)
+            if got is None:
+                break
+            m, met = got
+            s = m + 1
+            ahead = slice(m + 1, min(m + 1 + _LOOKAHEAD, N))
+            calm = bool(np.all(traj.reason[ahead] == REASON_OK)) and bool(
+                np.all(np.abs(traj.P[ahead]) >= np.maximum(2.0 * eps, _NEAR)))
+            if not met and calm and opts is not None and m < N - 1 and restarts < _RESTARTS:
+                break  # Algorithm 1 again from row m + 1, on the branch nearest q[m]
+        if got is None or got[1] or opts is None or got[0] >= N - 1 or restarts >= _RESTARTS:
+            break
+        m = got[0]
+        restarts += 1
+        s0 = m + 1
+        part = solve(cal.robot, T[s0:], replace(opts, start_indices=None,
+                                                 start_q=tuple(float(v) for v in q[m]),
+                                                 start_source="calibrated continuation"),
+                     tool)
     # calibrated factors where they matter: near the singular windows (elsewhere they differ
     # from the nominal ones by the calibration, far from zero)
-    P = traj.P.copy()
-    near = reached & np.any(np.abs(traj.P) < np.maximum(4.0 * eps, _NEAR), axis=1)
+    P = P0
+    near = np.any(np.abs(P0) < np.maximum(4.0 * eps, _NEAR), axis=1)
     if near.any():
         P[near] = C.factors(cal, q[near])
     # how far the nominal solution puts the real TCP
-    E = C.fk_components(cal, q_nom, tool)
+    E = C.fk_components(cal, traj.q, tool)
     G = pose_components(np.asarray(T, dtype=float))
     D = E - G
     D *= D
@@ -199,22 +268,23 @@ def refine_trajectory(cal: Calibration, T: FloatArray, traj: Trajectory, tol: To
                "orientation_row": at_r}
     ok = (res_m <= C.IK_TOL_M) & (res_r <= C.IK_TOL_RAD)
     not_refined = np.flatnonzero(nominal_ok & ~ok)
-    reason = np.where(ok, REASON_OK, traj.reason).astype(np.int8)  # reached by the real arm
+    reason = np.where(ok, REASON_OK, reason0).astype(np.int8)  # reached by the real arm
     # the branch each row is on, on the calibrated arm: the signs of its factors (Sec. II-B),
     # the nominal row's index where a factor is within eps (undefined there)
     sgn_a2 = -1.0 if cal.robot.a2 < 0 else 1.0
     got = np.stack([np.sign(P[:, 2]) * sgn_a2, np.sign(P[:, 1]), np.sign(P[:, 0])], axis=1)
     got[np.abs(P[:, [2, 1, 0]]) < eps[[2, 1, 0]]] = 0
     got = got.astype(np.int8)
-    indices = np.where(got != 0, got, traj.indices).astype(np.int8)
+    indices = np.where(got != 0, got, ind0).astype(np.int8)
     mismatch = np.flatnonzero(np.any(indices != traj.indices, axis=1))
     counted = ok | nominal_ok
     residual = {"position": float(res_m[counted].max()) if counted.any() else 0.0,
                 "orientation": float(res_r[counted].max()) if counted.any() else 0.0}
     dt = time.perf_counter() - t0
     notes = traj.notes + (f"calibrated arm ({cal.source}): {N - not_refined.size} of {N} rows "
-                          "refined to 1e-12 m / 1e-12 rad on the calibrated FK",)
-    new = replace(traj, q=q, P=P, reason=reason, indices=indices,
+                          "refined to 1e-12 m / 1e-12 rad on the calibrated FK; Algorithm 1 "
+                          f"restarted {restarts} time(s) after a calibrated singular crossing",)
+    new = replace(traj, q=q, P=P, reason=reason, indices=indices, fourbar=fb0,
                   solve_seconds=traj.solve_seconds + dt, notes=notes)
     return CalibratedPath(new, nominal, not_refined, residual, mismatch, int(its.max(initial=0)),
-                          dt)
+                          dt, restarts)

@@ -127,7 +127,7 @@ def solve_path(path: str | Path, req: SolveRequest,
         from . import calibrated
         from .calibrated_path import refine_trajectory
 
-        cpath = refine_trajectory(cal, T, traj, tol, tool)
+        cpath = refine_trajectory(cal, T, traj, tol, tool, opts)
         traj = cpath.traj
         kin = lambda qq, tt: calibrated.fk_components(cal, qq, tt)  # noqa: E731
     an = analyse(robot, T, t, traj, tol, tool, kin)
