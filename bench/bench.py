@@ -282,7 +282,7 @@ def bench_calibrated(repeat: int) -> None:
         def calibrated(r=robot, T=T, o=opts, tool=tool, c=cal) -> float:
             t0 = time.perf_counter()
             traj = solve(r, T, o, tool)
-            refine_trajectory(c, T, traj, o.tol, tool)
+            refine_trajectory(c, T, traj, o.tol, tool, o)
             return time.perf_counter() - t0
 
         nominal()
@@ -290,9 +290,10 @@ def bench_calibrated(repeat: int) -> None:
         a = best(nominal, repeat) / n * 1e6
         b = best(calibrated, repeat) / n * 1e6
         traj = solve(robot, T, opts, tool)
-        cp = refine_trajectory(cal, T, traj, opts.tol, tool)
-        print(f"  {name} ({n} poses): {cp.not_refined.size} row(s) not refined, nominal TCP "
-              f"error {cp.nominal_tcp_error['position'] * 1e3:.2f} mm")
+        cp = refine_trajectory(cal, T, traj, opts.tol, tool, opts)
+        print(f"  {name} ({n} poses): {cp.not_refined.size} row(s) not refined, "
+              f"{cp.restarts} restart(s), nominal TCP error "
+              f"{cp.nominal_tcp_error['position'] * 1e3:.2f} mm")
         line("    nominal switch", a, "us/pose")
         line("    calibrated switch", b, "us/pose")
         line("    ratio calibrated / nominal", b / a, "x", "calibrated_ratio")

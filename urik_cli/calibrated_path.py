@@ -26,6 +26,8 @@ _STRIDE = 8
 _MAX_IT = 8
 #: |Pn| below which (or 4 eps_n) a row's calibrated factors are computed for the report.
 _NEAR = 0.05
+#: |Pn| a continuation must reach (or 2 eps_n) before Algorithm 1 may restart after it.
+_CLEAR = 0.02
 #: Good rows outside the singular windows a continuation runs past its trouble before
 #: Algorithm 1 restarts from it.
 _SETTLE = 8
@@ -98,7 +100,7 @@ def _repair_once(cal: Calibration, T06: FloatArray, q: FloatArray, res_m: FloatA
     seeded by the linear extrapolation of the two before it, until it meets the row-wise
     solution again (within 1e-9 rad) or has run `_SETTLE` good rows past the trouble, clear of
     the singular windows of both the calibrated and the nominal factors (|Pn| >= max(2 eps_n,
-    `_NEAR`): a restarted nominal Algorithm 1 must not switch again where the real arm has).
+    `_CLEAR`): a restarted nominal Algorithm 1 must not switch again where the real arm has).
     In place; returns (last row continued, met again), or None when there is no trouble."""
     N = q.shape[0]
     bound = np.asarray(tol.qdot_max) / tol.fc
@@ -136,9 +138,9 @@ def _repair_once(cal: Calibration, T06: FloatArray, q: FloatArray, res_m: FloatA
         ok[m] = (rm[0] <= C.IK_TOL_M) & (rr[0] <= C.IK_TOL_RAD)
         if rejoin:
             return m, True
-        clear = np.maximum(2.0 * eps, _NEAR)  # clear of the calibrated and nominal windows
-        if ok[m] and m > last and np.all(np.abs(C.factors(cal, q[m])) >= clear) and np.all(
-                np.abs(nominal_factors(cal.robot, q[m])) >= clear):
+        clear = np.maximum(2.0 * eps, _CLEAR)  # clear of the calibrated and nominal windows
+        if ok[m] and m > last and np.all(np.abs(nominal_factors(cal.robot, q[m])) >= clear) \
+                and np.all(np.abs(C.factors(cal, q[m])) >= clear):
             good_run += 1
         else:
             good_run = 0
@@ -237,7 +239,7 @@ def refine_trajectory(cal: Calibration, T: FloatArray, traj: Trajectory, tol: To
             s = m + 1
             ahead = slice(m + 1, min(m + 1 + _LOOKAHEAD, N))
             calm = bool(np.all(traj.reason[ahead] == REASON_OK)) and bool(
-                np.all(np.abs(traj.P[ahead]) >= np.maximum(2.0 * eps, _NEAR)))
+                np.all(np.abs(traj.P[ahead]) >= np.maximum(2.0 * eps, _CLEAR)))
             if not met and calm and opts is not None and m < N - 1 and restarts < _RESTARTS:
                 break  # Algorithm 1 again from row m + 1, on the branch nearest q[m]
         if got is None or got[1] or opts is None or got[0] >= N - 1 or restarts >= _RESTARTS:
