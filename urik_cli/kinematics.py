@@ -48,6 +48,7 @@ __all__ = [
     "ik_all_terms",
     "factors",
     "det_jacobian",
+    "s5_fold_error",
     "classify",
     "posture_names",
     "wrap_angle",
@@ -78,9 +79,15 @@ REASON_TEXT: Final = {
 #: clamped solution then reproduces it to 1e-8 m, far below any arm's repeatability.
 #: (Rounding near the double singularity q3 ~ 0, q5 ~ 0 moves O4 by a few 1e-9 m.)
 _REACH_TOL_M = 1e-8
-#: |s5| below which q6 of eq. (8) is rounding noise: the exact wrist singularity.
-_S5_EXACT = 1e-13
-_Q6_GRID = np.linspace(-math.pi, math.pi, 24, endpoint=False)
+#: Orientation counterpart of `_REACH_TOL_M` [rad]: where |s5| <= _REACH_TOL_RAD / 2, every q6
+#: reproduces the rotation within it (the third row of R16, [s5 c6, -s5 s6, c5], moves by at most
+#: 2|s5|), so the wrist counts as singular and q6 as free (the 4-bar family of Sec. III-B).
+_REACH_TOL_RAD = 1e-10
+_EPS = float(np.finfo(float).eps)
+#: Relative rounding bound of h2 = |p5_xy|^2 - d4^2 (eq. 3) in units of eps x its scale
+#: (a few roundings in p5 = p - d6 z6, two squares, two sums; see `_h2_noise`).
+_H2_ROUNDINGS = 8.0
+_Q6_GRID = np.linspace(-math.pi, math.pi, 360, endpoint=False)
 _TWO_PI = 2.0 * math.pi
 
 
@@ -250,12 +257,16 @@ class IKSolution:
     Shapes: ``q`` (N, B, 6) [rad] wrapped to (-pi, pi]; ``P`` (N, B, 3) = (P1, P2, P3) of eq. (14);
     ``reason`` (N, B) int (``REASON_*``: 0 = reachable); ``indices`` (B, 3) = (i, j, k) per branch.
     Unreachable branches hold the clamped (nearest reachable) configuration, never NaN.
+    ``free_q6`` (N, B) bool: the wrist is singular within what the pose determines (|s5| below
+    the shoulder fold's error of s5, `s5_fold_error`, plus _REACH_TOL_RAD / 2): q6 is free
+    along the 4-bar family of Sec. III-B and ``q`` is one member of it.
     """
 
     q: FloatArray
     P: FloatArray
     reason: NDArray[np.int8]
     indices: NDArray[np.int8]
+    free_q6: NDArray[np.bool_] | None = None
 
     @property
     def valid(self) -> NDArray[np.bool_]:
@@ -325,6 +336,59 @@ def pose_components(T: FloatArray) -> FloatArray:
     return np.ascontiguousarray(np.moveaxis(T[..., :3, :], (-2, -1), (0, 1)))
 
 
+def _h2_noise(robot: Robot, r):
+    """Bound on the rounding error of h2 = |p5_xy|^2 - d4^2 (eq. 3) [m^2] at |p5_xy| = r: each
+    product and sum of p5 = p - d6 z6 (|p| bounded by the arm's reach) and of the squares
+    rounds once (relative eps)."""
+    d4 = abs(robot.d4)
+    reach = abs(robot.a2) + abs(robot.a3) + abs(robot.d1) + d4 + abs(robot.d5)
+    return _H2_ROUNDINGS * _EPS * (2.0 * r * (reach + 2.0 * abs(robot.d6)) + r * r + d4 * d4)
+
+
+def _beta_band(h2, sig, d4: float):
+    """beta2 = acos(d4 / r) of eq. (3) at h2 - sig and h2 + sig: the interval the rounding of
+    h2 leaves q1 in (width ~sqrt(sig)/|d4| at the fold h2 = 0, sig / (2 sqrt(h2) |d4|) away)."""
+    lo = np.arctan2(np.sqrt(np.maximum(h2 - sig, 0.0)), d4)
+    hi = np.arctan2(np.sqrt(np.maximum(h2 + sig, 0.0)), d4)
+    return lo, hi
+
+
+def s5_fold_error(robot: Robot, P3: ArrayLike) -> FloatArray:
+    """Bound on the error of the computed s5 = P2 that the shoulder fold of eq. (3) leaves, for
+    a pose whose shoulder factor is P3 (eq. 14): q1 is known only within the beta2 band of
+    `_beta_band` (h2 = (P3 a2)^2 rounded to ~eps x (reach)^2), and z1, hence (A, B) of eqs.
+    (5)-(8), turns with q1. ~sqrt(eps) = 1.5e-8 at P3 = 0, ~eps / |P3| away from it; plus the
+    rounding of s5 itself. The wrist counts as singular below it (q6 of eq. 8 is noise)."""
+    P3 = np.asarray(P3, dtype=float)
+    d4 = abs(robot.d4)
+    h2 = (P3 * robot.a2) ** 2  # |x1 . p15|^2 = r^2 - d4^2
+    lo, hi = _beta_band(h2, _h2_noise(robot, np.sqrt(h2 + d4 * d4)), d4)
+    return (hi - lo) + 8.0 * _EPS
+
+
+def _fit_q1(q1, lo, hi, gx, gy, zx, zy, xx, xy, yx, yy, j, s6, c6):
+    """q1 within [lo, hi] (the fold band of eq. 3) for an imposed q6 (Solve4Bar): the one that
+    makes the rotation's third row [A, B] of eqs. (5)-(8) parallel to (j c6, -j s6) (z1 normal
+    to g = s6 x6 + c6 y6), or the one nearest z1 = +-z6 (smallest |s5|), whichever leaves the
+    smaller rotation residual |(A, B) - |s5| (j c6, -j s6)|."""
+    best_q, best_err = None, None
+    for tx, ty in ((gy, gx), (zx, -zy)):
+        d = np.arctan2(tx, ty) - q1
+        d = d - math.pi * np.round(d / math.pi)  # nearest root mod pi
+        qc = np.clip(q1 + d, lo, hi)
+        s1, c1 = np.sin(qc), np.cos(qc)
+        A = s1 * xx - c1 * xy
+        B = s1 * yx - c1 * yy
+        h = np.sqrt(A * A + B * B)
+        err = np.hypot(A - j * h * c6, B + j * h * s6)
+        if best_q is None:
+            best_q, best_err = qc, err
+        else:
+            take = err < best_err
+            best_q, best_err = np.where(take, qc, best_q), np.minimum(err, best_err)
+    return best_q
+
+
 def _ik_terms(robot: Robot, E: FloatArray, i, j, k, q6, trig: bool = True) -> dict:
     """The closed form of `ik_branch` (eqs. 1-12) on pose entries ``E`` (3, 4, ...) (see
     `pose_components`), nothing stacked: joints q1..q6 (q1, q4 not wrapped), their cos and sin
@@ -342,7 +406,20 @@ def _ik_terms(robot: Robot, E: FloatArray, i, j, k, q6, trig: bool = True) -> di
     h2 = r2 - d4 * d4
     bad_sh = h2 < -2.0 * abs(d4) * _REACH_TOL_M
     beta2 = np.arctan2(np.sqrt(np.maximum(h2, 0.0)), d4)
-    q1 = np.arctan2(p5y, p5x) + i * beta2 + 0.5 * math.pi
+    base = np.arctan2(p5y, p5x) + 0.5 * math.pi
+    q1 = base + i * beta2
+    blo, bhi = _beta_band(h2, _h2_noise(robot, np.sqrt(r2)), d4)
+    fold = bhi - blo  # width of the q1 band the rounding of h2 leaves (eq. 3)
+    if q6 is not None:
+        q6 = np.asarray(q6, dtype=float)
+        near = fold > 64.0 * _EPS  # Solve4Bar next to the shoulder fold: fit q1 to q6
+        if np.any(near):
+            s6i, c6i = np.sin(q6), np.cos(q6)
+            gx, gy = s6i * xx + c6i * yx, s6i * xy + c6i * yy
+            lo = np.minimum(base + i * blo, base + i * bhi)
+            hi = np.maximum(base + i * blo, base + i * bhi)
+            q1 = np.where(near, _fit_q1(q1, lo, hi, gx, gy, zx, zy, xx, xy, yx, yy, j, s6i,
+                                        c6i), q1)
     s1, c1 = np.sin(q1), np.cos(q1)
 
     # eqs. (5)-(8): z1 = [s1, -c1, 0]; R16 third row = [s5 c6, -s5 s6, c5]
@@ -359,7 +436,10 @@ def _ik_terms(robot: Robot, E: FloatArray, i, j, k, q6, trig: bool = True) -> di
     exact_wrist = None
     if q6 is None:
         q6 = np.arctan2(-j * B, j * A)  # eq. (8), sgn(s5) = j
-        exact_wrist = h < _S5_EXACT
+        # q6 may be replaced (`_free_q6`) where |s5| is within the fold's error of s5
+        # (`s5_fold_error`) or so small that other q6 reproduce the rotation within
+        # _REACH_TOL_RAD (all of them below half of it: the family flag of `ik`)
+        exact_wrist = h <= 2.0 * (fold + 8.0 * _EPS) + _REACH_TOL_RAD
         hs = np.where(h > 0.0, h, 1.0)
         s6, c6 = -j * B / hs, j * A / hs
         if not (h > 0.0).all():  # exactly singular: the unit vector of the q6 atan2 chose
@@ -411,7 +491,8 @@ def _ik_terms(robot: Robot, E: FloatArray, i, j, k, q6, trig: bool = True) -> di
     c23 = c2 * c3 - s2 * s3
     P3 = (a2 * c2 + a3 * c23 + d5 * s234) / abs(a2)
     e = {"q": (q1, q2, q3, q4, q5, q6), "P": (s3, s5, P3), "bad_sh": bad_sh,
-         "bad_wr": bad_wr, "bad_el": bad_el, "exact_wrist": exact_wrist}
+         "bad_wr": bad_wr, "bad_el": bad_el, "exact_wrist": exact_wrist,
+         "rot_err": np.hypot(A - s5 * c6, B + s5 * s6)}
     if trig:
         s23 = s2 * c3 + c2 * s3
         c4 = c234 * c23 + s234 * s23
@@ -421,20 +502,24 @@ def _ik_terms(robot: Robot, E: FloatArray, i, j, k, q6, trig: bool = True) -> di
 
 
 def _free_q6(robot: Robot, T, i, j, k, q, P, reason, fix) -> None:
-    """At q5 = 0 exactly q6 is free (4-bar, Sec. III-B) and eq. (8) returns noise; where that
-    noise leaves the planar 2R out of reach, take the q6 of a fixed grid that reaches the pose
-    with the widest elbow margin (in place)."""
+    """Where q6 is free (|s5| within the fold's error of s5 or below _REACH_TOL_RAD / 2: the 4-bar
+    of Sec. III-B) and eq. (8)'s q6 leaves the planar 2R out of reach, take the q6 of a fixed
+    grid (q1 fitted to it within the fold band, see `_fit_q1`) that reaches the pose with the
+    widest elbow margin and reproduces the rotation within _REACH_TOL_RAD (in place)."""
     shape = reason.shape
     Tb = np.broadcast_to(T, shape + (4, 4))[fix]
     ib, jb, kb = (np.broadcast_to(x, shape)[fix] for x in (i, j, k))
     n = Tb.shape[0]
-    g = _Q6_GRID[None, :]
-    qg, Pg, rg = ik_branch(robot, Tb[:, None], ib[:, None], jb[:, None], kb[:, None],
-                           q6=np.broadcast_to(g, (n, g.shape[1])))
-    margin = np.minimum(np.abs(Pg[..., 0]), 2.0) * (rg == REASON_OK) - (rg != REASON_OK)
+    g = np.broadcast_to(_Q6_GRID[None, :], (n, _Q6_GRID.size))
+    e = _ik_terms(robot, pose_components(Tb[:, None]), ib[:, None].astype(float),
+                  jb[:, None].astype(float), kb[:, None].astype(float), g, False)
+    qg = wrap_to_pi(np.stack(np.broadcast_arrays(*e["q"]), axis=-1))
+    Pg = np.stack(np.broadcast_arrays(*e["P"]), axis=-1)
+    good = (np.broadcast_to(_reason(e), g.shape) == REASON_OK) & (e["rot_err"] <= _REACH_TOL_RAD)
+    margin = np.minimum(np.abs(Pg[..., 0]), 2.0) * good - (~good)
     best = np.argmax(margin, axis=1)
     rows = np.arange(n)
-    ok = rg[rows, best] == REASON_OK
+    ok = good[rows, best]
     sel_q, sel_P = qg[rows, best], Pg[rows, best]
     qf, Pf, rf = q[fix], P[fix], reason[fix]
     qf[ok], Pf[ok], rf[ok] = sel_q[ok], sel_P[ok], REASON_OK
@@ -454,10 +539,16 @@ def ik(robot: Robot, T06: ArrayLike, tool: ArrayLike | None = None,
         T = T @ np.linalg.inv(Tt)
     if branches is None:
         q, P, reason = ik_all(robot, T)
-        return IKSolution(q=q, P=P, reason=reason, indices=BRANCHES)
-    br = np.asarray(branches, dtype=np.int8).reshape(-1, 3)
-    q, P, reason = ik_branch(robot, T[:, None], br[:, 0], br[:, 1], br[:, 2])
-    return IKSolution(q=q, P=P, reason=reason, indices=br)
+        br = BRANCHES
+    else:
+        br = np.asarray(branches, dtype=np.int8).reshape(-1, 3)
+        q, P, reason = ik_branch(robot, T[:, None], br[:, 0], br[:, 1], br[:, 2])
+    # the free-q6 rule of `_ik_terms`, on the returned members (q1 is the same per pose)
+    p5 = T[:, :2, 3] - robot.d6 * T[:, :2, 2]
+    r2 = np.einsum("ni,ni->n", p5, p5)
+    lo, hi = _beta_band(r2 - robot.d4 ** 2, _h2_noise(robot, np.sqrt(r2)), robot.d4)
+    free = np.abs(P[..., 1]) <= ((hi - lo) + 8.0 * _EPS + 0.5 * _REACH_TOL_RAD)[:, None]
+    return IKSolution(q=q, P=P, reason=reason, indices=br, free_q6=free)
 
 
 # branch axes first, poses last (contiguous inner loops): i (2,1,1,1), j (1,2,1,1), k (1,1,2,1)

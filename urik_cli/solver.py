@@ -25,6 +25,7 @@ from .kinematics import (
     ik_all,
     ik_all_terms,
     ik_branch,
+    s5_fold_error,
     tool_matrix,
     wrap_angle,
     wrap_to_pi,
@@ -52,7 +53,9 @@ _CHUNK = 8192  # poses per vectorised pass (bounds memory on long paths)
 _BLOCK = 64  # poses per all-branch block inside a singular window
 _UNWRAP_BLOCK = 16384  # rows per block of `unwrap_joints` (fits in cache)
 _TIE = 1e-12  # chordal distances this close count as equal (nearest, Algorithm 2)
-_WRIST_EPS_SHOULDER = 1e-7  # eps' next to the shoulder singularity (see _Walker.wrist_eps)
+#: Largest error of q6 from eq. (8), as a fraction of one step's joint budget qdot_max / f_c,
+#: that the regular solve may leave; beyond it the 4-bar step takes over (`fourbar_eps`).
+_Q6_STEP_FRACTION = 1e-2
 
 
 @dataclass(frozen=True)
@@ -205,6 +208,16 @@ def _extrapolate(hist: NDArray[np.float64]) -> NDArray[np.float64]:
     return wrap_to_pi(np.tensordot(coef, h, axes=1))
 
 
+def fourbar_eps(robot: Robot, eps_w: float, P3: float, step: float) -> float:
+    """eps' of Alg. 1 line 10 at a pose with shoulder factor P3: the larger of the user's eps'
+    and the |s5| below which q6 of eq. (8) is uncertain by more than _Q6_STEP_FRACTION of a
+    step's budget ``step`` = qdot_max / f_c [rad]. q6 errs by ~e / |s5| where e is the error the
+    shoulder fold of eq. (3) leaves in s5 (`kinematics.s5_fold_error`: ~sqrt(machine eps) at
+    P3 = 0, ~eps / |P3| away); far from the fold e ~ 1e-15 and eps' is the user's."""
+    e = float(s5_fold_error(robot, P3))
+    return max(eps_w, e / (_Q6_STEP_FRACTION * step))
+
+
 class _Walker:
     """Sequential state of Algorithm 1 / Algorithm 2 selection (wrapped joint space)."""
 
@@ -215,13 +228,14 @@ class _Walker:
         self.eps_w = float(opts.tol.eps_wrist)
         self.q_out = q_out
         self.predicted = opts.select == "predicted"
+        self.step = float(np.min(opts.tol.qdot_max)) / float(opts.tol.fc)
 
     def wrist_eps(self, P: np.ndarray) -> float:
         """eps' of Alg. 1 line 10. Where P3 is in its window too, q1 is ill-conditioned
-        (beta2 = acos(d4/r) at r ~ d4 is the square root of a rounding error) and s5 carries an
-        error of ~sqrt(machine eps): the wrist counts as exactly singular below 1e-7 there."""
+        (beta2 = acos(d4/r) at r ~ d4 is the square root of a rounding error) and so is q6 of
+        eq. (8): eps' from the conditioning there (`fourbar_eps`)."""
         if abs(P[2]) < self.eps[2]:
-            return max(self.eps_w, _WRIST_EPS_SHOULDER)
+            return fourbar_eps(self.robot, self.eps_w, P[2], self.step)
         return self.eps_w
 
     def reference(self, n: int) -> np.ndarray | None:

@@ -53,7 +53,9 @@ _TWO_PI = 2.0 * math.pi
 _HALF_PI = 0.5 * math.pi
 # the constants of kinematics.ik_branch (kept equal; tests compare against it)
 _REACH_TOL_M = 1e-8
-_S5_EXACT = 1e-13
+_REACH_TOL_RAD = 1e-10
+_EPS = 2.220446049250313e-16
+_H2_ROUNDINGS = 8.0
 _QUAT_ZERO = 1e-3
 _ORDER = {k: n for n, k in enumerate(EVENT_KINDS)}
 _NO_JUMP = [False] * 6
@@ -78,7 +80,8 @@ def _consts(robot: Robot) -> tuple[float, ...]:
     return (a2, a3, robot.d1, d4, robot.d5, robot.d6,
             -2.0 * abs(d4) * _REACH_TOL_M,
             _REACH_TOL_M * (abs(a2) + abs(a3)) / abs(a2 * a3),
-            2.0 * a2 * a3, (a2 + a3) ** 2, (a2 - a3) ** 2, abs(a2))
+            2.0 * a2 * a3, (a2 + a3) ** 2, (a2 - a3) ** 2, abs(a2),
+            abs(a2) + abs(a3) + abs(robot.d1) + abs(d4) + abs(robot.d5) + 2.0 * abs(robot.d6))
 
 
 def _ik1(c: tuple[float, ...], m: Pose12, i: int, j: int, k: int, q6: float | None = None,
@@ -86,12 +89,19 @@ def _ik1(c: tuple[float, ...], m: Pose12, i: int, j: int, k: int, q6: float | No
     """Scalar eqs. (1)-(12) on one branch; None at the exact wrist singularity (|s5| < 1e-13,
     q6 free: eq. (8) is rounding noise and `ik_branch` may take q6 from its grid), where the
     caller defers to `ik_branch` so that both give the same answer on the same pose."""
-    a2, a3, d1, d4, d5, d6, sh_tol, tol_el, two_a2a3, apa2, ama2, abs_a2 = c
+    a2, a3, d1, d4, d5, d6, sh_tol, tol_el, two_a2a3, apa2, ama2, abs_a2, h2_reach = c
     xx, yx, zx, xy, yy, zy, xz, yz, zz, px, py, pz = m
     p5x = px - d6 * zx  # eq. (1)
     p5y = py - d6 * zy
     h2 = (p5x * p5x + p5y * p5y) - d4 * d4
     beta2 = _atan2(_sqrt(h2 if h2 > 0.0 else 0.0), d4)  # eq. (3), atan2 form
+    # width of the q1 band the rounding of h2 leaves (kinematics._h2_noise, _beta_band)
+    r2 = h2 + d4 * d4
+    sig = _H2_ROUNDINGS * _EPS * (2.0 * _sqrt(r2) * h2_reach + r2 + d4 * d4)
+    fold = (_atan2(_sqrt(h2 + sig if h2 + sig > 0.0 else 0.0), d4)
+            - _atan2(_sqrt(h2 - sig if h2 - sig > 0.0 else 0.0), d4))
+    if q6 is not None and fold > 64.0 * _EPS:
+        return None  # Solve4Bar next to the shoulder fold: q1 is fitted to q6 (`ik_branch`)
     q1 = _atan2(p5y, p5x) + i * beta2 + _HALF_PI  # eq. (2)
     s1, c1 = _sin(q1), _cos(q1)
     A = s1 * xx - c1 * xy
@@ -102,8 +112,8 @@ def _ik1(c: tuple[float, ...], m: Pose12, i: int, j: int, k: int, q6: float | No
     q5 = j * _atan2(hAB, C)  # eq. (6), atan2 form
     s5, c5 = _sin(q5), _cos(q5)
     if q6 is None:
-        if hAB < _S5_EXACT:
-            return None  # exact wrist singularity: q6 of eq. (8) is rounding noise
+        if hAB <= 2.0 * (fold + 8.0 * _EPS) + _REACH_TOL_RAD:
+            return None  # q6 free: eq. (8) is noise or every q6 reproduces the rotation
         q6 = _atan2(-j * B, j * A)  # eq. (8)
     else:
         q6 = q6 + 0.0 * q5
@@ -153,8 +163,8 @@ def _matrix(m: Pose12) -> NDArray[np.float64]:
     return T
 
 
-def _ik_numpy(robot: Robot, m: Pose12, i: int, j: int, k: int):
-    q, P, r = ik_branch(robot, _matrix(m), i, j, k)
+def _ik_numpy(robot: Robot, m: Pose12, i: int, j: int, k: int, q6: float | None = None):
+    q, P, r = ik_branch(robot, _matrix(m), i, j, k, q6=q6)
     return tuple(q.tolist()), tuple(P.tolist()), int(r)
 
 
@@ -170,7 +180,7 @@ def ik_scalar(robot: Robot, T06: Any, i: int, j: int, k: int, q6: float | None =
     out = _ik1(c, m, i, j, k, q6f)
     if out is not None and min(abs(v) for v in out[1]) < _NEAR:
         out = _ik1(c, m, i, j, k, q6f, _atan2_np)
-    return out if out is not None else _ik_numpy(robot, m, i, j, k)  # (q6 is None here)
+    return out if out is not None else _ik_numpy(robot, m, i, j, k, q6f)
 
 
 class OnlineSolver:
@@ -229,7 +239,7 @@ class OnlineSolver:
         if idx:
             self._buf[:idx] = self._past[-idx:]
         w = self._walker
-        if r == REASON_OK and abs(P[1]) < self._eps_w:
+        if r == REASON_OK and abs(P[1]) < w.wrist_eps(P):
             qf, Pf, kf = w.fourbar(idx, _matrix(m), cur)
             if qf is not None:
                 return (tuple(qf.tolist()), tuple(Pf.tolist()), REASON_OK,

@@ -1,0 +1,189 @@
+"""Simultaneous singular sets (issue 13): the closed form at and next to the wrist + shoulder,
+wrist + elbow, shoulder + elbow and triple singular points, and Algorithm 1 on joint paths
+passing within 1e-9..1e-6 of the double and triple points.
+
+Poses come from known joints (q5 = 0, P3 = 0 and/or q3 = 0, moved by a distance d in a random
+direction of joint space), so every branch the IK returns as reachable must reproduce the pose,
+and paths must come back as the generating joint path (up to the free q6 of the 4-bar)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from urik_cli.kinematics import BRANCHES, fk, ik, ik_branch, s5_fold_error
+from urik_cli.robots import get_robot, robot_names
+from urik_cli.solver import SolveOptions, fourbar_eps, solve, solve_reference
+from urik_cli.tolerances import STEP_MARGIN, epsilon
+
+try:
+    from .conftest import angle_diff, pose_error
+    from .test_properties import FC, QD, build_path, q2_on_shoulder_set, scaled_robot
+except ImportError:  # pragma: no cover - rootdir layout
+    from conftest import angle_diff, pose_error
+    from test_properties import FC, QD, build_path, q2_on_shoulder_set, scaled_robot
+
+COMBOS = ("ws", "we", "se", "wse")  # w: q5 = 0, s: P3 = 0, e: q3 = 0
+DISTANCES = (0.0, 1e-12, 1e-9, 1e-6)
+FK_TOL = 1e-9
+REACH_TOL_RAD = 1e-10  # kinematics._REACH_TOL_RAD
+_GRID = np.linspace(-math.pi, math.pi, 360, endpoint=False)
+
+# the pose of issue 13 (UR10e, 1e-12 from the wrist + shoulder double point)
+ISSUE_T = np.array([
+    [-0.4786555362837976, -0.24281570947748743, 0.8437590940640667, 0.24528076864408596],
+    [0.7524750270134805, 0.38172076513713066, 0.536722080022972, 0.15602510866320965],
+    [-0.45240491963055846, 0.8918126421474792, 9.949459157590292e-13, 1.284252892831696],
+    [0, 0, 0, 1]])
+
+
+def singular_joints(robot, combo: str, rng) -> np.ndarray:
+    q = rng.uniform(-math.pi, math.pi, 6)
+    q[2] = rng.uniform(0.3, 2.5) * rng.choice([-1.0, 1.0])
+    if "w" in combo:
+        q[4] = 0.0
+    if "e" in combo:
+        q[2] = 0.0
+    if "s" in combo:
+        q[1] = q2_on_shoulder_set(robot, q[2], q[3], q[1])
+    return q
+
+
+def fk_error(robot, q, T) -> np.ndarray:
+    dp, dr = pose_error(fk(robot, q), T)
+    return np.maximum(dp, dr)
+
+
+def witnessed(robot, T, b: int) -> bool:
+    """Branch b reproduces T within the reach tolerances (FK_TOL in position, the documented
+    1e-10 rad in rotation) for some imposed q6 (a 360-point scan of Solve4Bar): a witness that
+    b is reachable."""
+    i, j, k = (int(v) for v in BRANCHES[b])
+    q, _, r = ik_branch(robot, T[None], i, j, k, q6=_GRID)
+    dp, dr = pose_error(fk(robot, q), T)
+    return bool(((r == 0) & (dp <= FK_TOL) & (dr <= REACH_TOL_RAD)).any())
+
+
+def fold_bound(robot, combo: str) -> float:
+    """FK bound of a returned branch: FK_TOL, except at shoulder + elbow points, where q1's
+    fold error (<= s5_fold_error at P3 = 0, ~sqrt(eps)) moves the planar 2R's target by up to
+    |d4| x that and the clamp of eq. (10) at full stretch leaves it (a known limit)."""
+    if "s" in combo and "e" in combo:
+        return max(FK_TOL, abs(robot.d4) * float(s5_fold_error(robot, 0.0)))
+    return FK_TOL
+
+
+def _check_pose(robot, T, bound=FK_TOL):
+    s = ik(robot, T)
+    err = fk_error(robot, s.q[0], T)
+    ok = s.reason[0] == 0
+    assert np.all(err[ok] <= bound), (err, s.reason)
+    for b in np.flatnonzero(~ok):
+        assert not witnessed(robot, T, int(b)), (b, s.reason)
+    return s
+
+
+def test_issue_13_pose_returns_all_eight_branches():
+    robot = get_robot("ur10e")
+    s = ik(robot, ISSUE_T)
+    assert np.all(s.reason == 0), s.reason
+    assert np.all(fk_error(robot, s.q[0], ISSUE_T) <= FK_TOL)
+    assert s.free_q6[0].all()  # |s5| ~ 4e-12: every q6 of the 4-bar reproduces the rotation
+
+
+@pytest.mark.parametrize("name", robot_names())
+def test_every_reachable_branch_at_and_next_to_the_double_points(name):
+    robot = get_robot(name)
+    rng = np.random.default_rng(13)
+    for combo in COMBOS:
+        for d in DISTANCES:
+            q = singular_joints(robot, combo, rng)
+            u = rng.normal(size=6)
+            _check_pose(robot, fk(robot, q + d * u / np.linalg.norm(u)),
+                        fold_bound(robot, combo))
+
+
+@pytest.mark.parametrize("name", ["ur3e", "ur10e"])
+def test_family_is_flagged_at_the_exact_wrist_point(name):
+    robot = get_robot(name)
+    rng = np.random.default_rng(3)
+    for combo in ("ws", "wse"):
+        q = singular_joints(robot, combo, rng)
+        s = _check_pose(robot, fk(robot, q))
+        assert s.free_q6[0][s.reason[0] == 0].all()
+
+
+def test_s5_fold_error_is_sqrt_eps_at_the_fold_and_eps_over_p3_away():
+    robot = get_robot("ur10e")
+    e0 = float(s5_fold_error(robot, 0.0))
+    assert 1e-8 < e0 < 1e-6  # ~sqrt(machine eps) x (reach / d4)
+    e = s5_fold_error(robot, np.array([1e-6, 1e-4]))
+    assert 50 < e[0] / e[1] < 200  # ~1 / |P3|
+    # and it bounds the s5 the closed form computes at exact double points
+    rng = np.random.default_rng(5)
+    for _ in range(50):
+        q = singular_joints(robot, "ws", rng)
+        s = ik(robot, fk(robot, q))
+        assert np.abs(s.P[0, :, 1]).max() <= e0
+
+
+# -- Algorithm 1 through the double and triple points ------------------------------------------
+
+def _path(name: str, cross: str, d: float, phase6: float = 1.0):
+    robot = scaled_robot(name, (1.0,) * 6)
+    rate = 0.7
+    # the sample nearest t = 0 lands d / rate s (in samples: d FC / rate) from the singular point
+    q, t = build_path(robot, 300, 75, d * FC / rate, cross, q0=[0.3, 0.5, 1.0, 2.0, 0.0, 0.0],
+                      vfrac=[0.0] * 6, afrac=[0.5] * 5 + [1.0], w=[1.0] * 6,
+                      phase=[0.3, 0.2, 0.1, 0.0, 0.0, phase6], rate=[rate] * 6)
+    return robot, q, t
+
+
+def _solve_and_check(robot, q, select: str):
+    tol = epsilon(robot, FC)
+    from urik_cli.kinematics import classify
+    idx = tuple(int(v) for v in classify(robot, q[:1])[0])
+    o = SolveOptions(tol=tol, select=select, start_indices=idx)
+    T = fk(robot, q)
+    tr = solve(robot, T, o)
+    assert not tr.reason.any()
+    assert fk_error(robot, tr.q, T).max() <= FK_TOL, fk_error(robot, tr.q, T).max()
+    worst = np.abs(np.diff(tr.q, axis=0)).max() / (QD / FC)
+    assert worst <= 1.0 + STEP_MARGIN, worst
+    assert tuple(tr.indices[-1]) == tuple(classify(robot, q[-1:])[0])
+    uniq = ~tr.fourbar
+    assert angle_diff(tr.q[uniq], q[uniq]).max() <= 1e-6
+    ref = solve_reference(robot, T, o)
+    assert np.array_equal(ref.indices, tr.indices) and np.array_equal(ref.fourbar, tr.fourbar)
+    assert np.abs(ref.q - tr.q).max() <= 1e-12
+    return tr, worst
+
+
+@pytest.mark.parametrize("select", ["predicted", "previous"])
+@pytest.mark.parametrize("cross", ["23", "123"])
+@pytest.mark.parametrize("name", ["ur3", "ur10e", "ur20"])
+def test_switch_crosses_next_to_the_double_and_triple_points(name, cross, select):
+    for d in (1e-9, 1e-8, 2e-8, 3e-8, 1e-7, 1e-6):
+        robot, q, _ = _path(name, cross, d)
+        _solve_and_check(robot, q, select)
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.sampled_from(["ur3e", "ur5e", "ur10e", "ur16e", "ur30"]), st.sampled_from(["23", "123"]),
+       st.floats(-9.0, -6.0), st.floats(-math.pi, math.pi),
+       st.sampled_from(["predicted", "previous"]))
+def test_switch_offset_sweep_property(name, cross, logd, phase6, select):
+    robot, q, _ = _path(name, cross, 10.0 ** logd, phase6)
+    _solve_and_check(robot, q, select)
+
+
+def test_fourbar_eps_follows_the_fold_conditioning():
+    robot = get_robot("ur10e")
+    step = math.pi / FC
+    at_fold = fourbar_eps(robot, 1e-9, 0.0, step)
+    away = fourbar_eps(robot, 1e-9, 1e-3, step)
+    assert at_fold > 1e3 * away and away >= 1e-9
