@@ -49,6 +49,8 @@ __all__ = [
     "factors",
     "det_jacobian",
     "s5_fold_error",
+    "fold_width",
+    "free_q6_bound",
     "classify",
     "posture_names",
     "wrap_angle",
@@ -87,6 +89,8 @@ _EPS = float(np.finfo(float).eps)
 #: Relative rounding bound of h2 = |p5_xy|^2 - d4^2 (eq. 3) in units of eps x its scale
 #: (a few roundings in p5 = p - d6 z6, two squares, two sums; see `_h2_noise`).
 _H2_ROUNDINGS = 8.0
+#: fold_width above which Solve4Bar fits q1 to the imposed q6 inside the fold band (`_fit_q1`)
+FOLD_FIT: Final = 64.0 * _EPS
 _Q6_GRID = np.linspace(-math.pi, math.pi, 360, endpoint=False)
 _TWO_PI = 2.0 * math.pi
 
@@ -353,6 +357,21 @@ def _beta_band(h2, sig, d4: float):
     return lo, hi
 
 
+def fold_width(robot: Robot, r2, h2):
+    """Width [rad] of the q1 band the rounding of h2 leaves (eq. 3), at |p5_xy|^2 = ``r2`` and
+    h2 = r2 - d4^2 as `_ik_terms` computes them (floats or arrays; `stream._ik1` calls it on
+    floats, so both take the same decisions): ~sqrt(eps) at the shoulder fold, ~eps away."""
+    lo, hi = _beta_band(h2, _h2_noise(robot, np.sqrt(r2)), robot.d4)
+    return np.abs(hi - lo)
+
+
+def free_q6_bound(fold):
+    """|s5| at or below which q6 of eq. (8) counts as free (the fallback of `_free_q6` may
+    replace it): within twice the fold's error of s5 (``fold`` from `fold_width`) or so small
+    that other q6 reproduce the rotation within _REACH_TOL_RAD."""
+    return 2.0 * (fold + 8.0 * _EPS) + _REACH_TOL_RAD
+
+
 def s5_fold_error(robot: Robot, P3: ArrayLike) -> FloatArray:
     """Bound on the error of the computed s5 = P2 that the shoulder fold of eq. (3) leaves, for
     a pose whose shoulder factor is P3 (eq. 14): q1 is known only within the beta2 band of
@@ -406,16 +425,17 @@ def _ik_terms(robot: Robot, E: FloatArray, i, j, k, q6, trig: bool = True) -> di
     h2 = r2 - d4 * d4
     bad_sh = h2 < -2.0 * abs(d4) * _REACH_TOL_M
     beta2 = np.arctan2(np.sqrt(np.maximum(h2, 0.0)), d4)
-    base = np.arctan2(p5y, p5x) + 0.5 * math.pi
-    q1 = base + i * beta2
+    az = np.arctan2(p5y, p5x)
+    q1 = az + i * beta2 + 0.5 * math.pi  # eq. (2) (this order of sums: `stream._ik1` mirrors it)
     blo, bhi = _beta_band(h2, _h2_noise(robot, np.sqrt(r2)), d4)
-    fold = bhi - blo  # width of the q1 band the rounding of h2 leaves (eq. 3)
+    fold = np.abs(bhi - blo)  # = fold_width(robot, r2, h2)
     if q6 is not None:
         q6 = np.asarray(q6, dtype=float)
-        near = fold > 64.0 * _EPS  # Solve4Bar next to the shoulder fold: fit q1 to q6
+        near = fold > FOLD_FIT  # Solve4Bar next to the shoulder fold: fit q1 to q6
         if np.any(near):
             s6i, c6i = np.sin(q6), np.cos(q6)
             gx, gy = s6i * xx + c6i * yx, s6i * xy + c6i * yy
+            base = az + 0.5 * math.pi
             lo = np.minimum(base + i * blo, base + i * bhi)
             hi = np.maximum(base + i * blo, base + i * bhi)
             q1 = np.where(near, _fit_q1(q1, lo, hi, gx, gy, zx, zy, xx, xy, yx, yy, j, s6i,
@@ -439,7 +459,7 @@ def _ik_terms(robot: Robot, E: FloatArray, i, j, k, q6, trig: bool = True) -> di
         # q6 may be replaced (`_free_q6`) where |s5| is within the fold's error of s5
         # (`s5_fold_error`) or so small that other q6 reproduce the rotation within
         # _REACH_TOL_RAD (all of them below half of it: the family flag of `ik`)
-        exact_wrist = h <= 2.0 * (fold + 8.0 * _EPS) + _REACH_TOL_RAD
+        exact_wrist = h <= free_q6_bound(fold)
         hs = np.where(h > 0.0, h, 1.0)
         s6, c6 = -j * B / hs, j * A / hs
         if not (h > 0.0).all():  # exactly singular: the unit vector of the q6 atan2 chose
@@ -547,7 +567,7 @@ def ik(robot: Robot, T06: ArrayLike, tool: ArrayLike | None = None,
     p5 = T[:, :2, 3] - robot.d6 * T[:, :2, 2]
     r2 = np.einsum("ni,ni->n", p5, p5)
     lo, hi = _beta_band(r2 - robot.d4 ** 2, _h2_noise(robot, np.sqrt(r2)), robot.d4)
-    free = np.abs(P[..., 1]) <= ((hi - lo) + 8.0 * _EPS + 0.5 * _REACH_TOL_RAD)[:, None]
+    free = np.abs(P[..., 1]) <= (np.abs(hi - lo) + 8.0 * _EPS + 0.5 * _REACH_TOL_RAD)[:, None]
     return IKSolution(q=q, P=P, reason=reason, indices=br, free_q6=free)
 
 

@@ -36,7 +36,16 @@ from numpy.typing import NDArray
 from orjson import dumps as _dumps
 
 from .errors import PathFileError
-from .kinematics import REASON_OK, ik_branch, tool_matrix, wrap_angle
+from .kinematics import _REACH_TOL_RAD as _TOL_RAD
+from .kinematics import (
+    FOLD_FIT,
+    REASON_OK,
+    fold_width,
+    free_q6_bound,
+    ik_branch,
+    tool_matrix,
+    wrap_angle,
+)
 from .paths import FAR_LIMIT, ORIENTATION_COLUMNS, ORTHO_FIX, ORTHO_REFUSE, _columns, _sniff
 from .report import EVENT_KINDS, JOINTS_HEADER
 from .robots import Robot
@@ -53,9 +62,7 @@ _TWO_PI = 2.0 * math.pi
 _HALF_PI = 0.5 * math.pi
 # the constants of kinematics.ik_branch (kept equal; tests compare against it)
 _REACH_TOL_M = 1e-8
-_REACH_TOL_RAD = 1e-10
-_EPS = 2.220446049250313e-16
-_H2_ROUNDINGS = 8.0
+_EPS = float(np.finfo(float).eps)
 _QUAT_ZERO = 1e-3
 _ORDER = {k: n for n, k in enumerate(EVENT_KINDS)}
 _NO_JUMP = [False] * 6
@@ -81,7 +88,23 @@ def _consts(robot: Robot) -> tuple[float, ...]:
             -2.0 * abs(d4) * _REACH_TOL_M,
             _REACH_TOL_M * (abs(a2) + abs(a3)) / abs(a2 * a3),
             2.0 * a2 * a3, (a2 + a3) ** 2, (a2 - a3) ** 2, abs(a2),
-            abs(a2) + abs(a3) + abs(robot.d1) + abs(d4) + abs(robot.d5) + 2.0 * abs(robot.d6))
+            abs(a2) + abs(a3) + abs(robot.d1) + abs(d4) + abs(robot.d5) + 2.0 * abs(robot.d6),
+            robot)
+
+
+def _fold(c: tuple, r2: float, h2: float) -> float:
+    """`kinematics.fold_width` (numpy's arctan2, bit-equal to `_ik_terms`'s) on one pose."""
+    return float(fold_width(c[13], r2, h2))
+
+
+def _free_q6(c: tuple, hAB: float, r2: float, h2: float) -> bool:
+    """|s5| = hAB within `kinematics.free_q6_bound` (q6 of eq. 8 free). The exact bound costs
+    numpy calls: first a cheap upper bound of it (atan(y / |d4|) <= y / |d4|)."""
+    d4 = abs(c[3])
+    sig = 8.000001 * _EPS * (2.0 * _sqrt(r2) * c[12] + r2 + d4 * d4)  # >= `_h2_noise`
+    hp = h2 + sig
+    ub = 2.0 * (_sqrt(hp if hp > 0.0 else 0.0) / d4 * (1.0 + 1e-9) + 16.0 * _EPS) + _TOL_RAD
+    return hAB <= ub and hAB <= float(free_q6_bound(_fold(c, r2, h2)))
 
 
 def _ik1(c: tuple[float, ...], m: Pose12, i: int, j: int, k: int, q6: float | None = None,
@@ -89,18 +112,14 @@ def _ik1(c: tuple[float, ...], m: Pose12, i: int, j: int, k: int, q6: float | No
     """Scalar eqs. (1)-(12) on one branch; None at the exact wrist singularity (|s5| < 1e-13,
     q6 free: eq. (8) is rounding noise and `ik_branch` may take q6 from its grid), where the
     caller defers to `ik_branch` so that both give the same answer on the same pose."""
-    a2, a3, d1, d4, d5, d6, sh_tol, tol_el, two_a2a3, apa2, ama2, abs_a2, h2_reach = c
+    a2, a3, d1, d4, d5, d6, sh_tol, tol_el, two_a2a3, apa2, ama2, abs_a2 = c[:12]
     xx, yx, zx, xy, yy, zy, xz, yz, zz, px, py, pz = m
     p5x = px - d6 * zx  # eq. (1)
     p5y = py - d6 * zy
-    h2 = (p5x * p5x + p5y * p5y) - d4 * d4
+    r2 = p5x * p5x + p5y * p5y
+    h2 = r2 - d4 * d4
     beta2 = _atan2(_sqrt(h2 if h2 > 0.0 else 0.0), d4)  # eq. (3), atan2 form
-    # width of the q1 band the rounding of h2 leaves (kinematics._h2_noise, _beta_band)
-    r2 = h2 + d4 * d4
-    sig = _H2_ROUNDINGS * _EPS * (2.0 * _sqrt(r2) * h2_reach + r2 + d4 * d4)
-    fold = (_atan2(_sqrt(h2 + sig if h2 + sig > 0.0 else 0.0), d4)
-            - _atan2(_sqrt(h2 - sig if h2 - sig > 0.0 else 0.0), d4))
-    if q6 is not None and fold > 64.0 * _EPS:
+    if q6 is not None and _fold(c, r2, h2) > FOLD_FIT:
         return None  # Solve4Bar next to the shoulder fold: q1 is fitted to q6 (`ik_branch`)
     q1 = _atan2(p5y, p5x) + i * beta2 + _HALF_PI  # eq. (2)
     s1, c1 = _sin(q1), _cos(q1)
@@ -112,7 +131,7 @@ def _ik1(c: tuple[float, ...], m: Pose12, i: int, j: int, k: int, q6: float | No
     q5 = j * _atan2(hAB, C)  # eq. (6), atan2 form
     s5, c5 = _sin(q5), _cos(q5)
     if q6 is None:
-        if hAB <= 2.0 * (fold + 8.0 * _EPS) + _REACH_TOL_RAD:
+        if _free_q6(c, hAB, r2, h2):
             return None  # q6 free: eq. (8) is noise or every q6 reproduces the rotation
         q6 = _atan2(-j * B, j * A)  # eq. (8)
     else:
