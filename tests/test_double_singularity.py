@@ -31,6 +31,7 @@ COMBOS = ("ws", "we", "se", "wse")  # w: q5 = 0, s: P3 = 0, e: q3 = 0
 DISTANCES = (0.0, 1e-12, 1e-9, 1e-6)
 FK_TOL = 1e-9
 REACH_TOL_RAD = 1e-10  # kinematics._REACH_TOL_RAD
+REACH_TOL_M = 1e-8  # kinematics._REACH_TOL_M
 _GRID = np.linspace(-math.pi, math.pi, 360, endpoint=False)
 
 # the pose of issue 13 (UR10e, 1e-12 from the wrist + shoulder double point)
@@ -68,20 +69,19 @@ def witnessed(robot, T, b: int) -> bool:
     return bool(((r == 0) & (dp <= FK_TOL) & (dr <= REACH_TOL_RAD)).any())
 
 
-def fold_bound(robot, combo: str) -> float:
-    """FK bound of a returned branch: FK_TOL, except at shoulder + elbow points, where q1's
-    fold error (<= s5_fold_error at P3 = 0, ~sqrt(eps)) moves the planar 2R's target by up to
-    |d4| x that and the clamp of eq. (10) at full stretch leaves it (a known limit)."""
-    if "s" in combo and "e" in combo:
-        return max(FK_TOL, abs(robot.d4) * float(s5_fold_error(robot, 0.0)))
-    return FK_TOL
-
-
-def _check_pose(robot, T, bound=FK_TOL):
+def _check_pose(robot, T):
+    """Every branch `ik` returns as reachable reproduces T within FK_TOL, except one returned
+    clamped at the elbow's fold (P1 = 0 exactly: out of the 2R's reach by less than the
+    documented 1e-8 m, kinematics._REACH_TOL_M), which reproduces it within 1e-8 m and which no
+    imposed q6 closes either; every branch returned unreachable has no witness."""
     s = ik(robot, T)
     err = fk_error(robot, s.q[0], T)
     ok = s.reason[0] == 0
-    assert np.all(err[ok] <= bound), (err, s.reason)
+    clamped = ok & (s.P[0, :, 0] == 0.0)
+    assert np.all(err[ok & ~clamped] <= FK_TOL), (err, s.reason, s.P[0])
+    assert np.all(err[clamped] <= REACH_TOL_M), (err, s.reason)
+    for b in np.flatnonzero(clamped & (err > FK_TOL)):
+        assert not witnessed(robot, T, int(b)), (b, err)
     for b in np.flatnonzero(~ok):
         assert not witnessed(robot, T, int(b)), (b, s.reason)
     return s
@@ -103,8 +103,7 @@ def test_every_reachable_branch_at_and_next_to_the_double_points(name):
         for d in DISTANCES:
             q = singular_joints(robot, combo, rng)
             u = rng.normal(size=6)
-            _check_pose(robot, fk(robot, q + d * u / np.linalg.norm(u)),
-                        fold_bound(robot, combo))
+            _check_pose(robot, fk(robot, q + d * u / np.linalg.norm(u)))
 
 
 @pytest.mark.parametrize("name", ["ur3e", "ur10e"])
@@ -187,3 +186,38 @@ def test_fourbar_eps_follows_the_fold_conditioning():
     at_fold = fourbar_eps(robot, 1e-9, 0.0, step)
     away = fourbar_eps(robot, 1e-9, 1e-3, step)
     assert at_fold > 1e3 * away and away >= 1e-9
+
+
+@pytest.mark.parametrize("name", ["ur3", "ur5e", "ur10e", "ur20"])
+def test_shoulder_elbow_point_q1_is_fitted_inside_the_fold_band(name):
+    """At and next to the shoulder + elbow point q1 of eq. (2) errs by up to the fold band
+    (~sqrt(eps)), which moves the planar 2R's target by ~|d4| x that, past full stretch: q1 is
+    re-chosen inside the band so that the 2R closes, and every such branch reproduces the pose
+    within FK_TOL (not |d4| x sqrt(eps) ~ 1e-8 m). The stream's scalar IK takes the same q1."""
+    from urik_cli.kinematics import _ik_terms, pose_components
+    from urik_cli.stream import ik_scalar
+
+    robot = get_robot(name)
+    rng = np.random.default_rng(7)
+    refitted = 0
+    for d in (0.0, 1e-12, 1e-9):
+        for _ in range(30):
+            q = singular_joints(robot, "se", rng)
+            u = rng.normal(size=6)
+            T = fk(robot, q + d * u / np.linalg.norm(u))
+            s = _check_pose(robot, T)
+            for b in range(8):
+                i, j, k = (float(v) for v in BRANCHES[b])
+                e = _ik_terms(robot, pose_components(T), i, j, k, None, False)
+                if s.reason[0, b] == 0 and float(e["el_margin"]) < 0.0 and s.P[0, b, 0] != 0.0:
+                    refitted += 1  # eq. (2)'s q1 left the 2R clamped; the fitted one does not
+                    assert fk_error(robot, s.q[0, b], T) <= FK_TOL
+                # the stream's scalar IK: same reason and FK; its joints differ from numpy's
+                # only by the elbow fold's conditioning (an ulp of sin/cos moves q3 by up
+                # to ~sqrt(eps) at q3 = 0)
+                qs, Ps, rs = ik_scalar(robot, T, *BRANCHES[b])
+                assert rs == s.reason[0, b]
+                np.testing.assert_allclose(qs, s.q[0, b], rtol=0, atol=1e-6)
+                if s.reason[0, b] == 0 and s.P[0, b, 0] != 0.0:
+                    assert fk_error(robot, np.array(qs), T) <= FK_TOL
+    assert refitted >= 10

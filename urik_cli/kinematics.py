@@ -91,6 +91,7 @@ _EPS = float(np.finfo(float).eps)
 _H2_ROUNDINGS = 8.0
 #: fold_width above which Solve4Bar fits q1 to the imposed q6 inside the fold band (`_fit_q1`)
 FOLD_FIT: Final = 64.0 * _EPS
+_FOLD_GRID = np.linspace(0.0, 1.0, 33)  # points of the fold band tried by `_fold_q1`
 _Q6_GRID = np.linspace(-math.pi, math.pi, 360, endpoint=False)
 _TWO_PI = 2.0 * math.pi
 
@@ -317,6 +318,10 @@ def ik_branch(
             _free_q6(robot, T, i, j, k, q, P, reason, fix)
         else:
             fix = None
+        refit = _fold_rows(e, reason, fix)
+        if refit.any():
+            _fold_q1(robot, T, i, j, k, q, P, reason, refit)
+            fix = refit if fix is None else fix | refit
     if not trig:
         return q, P, reason
     # cos and sin of the six joints (..., 12) from what the solve already has
@@ -408,7 +413,7 @@ def _fit_q1(q1, lo, hi, gx, gy, zx, zy, xx, xy, yx, yy, j, s6, c6):
     return best_q
 
 
-def _ik_terms(robot: Robot, E: FloatArray, i, j, k, q6, trig: bool = True) -> dict:
+def _ik_terms(robot: Robot, E: FloatArray, i, j, k, q6, trig: bool = True, q1_in=None) -> dict:
     """The closed form of `ik_branch` (eqs. 1-12) on pose entries ``E`` (3, 4, ...) (see
     `pose_components`), nothing stacked: joints q1..q6 (q1, q4 not wrapped), their cos and sin
     (with ``trig``), P1..P3 and the reason masks, each in its own broadcast shape. With
@@ -429,7 +434,9 @@ def _ik_terms(robot: Robot, E: FloatArray, i, j, k, q6, trig: bool = True) -> di
     q1 = az + i * beta2 + 0.5 * math.pi  # eq. (2) (this order of sums: `stream._ik1` mirrors it)
     blo, bhi = _beta_band(h2, _h2_noise(robot, np.sqrt(r2)), d4)
     fold = np.abs(bhi - blo)  # = fold_width(robot, r2, h2)
-    if q6 is not None:
+    if q1_in is not None:  # imposed (`_fold_q1`: a q1 of the fold band that closes the 2R)
+        q1 = np.asarray(q1_in, dtype=float) + 0.0 * q1
+    elif q6 is not None:
         q6 = np.asarray(q6, dtype=float)
         near = fold > FOLD_FIT  # Solve4Bar next to the shoulder fold: fit q1 to q6
         if np.any(near):
@@ -511,7 +518,8 @@ def _ik_terms(robot: Robot, E: FloatArray, i, j, k, q6, trig: bool = True) -> di
     c23 = c2 * c3 - s2 * s3
     P3 = (a2 * c2 + a3 * c23 + d5 * s234) / abs(a2)
     e = {"q": (q1, q2, q3, q4, q5, q6), "P": (s3, s5, P3), "bad_sh": bad_sh,
-         "bad_wr": bad_wr, "bad_el": bad_el, "exact_wrist": exact_wrist,
+         "bad_wr": bad_wr, "bad_el": bad_el, "exact_wrist": exact_wrist, "fold": fold,
+         "el_margin": np.minimum(one_minus_c3, one_plus_c3),
          "rot_err": np.hypot(A - s5 * c6, B + s5 * s6)}
     if trig:
         s23 = s2 * c3 + c2 * s3
@@ -544,6 +552,51 @@ def _free_q6(robot: Robot, T, i, j, k, q, P, reason, fix) -> None:
     qf, Pf, rf = q[fix], P[fix], reason[fix]
     qf[ok], Pf[ok], rf[ok] = sel_q[ok], sel_P[ok], REASON_OK
     q[fix], P[fix], reason[fix] = qf, Pf, rf
+
+
+def _fold_q1(robot: Robot, T, i, j, k, q, P, reason, fix) -> None:
+    """Where the shoulder fold leaves q1 uncertain (`fold_width` > FOLD_FIT) and the planar 2R
+    of eq. (10) came out clamped (at or past full stretch / fold), re-solve with q1 on a grid
+    of the fold band (every member is the pose's q1 within the rounding of h2): an error
+    delta of q1 moves the 2R's target by ~d4 delta (~1e-9 m), which no elbow at its own fold
+    absorbs. Keep the grid q1 nearest eq. (2)'s that closes the 2R unclamped, if one does
+    (in place)."""
+    shape = reason.shape
+    Tb = np.broadcast_to(T, shape + (4, 4))[fix]
+    ib, jb, kb = (np.broadcast_to(x, shape)[fix].astype(float)[:, None] for x in (i, j, k))
+    E = pose_components(Tb[:, None])
+    (xx, yx, zx, px), (xy, yy, zy, py) = E[0], E[1]
+    p5x, p5y = px - robot.d6 * zx, py - robot.d6 * zy
+    r2 = p5x * p5x + p5y * p5y
+    h2 = r2 - robot.d4 * robot.d4
+    blo, bhi = _beta_band(h2, _h2_noise(robot, np.sqrt(r2)), robot.d4)
+    q1n = np.arctan2(p5y, p5x) + ib * np.arctan2(np.sqrt(np.maximum(h2, 0.0)), robot.d4) \
+        + 0.5 * math.pi
+    # at the fold itself (h2 - sig <= 0) the sign of beta2 is rounding too: both branches of
+    # q1 meet there, and the band is [-bhi, bhi]
+    blo = np.where(blo > 0.0, blo, -bhi)
+    g = np.arctan2(p5y, p5x) + 0.5 * math.pi + ib * (blo + _FOLD_GRID[None, :] * (bhi - blo))
+    e = _ik_terms(robot, E, ib, jb, kb, None, False, q1_in=g)
+    rg = np.broadcast_to(_reason(e), g.shape)
+    m = np.broadcast_to(e["el_margin"], g.shape)
+    qg = wrap_to_pi(np.stack(np.broadcast_arrays(*e["q"]), axis=-1))
+    Pg = np.stack(np.broadcast_arrays(*e["P"]), axis=-1)
+    closed = (rg == REASON_OK) & (m >= 0.0)
+    best = np.argmin(np.where(closed, np.abs(g - q1n), np.inf), axis=1)
+    rows = np.arange(Tb.shape[0])
+    qf, Pf, rf = q[fix], P[fix], reason[fix]
+    ok = closed[rows, best]
+    qf[ok], Pf[ok], rf[ok] = qg[rows, best][ok], Pg[rows, best][ok], REASON_OK
+    q[fix], P[fix], reason[fix] = qf, Pf, rf
+
+
+def _fold_rows(e: dict, reason, done) -> NDArray[np.bool_]:
+    """Rows for `_fold_q1`: q1 uncertain at the shoulder fold, the 2R clamped, reachable or
+    out of the elbow's reach only, not re-solved by `_free_q6` (``done``)."""
+    m = (np.broadcast_to(e["fold"] > FOLD_FIT, reason.shape)
+         & np.broadcast_to(e["el_margin"] < 0.0, reason.shape)
+         & ((reason == REASON_OK) | (reason == REASON_ELBOW)))
+    return m if done is None else m & ~done
 
 
 def ik(robot: Robot, T06: ArrayLike, tool: ArrayLike | None = None,
@@ -606,6 +659,13 @@ def ik_all(robot: Robot, T06: ArrayLike, trig: bool = False) -> tuple:
     if fix.any():
         _free_q6(robot, T[:, None], BRANCHES[:, 0], BRANCHES[:, 1], BRANCHES[:, 2], q, P, reason,
                  fix)
+    fe = {"fold": np.broadcast_to(e["fold"], (2, 2, 2, N)).reshape(8, N).T,
+          "el_margin": np.broadcast_to(e["el_margin"], (2, 2, 2, N)).reshape(8, N).T}
+    refit = _fold_rows(fe, reason, fix)
+    if refit.any():
+        _fold_q1(robot, T[:, None], BRANCHES[:, 0], BRANCHES[:, 1], BRANCHES[:, 2], q, P,
+                 reason, refit)
+        fix = fix | refit
     if not trig:
         return q, P, reason
     CS = _stacked(e["c"] + e["s"], N)
@@ -624,7 +684,8 @@ def ik_all_terms(robot: Robot, T06: ArrayLike) -> dict:
     T = _as_poses(T06)
     N = T.shape[0]
     e = _all_terms(robot, T, True)
-    if (e["exact_wrist"] & (e["reason"] == REASON_ELBOW)).any():
+    if (e["exact_wrist"] & (e["reason"] == REASON_ELBOW)).any() or _fold_rows(
+            e, e["reason"], None).any():
         shape = (2, 2, 2, N)
         q, P, reason, CS = ik_all(robot, T, trig=True)
         cols = [a.transpose(2, 1, 0).reshape((a.shape[-1],) + shape) for a in (q, P, CS)]

@@ -130,7 +130,8 @@ def _ik1(c: tuple[float, ...], m: Pose12, i: int, j: int, k: int, q6: float | No
     hAB = _sqrt(A * A + B * B)  # as `_ik_terms` computes it (bit-equal answers)
     q5 = j * _atan2(hAB, C)  # eq. (6), atan2 form
     s5, c5 = _sin(q5), _cos(q5)
-    if q6 is None:
+    free = q6 is None  # q6 from eq. (8), not imposed
+    if free:
         if _free_q6(c, hAB, r2, h2):
             return None  # q6 free: eq. (8) is noise or every q6 reproduces the rotation
         q6 = _atan2(-j * B, j * A)  # eq. (8)
@@ -157,6 +158,8 @@ def _ik1(c: tuple[float, ...], m: Pose12, i: int, j: int, k: int, q6: float | No
         reason = 3
     else:
         reason = 0
+    if (omc < 0.0 or opc < 0.0) and free and reason in (0, 3) and _fold(c, r2, h2) > FOLD_FIT:
+        return None  # 2R clamped next to the shoulder fold: q1 re-fitted (`ik_branch`)
     omc = 0.0 if omc < 0.0 else (2.0 if omc > 2.0 else omc)
     opc = 0.0 if opc < 0.0 else (2.0 if opc > 2.0 else opc)
     q3 = k * 2.0 * _atan2(_sqrt(omc), _sqrt(opc))  # eq. (10), atan2 form

@@ -1,0 +1,109 @@
+"""IK at and near simultaneous singular sets (issue 13): model x combination x distance ->
+branches returned / reachable, worst FK error of the returned branches.
+
+    python bench/singular_sweep.py [--poses 8] [--models ur5e,ur10e] [--seed 1]
+
+A pose is fk(q + d u) with q on the combination's sets (w: q5 = 0, e: q3 = 0, s: P3 = 0,
+q2 solved) and u a random unit vector, d in {0, 1e-12, 1e-9, 1e-6}. A branch counts as
+*returned* when `ik` gives it reason 0 and FK within 1e-9 (m and rotation entries), as
+*reachable* when it is returned or `ik_branch` with one of 360 imposed q6 reproduces the pose
+within 1e-9 (the q6-free family). "worst" is the largest FK error over the branches `ik`
+returns with reason 0 (m / rotation entry, whichever is larger). Not a test.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+import numpy as np
+
+from urik_cli.kinematics import BRANCHES, fk, ik, ik_branch
+from urik_cli.robots import Robot, get_robot, robot_names
+
+COMBOS = {"ws": "wrist+shoulder", "we": "wrist+elbow", "se": "shoulder+elbow",
+          "wse": "all three"}
+DISTS = (0.0, 1e-12, 1e-9, 1e-6)
+GRID = np.linspace(-math.pi, math.pi, 360, endpoint=False)
+TOL = 1e-9
+
+
+def q2_on_shoulder_set(robot: Robot, q3: float, q4: float, near: float) -> float:
+    """q2 with P3 = 0 (a2 c2 + a3 c23 + d5 s234 = R cos(q2 - gamma)), the root nearest near."""
+    alpha = robot.a2 + robot.a3 * math.cos(q3) + robot.d5 * math.sin(q3 + q4)
+    beta = -robot.a3 * math.sin(q3) + robot.d5 * math.cos(q3 + q4)
+    gamma = math.atan2(beta, alpha)
+    roots = np.array([gamma + math.pi / 2, gamma - math.pi / 2])
+    d = np.abs(np.mod(roots - near + math.pi, 2 * math.pi) - math.pi)
+    return float(math.remainder(roots[int(np.argmin(d))], 2 * math.pi))
+
+
+def singular_q(robot: Robot, combo: str, rng) -> np.ndarray:
+    q = rng.uniform(-math.pi, math.pi, 6)
+    q[2] = rng.uniform(0.3, 2.5) * rng.choice([-1, 1])
+    if "w" in combo:
+        q[4] = 0.0
+    if "e" in combo:
+        q[2] = 0.0
+    if "s" in combo:
+        q[1] = q2_on_shoulder_set(robot, q[2], q[3], q[1])
+    return q
+
+
+def fk_error(robot: Robot, q: np.ndarray, T: np.ndarray) -> np.ndarray:
+    F = fk(robot, q)
+    dp = np.abs(F[..., :3, 3] - T[:3, 3]).max(-1)
+    dr = np.abs(F[..., :3, :3] - T[:3, :3]).max((-1, -2))
+    return np.maximum(dp, dr)
+
+
+def cell(robot: Robot, combo: str, d: float, n: int, rng) -> tuple[int, int, float]:
+    ret = reach = 0
+    worst = 0.0
+    for _ in range(n):
+        u = rng.normal(size=6)
+        T = fk(robot, singular_q(robot, combo, rng) + d * u / np.linalg.norm(u))
+        s = ik(robot, T)
+        e = fk_error(robot, s.q[0], T)
+        ok = s.reason[0] == 0
+        if ok.any():
+            worst = max(worst, float(e[ok].max()))
+        good = ok & (e <= TOL)
+        for b in range(8):
+            w = bool(good[b])
+            if not w:
+                i, j, k = (int(x) for x in BRANCHES[b])
+                qg, _, rg = ik_branch(robot, T[None], i, j, k, q6=GRID)
+                w = bool(((rg == 0) & (fk_error(robot, qg, T) <= TOL)).any())
+            reach += w
+            ret += bool(good[b])
+    return ret, reach, worst
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--poses", type=int, default=8, help="poses per cell")
+    ap.add_argument("--models", default=",".join(robot_names()))
+    ap.add_argument("--combos", default=",".join(COMBOS))
+    ap.add_argument("--seed", type=int, default=1)
+    a = ap.parse_args()
+    rng = np.random.default_rng(a.seed)
+    print("| model | combination | " + " | ".join(f"d = {d:g}" for d in DISTS) + " |")
+    print("|---|---|" + "---|" * len(DISTS))
+    missing, worst_all = 0, 0.0
+    for name in a.models.split(","):
+        robot = get_robot(name)
+        for combo in a.combos.split(","):
+            cells = []
+            for d in DISTS:
+                ret, reach, worst = cell(robot, combo, d, a.poses, rng)
+                missing += reach - ret
+                worst_all = max(worst_all, worst)
+                cells.append(f"{ret}/{reach}, {worst:.1e}")
+            print(f"| {name} | {COMBOS[combo]} | " + " | ".join(cells) + " |", flush=True)
+    print(f"\nreachable branches not returned: {missing}; worst FK of a returned branch "
+          f"{worst_all:.1e}")
+
+
+if __name__ == "__main__":
+    main()
