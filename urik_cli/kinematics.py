@@ -565,7 +565,7 @@ def _fold_q1(robot: Robot, T, i, j, k, q, P, reason, fix) -> None:
     Tb = np.broadcast_to(T, shape + (4, 4))[fix]
     ib, jb, kb = (np.broadcast_to(x, shape)[fix].astype(float)[:, None] for x in (i, j, k))
     E = pose_components(Tb[:, None])
-    (xx, yx, zx, px), (xy, yy, zy, py) = E[0], E[1]
+    zx, px, zy, py = E[0][2], E[0][3], E[1][2], E[1][3]
     p5x, p5y = px - robot.d6 * zx, py - robot.d6 * zy
     r2 = p5x * p5x + p5y * p5y
     h2 = r2 - robot.d4 * robot.d4
