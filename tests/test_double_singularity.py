@@ -221,3 +221,18 @@ def test_shoulder_elbow_point_q1_is_fitted_inside_the_fold_band(name):
                 if s.reason[0, b] == 0 and s.P[0, b, 0] != 0.0:
                     assert fk_error(robot, np.array(qs), T) <= FK_TOL
     assert refitted >= 10
+
+
+@pytest.mark.parametrize("select", ["predicted", "previous"])
+@pytest.mark.parametrize("name", ["ur3", "ur10e"])
+def test_fourbar_step_exactly_at_the_triple_point_closes_the_2r(name, select):
+    """A sample exactly at q5 = q3 = P3 = 0: the 4-bar step's extrapolated q6 (~1e-8 off)
+    moves O4 by d5 x that past the elbow's full stretch, where the 2R closes only clamped
+    (P1 = 0, a 2e-9 m residual on ur3): the step takes the nearest q6 that closes it, FK
+    within 1e-9 m, and the path stays continuous."""
+    robot = scaled_robot(name, (1.0,) * 6)
+    q, _ = build_path(robot, 300, 75, 0.0, "123", q0=[0.0] * 6, vfrac=[0.0] * 6,
+                      afrac=[0.0] * 5 + [1.0], w=[1.0] * 5 + [2.0], phase=[0.0] * 6,
+                      rate=[-1.0] * 6)
+    tr, _ = _solve_and_check(robot, q, select)
+    assert tr.fourbar[75]

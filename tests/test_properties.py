@@ -241,28 +241,26 @@ def test_switch_gives_the_joint_path_back_within_the_step_bound(c: Case):
 @settings(max_examples=60)
 @given(cases())
 def test_fk_of_every_row_reproduces_the_pose(c: Case):
-    """Property 2: FK of every output row gives the requested pose back, to 1e-9 m and 1e-9 in
-    the rotation matrix entries; 1e-7 on 4-bar rows: the linkage closure assumes q5 = 0 while
-    the pose's |s5| is up to eps' (1e-9, or 1e-7 where P3 is in its window too, see
-    solver._Walker.wrist_eps), a residual of ~|s5| x the arm's reach."""
+    """Property 2: FK of every output row, 4-bar steps included, gives the requested pose back,
+    to 1e-9 m and 1e-9 in the rotation matrix entries (the 4-bar step solves q5 from the pose
+    and, next to the shoulder fold, fits q1 to the imposed q6 within the fold's band; where
+    the imposed q6 leaves the 2R only clamped at full stretch, the nearest closing q6)."""
     tr = solve(c.robot, c.T, c.opts())
     dp, dr = pose_error(fk(c.robot, tr.q), c.T)
-    lim = np.where(tr.fourbar, 1e-7, 1e-9)
-    assert np.all(dp <= lim), (_stats(c), dp.max(), int(np.argmax(dp / lim)))
-    assert np.all(dr <= lim), (_stats(c), dr.max(), int(np.argmax(dr / lim)))
+    assert np.all(dp <= 1e-9), (_stats(c), dp.max(), int(np.argmax(dp)), tr.fourbar.any())
+    assert np.all(dr <= 1e-9), (_stats(c), dr.max(), int(np.argmax(dr)), tr.fourbar.any())
 
 
 @settings(max_examples=60)
 @given(cases(exact=True, sets=("2", "23")))
 def test_fk_on_rows_exactly_at_the_wrist_singularity(c: Case):
     """Property 2 on paths with a sample exactly at q5 = 0 (measure zero in random paths, built
-    here on purpose): that row is a 4-bar step, its FK within 1e-7, every other row within
-    1e-9, and the path is continuous within the bound."""
+    here on purpose): that row is a 4-bar step, its FK within 1e-9 as every other row's, and
+    the path is continuous within the bound."""
     tr = solve(c.robot, c.T, c.opts())
     assert tr.fourbar[c.row], _stats(c)
     dp, dr = pose_error(fk(c.robot, tr.q), c.T)
-    lim = np.where(tr.fourbar, 1e-7, 1e-9)
-    assert np.all(dp <= lim) and np.all(dr <= lim), (_stats(c), dp.max(), dr.max())
+    assert np.all(dp <= 1e-9) and np.all(dr <= 1e-9), (_stats(c), dp.max(), dr.max())
     assert steps(tr.q).max() <= QD / FC * (1.0 + STEP_MARGIN), _stats(c)
 
 

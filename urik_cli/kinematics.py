@@ -322,6 +322,11 @@ def ik_branch(
         if refit.any():
             _fold_q1(robot, T, i, j, k, q, P, reason, refit)
             fix = refit if fix is None else fix | refit
+    else:  # Solve4Bar at the shoulder fold: q1 fitted to q6 (`_fit_q1`); the 2R may still clamp
+        refit = _fold_rows(e, reason, None)
+        if refit.any():
+            _fold_q1(robot, T, i, j, k, q, P, reason, refit, q6, e["rot_err"])
+            fix = refit
     if not trig:
         return q, P, reason
     # cos and sin of the six joints (..., 12) from what the solve already has
@@ -554,13 +559,14 @@ def _free_q6(robot: Robot, T, i, j, k, q, P, reason, fix) -> None:
     q[fix], P[fix], reason[fix] = qf, Pf, rf
 
 
-def _fold_q1(robot: Robot, T, i, j, k, q, P, reason, fix) -> None:
+def _fold_q1(robot: Robot, T, i, j, k, q, P, reason, fix, q6=None, rot=None) -> None:
     """Where the shoulder fold leaves q1 uncertain (`fold_width` > FOLD_FIT) and the planar 2R
     of eq. (10) came out clamped (at or past full stretch / fold), re-solve with q1 on a grid
     of the fold band (every member is the pose's q1 within the rounding of h2): an error
     delta of q1 moves the 2R's target by ~d4 delta (~1e-9 m), which no elbow at its own fold
-    absorbs. Keep the grid q1 nearest eq. (2)'s that closes the 2R unclamped, if one does
-    (in place)."""
+    absorbs. Keep the grid q1 nearest the current one that closes the 2R unclamped, if one
+    does (in place). With ``q6`` imposed (Solve4Bar, per row), a grid q1 must also keep the
+    rotation residual within 1e-12 of the current one, ``rot``."""
     shape = reason.shape
     Tb = np.broadcast_to(T, shape + (4, 4))[fix]
     ib, jb, kb = (np.broadcast_to(x, shape)[fix].astype(float)[:, None] for x in (i, j, k))
@@ -570,21 +576,23 @@ def _fold_q1(robot: Robot, T, i, j, k, q, P, reason, fix) -> None:
     r2 = p5x * p5x + p5y * p5y
     h2 = r2 - robot.d4 * robot.d4
     blo, bhi = _beta_band(h2, _h2_noise(robot, np.sqrt(r2)), robot.d4)
-    q1n = np.arctan2(p5y, p5x) + ib * np.arctan2(np.sqrt(np.maximum(h2, 0.0)), robot.d4) \
-        + 0.5 * math.pi
     # at the fold itself (h2 - sig <= 0) the sign of beta2 is rounding too: both branches of
     # q1 meet there, and the band is [-bhi, bhi]
     blo = np.where(blo > 0.0, blo, -bhi)
     g = np.arctan2(p5y, p5x) + 0.5 * math.pi + ib * (blo + _FOLD_GRID[None, :] * (bhi - blo))
-    e = _ik_terms(robot, E, ib, jb, kb, None, False, q1_in=g)
+    q6b = None if q6 is None else np.broadcast_to(q6, shape)[fix][:, None]
+    e = _ik_terms(robot, E, ib, jb, kb, q6b, False, q1_in=g)
     rg = np.broadcast_to(_reason(e), g.shape)
     m = np.broadcast_to(e["el_margin"], g.shape)
     qg = wrap_to_pi(np.stack(np.broadcast_arrays(*e["q"]), axis=-1))
     Pg = np.stack(np.broadcast_arrays(*e["P"]), axis=-1)
     closed = (rg == REASON_OK) & (m >= 0.0)
-    best = np.argmin(np.where(closed, np.abs(g - q1n), np.inf), axis=1)
-    rows = np.arange(Tb.shape[0])
+    if rot is not None:
+        rot0 = np.broadcast_to(rot, shape)[fix][:, None]
+        closed &= np.broadcast_to(e["rot_err"], g.shape) <= rot0 + 1e-12
     qf, Pf, rf = q[fix], P[fix], reason[fix]
+    best = np.argmin(np.where(closed, np.abs(wrap_to_pi(g - qf[:, :1])), np.inf), axis=1)
+    rows = np.arange(Tb.shape[0])
     ok = closed[rows, best]
     qf[ok], Pf[ok], rf[ok] = qg[rows, best][ok], Pg[rows, best][ok], REASON_OK
     q[fix], P[fix], reason[fix] = qf, Pf, rf

@@ -281,13 +281,16 @@ class _Walker:
         i, j, _ = ind
         ks = np.array([1.0, -1.0])
         q, P, r = ik_branch(self.robot, T06[None], i, j, ks, q6=q6)
-        if not (r == REASON_OK).any():
-            # the linkage does not close for this q6: take the nearest q6 that closes it
+        if not ((r == REASON_OK) & (P[:, 0] != 0.0)).any():
+            # the linkage does not close for this q6 (or only clamped at the elbow's fold,
+            # P1 = 0, within the reach tolerance: a residual up to 1e-8 m): take the nearest
+            # q6 that closes it
             q6c = _closing_q6(self.robot, T06, q[0, 0], float(q6))
-            if q6c is None:
-                return None, None, -1
-            q, P, r = ik_branch(self.robot, T06[None], i, j, ks, q6=q6c)
-            if not (r == REASON_OK).any():
+            qc, Pc, rc = (None, None, None) if q6c is None else ik_branch(
+                self.robot, T06[None], i, j, ks, q6=q6c)
+            if qc is not None and (rc == REASON_OK).any():
+                q, P, r = qc, Pc, rc
+            elif not (r == REASON_OK).any():
                 return None, None, -1
         ref = self.reference(n)
         d = np.linalg.norm(wrap_to_pi(q - ref), axis=1)
