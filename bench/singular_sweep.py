@@ -7,8 +7,9 @@ A pose is fk(q + d u) with q on the combination's sets (w: q5 = 0, e: q3 = 0, s:
 q2 solved) and u a random unit vector, d in {0, 1e-12, 1e-9, 1e-6}. A branch counts as
 *returned* when `ik` gives it reason 0 and FK within 1e-9 (m and rotation entries), as
 *reachable* when it is returned or `ik_branch` with one of 360 imposed q6 reproduces the pose
-within 1e-9 (the q6-free family). "worst" is the largest FK error over the branches `ik`
-returns with reason 0 (m / rotation entry, whichever is larger). Not a test.
+within 1e-9 m and the documented 1e-10 rad (`kinematics._REACH_TOL_RAD`; the q6-free family).
+"worst" is the largest FK error over the branches `ik` returns with reason 0 (m / rotation
+entry, whichever is larger). Not a test.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ COMBOS = {"ws": "wrist+shoulder", "we": "wrist+elbow", "se": "shoulder+elbow",
 DISTS = (0.0, 1e-12, 1e-9, 1e-6)
 GRID = np.linspace(-math.pi, math.pi, 360, endpoint=False)
 TOL = 1e-9
+ROT_TOL = 1e-10  # kinematics._REACH_TOL_RAD: what "reproduces the rotation" means for a witness
 
 
 def q2_on_shoulder_set(robot: Robot, q3: float, q4: float, near: float) -> float:
@@ -50,11 +52,15 @@ def singular_q(robot: Robot, combo: str, rng) -> np.ndarray:
     return q
 
 
-def fk_error(robot: Robot, q: np.ndarray, T: np.ndarray) -> np.ndarray:
+def fk_errors(robot: Robot, q: np.ndarray, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     F = fk(robot, q)
     dp = np.abs(F[..., :3, 3] - T[:3, 3]).max(-1)
     dr = np.abs(F[..., :3, :3] - T[:3, :3]).max((-1, -2))
-    return np.maximum(dp, dr)
+    return dp, dr
+
+
+def fk_error(robot: Robot, q: np.ndarray, T: np.ndarray) -> np.ndarray:
+    return np.maximum(*fk_errors(robot, q, T))
 
 
 def cell(robot: Robot, combo: str, d: float, n: int, rng) -> tuple[int, int, float]:
@@ -74,7 +80,8 @@ def cell(robot: Robot, combo: str, d: float, n: int, rng) -> tuple[int, int, flo
             if not w:
                 i, j, k = (int(x) for x in BRANCHES[b])
                 qg, _, rg = ik_branch(robot, T[None], i, j, k, q6=GRID)
-                w = bool(((rg == 0) & (fk_error(robot, qg, T) <= TOL)).any())
+                dp, dr = fk_errors(robot, qg, T)
+                w = bool(((rg == 0) & (dp <= TOL) & (dr <= ROT_TOL)).any())
             reach += w
             ret += bool(good[b])
     return ret, reach, worst

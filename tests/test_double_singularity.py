@@ -236,3 +236,33 @@ def test_fourbar_step_exactly_at_the_triple_point_closes_the_2r(name, select):
                       rate=[-1.0] * 6)
     tr, _ = _solve_and_check(robot, q, select)
     assert tr.fourbar[75]
+
+
+@pytest.mark.parametrize("name", ["ur3", "ur10e", "ur30"])
+def test_wrist_elbow_point_q6_is_moved_within_its_conditioning_to_close_the_2r(name):
+    """1e-9 from the wrist + elbow point, q6 of eq. (8) errs by ~eps / |s5| ~ 1e-7 rad, which
+    moves O4 by d5 x that past the elbow's full stretch (FK up to 8e-9 m before): q6 is moved
+    within 1e-12 / |s5| (rotation residual <= 1e-12) to where the 2R closes, and every
+    returned branch reproduces the pose within FK_TOL, clamped ones included."""
+    from urik_cli.kinematics import _ik_terms, pose_components
+    from urik_cli.stream import ik_scalar
+
+    robot = get_robot(name)
+    rng = np.random.default_rng(11)
+    moved = 0
+    for _ in range(40):
+        q = singular_joints(robot, "we", rng)
+        u = rng.normal(size=6)
+        T = fk(robot, q + 1e-9 * u / np.linalg.norm(u))
+        s = ik(robot, T)
+        err = fk_error(robot, s.q[0], T)
+        assert np.all(err[s.reason[0] == 0] <= FK_TOL), (err, s.reason[0])
+        for b in range(8):
+            i, j, k = (float(v) for v in BRANCHES[b])
+            e = _ik_terms(robot, pose_components(T), i, j, k, None, False)
+            moved += bool(s.reason[0, b] == 0 and float(e["el_margin"]) < 0.0
+                          and s.P[0, b, 0] != 0.0)
+            qs, _, rs = ik_scalar(robot, T, *BRANCHES[b])
+            assert rs == s.reason[0, b]
+            np.testing.assert_allclose(qs, s.q[0, b], rtol=0, atol=1e-6)
+    assert moved >= 5

@@ -91,6 +91,9 @@ _EPS = float(np.finfo(float).eps)
 _H2_ROUNDINGS = 8.0
 #: fold_width above which Solve4Bar fits q1 to the imposed q6 inside the fold band (`_fit_q1`)
 FOLD_FIT: Final = 64.0 * _EPS
+#: |s5| up to which `_near_q6` may move q6 to close a clamped 2R (w >= 1e-6 rad)
+_NEAR_Q6_S5: Final = 1e-6
+_NEAR_GRID = np.linspace(-1.0, 1.0, 65)
 _FOLD_GRID = np.linspace(0.0, 1.0, 33)  # points of the fold band tried by `_fold_q1`
 _Q6_GRID = np.linspace(-math.pi, math.pi, 360, endpoint=False)
 _TWO_PI = 2.0 * math.pi
@@ -318,9 +321,8 @@ def ik_branch(
             _free_q6(robot, T, i, j, k, q, P, reason, fix)
         else:
             fix = None
-        refit = _fold_rows(e, reason, fix)
-        if refit.any():
-            _fold_q1(robot, T, i, j, k, q, P, reason, refit)
+        refit = _refine_clamped(robot, T, i, j, k, q, P, reason, e, fix)
+        if refit is not None:
             fix = refit if fix is None else fix | refit
     else:  # Solve4Bar at the shoulder fold: q1 fitted to q6 (`_fit_q1`); the 2R may still clamp
         refit = _fold_rows(e, reason, None)
@@ -524,7 +526,7 @@ def _ik_terms(robot: Robot, E: FloatArray, i, j, k, q6, trig: bool = True, q1_in
     P3 = (a2 * c2 + a3 * c23 + d5 * s234) / abs(a2)
     e = {"q": (q1, q2, q3, q4, q5, q6), "P": (s3, s5, P3), "bad_sh": bad_sh,
          "bad_wr": bad_wr, "bad_el": bad_el, "exact_wrist": exact_wrist, "fold": fold,
-         "el_margin": np.minimum(one_minus_c3, one_plus_c3),
+         "el_margin": np.minimum(one_minus_c3, one_plus_c3), "h": h,
          "rot_err": np.hypot(A - s5 * c6, B + s5 * s6)}
     if trig:
         s23 = s2 * c3 + c2 * s3
@@ -598,6 +600,54 @@ def _fold_q1(robot: Robot, T, i, j, k, q, P, reason, fix, q6=None, rot=None) -> 
     q[fix], P[fix], reason[fix] = qf, Pf, rf
 
 
+def _near_q6(robot: Robot, T, i, j, k, q, P, reason, fix, h) -> None:
+    """Where |s5| = ``h`` is small and the planar 2R still came out clamped at its fold, q6 of
+    eq. (8) is re-chosen within w = min(pi, 1e-12 / |s5|) of it (the rotation moves by at most
+    |s5| w = 1e-12): O4 = O5 + d5 (s6 x6 + c6 y6) turns with q6 and an error of eq. (8)'s q6
+    (~eps / |s5|) pushes it past full stretch. Keep the grid q6 nearest eq. (8)'s that closes
+    the 2R unclamped, if one does (in place)."""
+    shape = reason.shape
+    Tb = np.broadcast_to(T, shape + (4, 4))[fix]
+    ib, jb, kb = (np.broadcast_to(x, shape)[fix].astype(float)[:, None] for x in (i, j, k))
+    qf, Pf, rf = q[fix], P[fix], reason[fix]
+    w = np.minimum(math.pi, 1e-12 / np.maximum(np.broadcast_to(h, shape)[fix], 1e-300))
+    g = qf[:, 5:6] + w[:, None] * _NEAR_GRID[None, :]
+    e = _ik_terms(robot, pose_components(Tb[:, None]), ib, jb, kb, g, False)
+    rg = np.broadcast_to(_reason(e), g.shape)
+    closed = (rg == REASON_OK) & (np.broadcast_to(e["el_margin"], g.shape) >= 0.0)
+    closed &= np.broadcast_to(e["rot_err"], g.shape) <= 1e-12
+    best = np.argmin(np.where(closed, np.abs(_NEAR_GRID)[None, :], np.inf), axis=1)
+    rows = np.arange(Tb.shape[0])
+    ok = closed[rows, best]
+    qg = wrap_to_pi(np.stack(np.broadcast_arrays(*e["q"]), axis=-1))
+    Pg = np.stack(np.broadcast_arrays(*e["P"]), axis=-1)
+    qf[ok], Pf[ok], rf[ok] = qg[rows, best][ok], Pg[rows, best][ok], REASON_OK
+    q[fix], P[fix], reason[fix] = qf, Pf, rf
+
+
+def _refine_clamped(robot: Robot, T, i, j, k, q, P, reason, e: dict, done):
+    """Re-solve, in place, the rows whose planar 2R came out clamped because an ill-conditioned
+    q1 (shoulder fold: `_fold_q1`) or q6 (|s5| <= _NEAR_Q6_S5: `_near_q6`) put its target past
+    full stretch; rows ``done`` (`_free_q6`) excepted. Returns the mask re-solved, or None."""
+    refit = _fold_rows(e, reason, done)
+    if refit.any():
+        _fold_q1(robot, T, i, j, k, q, P, reason, refit)
+    near = (np.broadcast_to(e["el_margin"] < 0.0, reason.shape)
+            & np.broadcast_to(e["h"] <= _NEAR_Q6_S5, reason.shape)
+            & ((reason == REASON_OK) | (reason == REASON_ELBOW)) & (P[..., 0] == 0.0))
+    if done is not None:
+        near &= ~done
+    if near.any():
+        _near_q6(robot, T, i, j, k, q, P, reason, near, e["h"])
+        refit = refit | near
+    return refit if refit.any() else None
+
+
+def _near_rows(e: dict) -> NDArray[np.bool_]:
+    """A superset of the rows `_near_q6` may re-solve (2R clamped, |s5| <= _NEAR_Q6_S5)."""
+    return (e["el_margin"] < 0.0) & (e["h"] <= _NEAR_Q6_S5) & (e["reason"] != REASON_SHOULDER)
+
+
 def _fold_rows(e: dict, reason, done) -> NDArray[np.bool_]:
     """Rows for `_fold_q1`: q1 uncertain at the shoulder fold, the 2R clamped, reachable or
     out of the elbow's reach only, not re-solved by `_free_q6` (``done``)."""
@@ -667,12 +717,11 @@ def ik_all(robot: Robot, T06: ArrayLike, trig: bool = False) -> tuple:
     if fix.any():
         _free_q6(robot, T[:, None], BRANCHES[:, 0], BRANCHES[:, 1], BRANCHES[:, 2], q, P, reason,
                  fix)
-    fe = {"fold": np.broadcast_to(e["fold"], (2, 2, 2, N)).reshape(8, N).T,
-          "el_margin": np.broadcast_to(e["el_margin"], (2, 2, 2, N)).reshape(8, N).T}
-    refit = _fold_rows(fe, reason, fix)
-    if refit.any():
-        _fold_q1(robot, T[:, None], BRANCHES[:, 0], BRANCHES[:, 1], BRANCHES[:, 2], q, P,
-                 reason, refit)
+    fe = {x: np.broadcast_to(e[x], (2, 2, 2, N)).reshape(8, N).T
+          for x in ("fold", "el_margin", "h")}
+    refit = _refine_clamped(robot, T[:, None], BRANCHES[:, 0], BRANCHES[:, 1], BRANCHES[:, 2],
+                            q, P, reason, fe, fix)
+    if refit is not None:
         fix = fix | refit
     if not trig:
         return q, P, reason
@@ -693,7 +742,7 @@ def ik_all_terms(robot: Robot, T06: ArrayLike) -> dict:
     N = T.shape[0]
     e = _all_terms(robot, T, True)
     if (e["exact_wrist"] & (e["reason"] == REASON_ELBOW)).any() or _fold_rows(
-            e, e["reason"], None).any():
+            e, e["reason"], None).any() or _near_rows(e).any():
         shape = (2, 2, 2, N)
         q, P, reason, CS = ik_all(robot, T, trig=True)
         cols = [a.transpose(2, 1, 0).reshape((a.shape[-1],) + shape) for a in (q, P, CS)]

@@ -36,8 +36,8 @@ from numpy.typing import NDArray
 from orjson import dumps as _dumps
 
 from .errors import PathFileError
-from .kinematics import _REACH_TOL_RAD as _TOL_RAD
 from .kinematics import (
+    _NEAR_Q6_S5,
     FOLD_FIT,
     REASON_OK,
     fold_width,
@@ -46,6 +46,7 @@ from .kinematics import (
     tool_matrix,
     wrap_angle,
 )
+from .kinematics import _REACH_TOL_RAD as _TOL_RAD
 from .paths import FAR_LIMIT, ORIENTATION_COLUMNS, ORTHO_FIX, ORTHO_REFUSE, _columns, _sniff
 from .report import EVENT_KINDS, JOINTS_HEADER
 from .robots import Robot
@@ -158,8 +159,9 @@ def _ik1(c: tuple[float, ...], m: Pose12, i: int, j: int, k: int, q6: float | No
         reason = 3
     else:
         reason = 0
-    if (omc < 0.0 or opc < 0.0) and free and reason in (0, 3) and _fold(c, r2, h2) > FOLD_FIT:
-        return None  # 2R clamped next to the shoulder fold: q1 re-fitted (`ik_branch`)
+    if (omc < 0.0 or opc < 0.0) and free and reason in (0, 3) and (
+            hAB <= _NEAR_Q6_S5 or _fold(c, r2, h2) > FOLD_FIT):
+        return None  # 2R clamped, q1 or q6 ill-conditioned: re-fitted by `ik_branch`
     omc = 0.0 if omc < 0.0 else (2.0 if omc > 2.0 else omc)
     opc = 0.0 if opc < 0.0 else (2.0 if opc > 2.0 else opc)
     q3 = k * 2.0 * _atan2(_sqrt(omc), _sqrt(opc))  # eq. (10), atan2 form
