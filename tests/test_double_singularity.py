@@ -266,3 +266,43 @@ def test_wrist_elbow_point_q6_is_moved_within_its_conditioning_to_close_the_2r(n
             assert rs == s.reason[0, b]
             np.testing.assert_allclose(qs, s.q[0, b], rtol=0, atol=1e-6)
     assert moved >= 5
+
+
+def _linear_path(robot, combo: str, d: float, rng):
+    """q(t) = q* + d u + v t (q* on the combination's sets, u normal to v, |v_h| = qdot_max/2),
+    300 samples at FC, t = 0 on sample 150: the sample there lies d from the point."""
+    qd = np.asarray(epsilon(robot, FC).qdot_max)
+    t = (np.arange(300) - 150) / FC
+    qs = singular_joints(robot, combo, rng)
+    v = 0.5 * qd * rng.choice([-1.0, 1.0], 6)
+    u = rng.normal(size=6)
+    u -= (u @ v) / (v @ v) * v
+    return qs + d * u / np.linalg.norm(u) + v * t[:, None]
+
+
+@pytest.mark.parametrize("combo", ["we"])
+def test_fourbar_step_keeps_the_sign_of_s5_on_linear_paths(combo):
+    """Linear joint paths through the wrist + elbow point (ur3, predicted selection; the wrist +
+    shoulder point is not here: its 4-bar rows can still leave ~2e-8 in rotation, the q1 fit
+    of `kinematics._fit_q1` clipped to the fold band): where the pose's s5 changed sign
+    inside eps', the 4-bar step takes q5 with the sign whose rotation residual is least
+    (not the current branch's j: an error of 2 |s5|, 1.6e-9 m here before) and the 2R's
+    clamped targets are closed: FK within 1e-9 on every row, no step over the bound, the
+    path's final branch."""
+    robot = get_robot("ur3")
+    rng = np.random.default_rng(1)
+    for d in (1e-9, 3e-9, 1e-8, 2e-8, 3e-8, 1e-7, 3e-7, 1e-6):
+        _solve_and_check_linear(robot, _linear_path(robot, combo, d, rng))
+
+
+def _solve_and_check_linear(robot, q):
+    from urik_cli.kinematics import classify
+    tol = epsilon(robot, FC)
+    idx = tuple(int(v) for v in classify(robot, q[:1])[0])
+    T = fk(robot, q)
+    tr = solve(robot, T, SolveOptions(tol=tol, start_indices=idx))
+    assert not tr.reason.any()
+    assert fk_error(robot, tr.q, T).max() <= FK_TOL, fk_error(robot, tr.q, T).max()
+    qd = np.asarray(tol.qdot_max)
+    assert (np.abs(np.diff(tr.q, axis=0)) / (qd / FC)).max() <= 1.0 + STEP_MARGIN
+    assert tuple(tr.indices[-1]) == tuple(classify(robot, q[-1:])[0])

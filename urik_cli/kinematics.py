@@ -91,9 +91,8 @@ _EPS = float(np.finfo(float).eps)
 _H2_ROUNDINGS = 8.0
 #: fold_width above which Solve4Bar fits q1 to the imposed q6 inside the fold band (`_fit_q1`)
 FOLD_FIT: Final = 64.0 * _EPS
-#: |s5| up to which `_near_q6` may move q6 to close a clamped 2R (w >= 1e-6 rad)
+#: |s5| up to which `_near_q6` may move q6 to close a clamped 2R (|dq6| up to 1e-6 rad)
 _NEAR_Q6_S5: Final = 1e-6
-_NEAR_GRID = np.linspace(-1.0, 1.0, 65)
 _FOLD_GRID = np.linspace(0.0, 1.0, 33)  # points of the fold band tried by `_fold_q1`
 _Q6_GRID = np.linspace(-math.pi, math.pi, 360, endpoint=False)
 _TWO_PI = 2.0 * math.pi
@@ -600,28 +599,54 @@ def _fold_q1(robot: Robot, T, i, j, k, q, P, reason, fix, q6=None, rot=None) -> 
     q[fix], P[fix], reason[fix] = qf, Pf, rf
 
 
+def _closing_q6(robot: Robot, T06: np.ndarray, q1: float, q6_est: float) -> float | None:
+    """At q5 = 0 the wrist point O4 = O5 + d5 (s6 x6 + c6 y6) moves on a circle as q6 turns;
+    the planar 2R of eq. (10) closes while |O4 - O1|^2 - d4^2 lies in [(a2-a3)^2, (a2+a3)^2].
+    Return the q6 nearest ``q6_est`` on the boundary that was crossed (alpha s6 + beta c6 =
+    gamma, solved in closed form), or None."""
+    x6, y6, z6, p = T06[:3, 0], T06[:3, 1], T06[:3, 2], T06[:3, 3]
+    c = p - robot.d6 * z6 - np.array([0.0, 0.0, robot.d1])
+    d5, d4 = robot.d5, robot.d4
+    al, be = float(c @ x6), float(c @ y6)
+    rho = math.hypot(al, be)
+    if rho < 1e-15:
+        return None
+    base = float(c @ c) + d5 * d5 - d4 * d4
+    best = None
+    for L in (abs(robot.a2 + robot.a3), abs(robot.a2 - robot.a3)):
+        g = (L * L - base) / (2.0 * d5)
+        ratio = max(-1.0, min(1.0, g / rho))
+        phi = math.atan2(al, be)
+        for sgn in (1.0, -1.0):
+            cand = phi + sgn * math.acos(ratio)
+            d = abs(math.remainder(cand - q6_est, 2 * math.pi))
+            if best is None or d < best[0]:
+                best = (d, cand)
+    return None if best is None else float(wrap_to_pi(best[1]))
+
+
 def _near_q6(robot: Robot, T, i, j, k, q, P, reason, fix, h) -> None:
     """Where |s5| = ``h`` is small and the planar 2R still came out clamped at its fold, q6 of
-    eq. (8) is re-chosen within w = min(pi, 1e-12 / |s5|) of it (the rotation moves by at most
-    |s5| w = 1e-12): O4 = O5 + d5 (s6 x6 + c6 y6) turns with q6 and an error of eq. (8)'s q6
-    (~eps / |s5|) pushes it past full stretch. Keep the grid q6 nearest eq. (8)'s that closes
-    the 2R unclamped, if one does (in place)."""
+    eq. (8) errs by ~eps / |s5|, and O4 = O5 + d5 (s6 x6 + c6 y6) turns with q6: an error that
+    pushes O4 past full stretch. Take instead the q6 nearest eq. (8)'s at which O4 is exactly
+    at the 2R's reach boundary (`_closing_q6`, closed form), if the rotation moves by at most
+    1e-12 there (|s5| |dq6| <= 1e-12) and the 2R closes to within 1e-14 (in place)."""
     shape = reason.shape
     Tb = np.broadcast_to(T, shape + (4, 4))[fix]
-    ib, jb, kb = (np.broadcast_to(x, shape)[fix].astype(float)[:, None] for x in (i, j, k))
+    ib, jb, kb = (np.broadcast_to(x, shape)[fix].astype(float) for x in (i, j, k))
     qf, Pf, rf = q[fix], P[fix], reason[fix]
-    w = np.minimum(math.pi, 1e-12 / np.maximum(np.broadcast_to(h, shape)[fix], 1e-300))
-    g = qf[:, 5:6] + w[:, None] * _NEAR_GRID[None, :]
-    e = _ik_terms(robot, pose_components(Tb[:, None]), ib, jb, kb, g, False)
-    rg = np.broadcast_to(_reason(e), g.shape)
-    closed = (rg == REASON_OK) & (np.broadcast_to(e["el_margin"], g.shape) >= 0.0)
-    closed &= np.broadcast_to(e["rot_err"], g.shape) <= 1e-12
-    best = np.argmin(np.where(closed, np.abs(_NEAR_GRID)[None, :], np.inf), axis=1)
-    rows = np.arange(Tb.shape[0])
-    ok = closed[rows, best]
-    qg = wrap_to_pi(np.stack(np.broadcast_arrays(*e["q"]), axis=-1))
-    Pg = np.stack(np.broadcast_arrays(*e["P"]), axis=-1)
-    qf[ok], Pf[ok], rf[ok] = qg[rows, best][ok], Pg[rows, best][ok], REASON_OK
+    hb = np.broadcast_to(h, shape)[fix]
+    for n in range(Tb.shape[0]):
+        q6c = _closing_q6(robot, Tb[n], float(qf[n, 0]), float(qf[n, 5]))
+        if q6c is None or hb[n] * abs(math.remainder(q6c - qf[n, 5], _TWO_PI)) > 1e-12:
+            continue
+        e = _ik_terms(robot, pose_components(Tb[n]), ib[n], jb[n], kb[n], q6c, False)
+        if int(_reason(e)) != REASON_OK or float(e["el_margin"]) < -1e-14 \
+                or float(e["rot_err"]) > 1e-12:
+            continue
+        qf[n] = wrap_to_pi(np.array([float(x) for x in e["q"]]))
+        Pf[n] = [float(x) for x in e["P"]]
+        rf[n] = REASON_OK
     q[fix], P[fix], reason[fix] = qf, Pf, rf
 
 

@@ -20,8 +20,10 @@ from .errors import OptionError
 from .kinematics import (
     BRANCHES,
     REASON_OK,
+    _closing_q6,
     branch_index,
     classify,
+    fk,
     ik_all,
     ik_all_terms,
     ik_branch,
@@ -270,59 +272,43 @@ class _Walker:
         return best
 
     def fourbar(self, n: int, T06: np.ndarray, ind: tuple[int, int, int]
-                ) -> tuple[np.ndarray | None, np.ndarray | None, int]:
+                ) -> tuple[np.ndarray | None, np.ndarray | None, tuple[int, int, int]]:
         """Alg. 1 lines 10-13: q6 extrapolated from the last M samples, q2, q3, q4 from the
-        closure of the 4-bar (both elbow solutions), the one nearest the reference kept."""
+        closure of the 4-bar (both elbow solutions), the one nearest the reference kept.
+        q5 keeps the pose's |s5| (up to eps', which the shoulder fold widens, `fourbar_eps`),
+        on both signs j: the sign whose rotation residual is least (within 1e-12) is kept, so
+        a pose whose s5 changed sign is not reproduced with q5 of the wrong sign (an error of
+        2 |s5|). Returns (q, P, (i, j, k)) or (None, None, ind)."""
         M = self.opts.history
         if n < 2:
-            return None, None, -1  # no history: fall back to the regular candidates
+            return None, None, ind  # no history: fall back to the regular candidates
         m = min(M, n)
         q6 = _extrapolate(self.q_out[n - m:n, 5])
         i, j, _ = ind
-        ks = np.array([1.0, -1.0])
-        q, P, r = ik_branch(self.robot, T06[None], i, j, ks, q6=q6)
+        js = np.array([j, j, -j, -j], dtype=float)
+        ks = np.array([1.0, -1.0, 1.0, -1.0])
+        q, P, r = ik_branch(self.robot, T06[None], i, js, ks, q6=q6)
         if not ((r == REASON_OK) & (P[:, 0] != 0.0)).any():
             # the linkage does not close for this q6 (or only clamped at the elbow's fold,
             # P1 = 0, within the reach tolerance: a residual up to 1e-8 m): take the nearest
             # q6 that closes it
             q6c = _closing_q6(self.robot, T06, q[0, 0], float(q6))
             qc, Pc, rc = (None, None, None) if q6c is None else ik_branch(
-                self.robot, T06[None], i, j, ks, q6=q6c)
+                self.robot, T06[None], i, js, ks, q6=q6c)
             if qc is not None and (rc == REASON_OK).any():
                 q, P, r = qc, Pc, rc
             elif not (r == REASON_OK).any():
-                return None, None, -1
+                return None, None, ind
+        ok = r == REASON_OK
+        if ok.any():
+            rot = np.abs(fk(self.robot, q)[:, :3, :3] - T06[:3, :3]).max(axis=(1, 2))
+            ok &= rot <= rot[ok].min() + 1e-12
+        else:
+            ok = np.ones_like(ok)
         ref = self.reference(n)
-        d = np.linalg.norm(wrap_to_pi(q - ref), axis=1)
-        d = np.where(r == REASON_OK, d, np.inf) if (r == REASON_OK).any() else d
+        d = np.where(ok, np.linalg.norm(wrap_to_pi(q - ref), axis=1), np.inf)
         b = int(np.argmin(d))
-        return q[b], P[b], int(ks[b])
-
-
-def _closing_q6(robot: Robot, T06: np.ndarray, q1: float, q6_est: float) -> float | None:
-    """At q5 = 0 the wrist point O4 = O5 + d5 (s6 x6 + c6 y6) moves on a circle as q6 turns;
-    the planar 2R of eq. (10) closes while |O4 - O1|^2 - d4^2 lies in [(a2-a3)^2, (a2+a3)^2].
-    Return the q6 nearest ``q6_est`` on the boundary that was crossed (alpha s6 + beta c6 =
-    gamma, solved in closed form), or None."""
-    x6, y6, z6, p = T06[:3, 0], T06[:3, 1], T06[:3, 2], T06[:3, 3]
-    c = p - robot.d6 * z6 - np.array([0.0, 0.0, robot.d1])
-    d5, d4 = robot.d5, robot.d4
-    al, be = float(c @ x6), float(c @ y6)
-    rho = math.hypot(al, be)
-    if rho < 1e-15:
-        return None
-    base = float(c @ c) + d5 * d5 - d4 * d4
-    best = None
-    for L in (abs(robot.a2 + robot.a3), abs(robot.a2 - robot.a3)):
-        g = (L * L - base) / (2.0 * d5)
-        ratio = max(-1.0, min(1.0, g / rho))
-        phi = math.atan2(al, be)
-        for sgn in (1.0, -1.0):
-            cand = phi + sgn * math.acos(ratio)
-            d = abs(math.remainder(cand - q6_est, 2 * math.pi))
-            if best is None or d < best[0]:
-                best = (d, cand)
-    return None if best is None else float(wrap_to_pi(best[1]))
+        return q[b], P[b], (i, int(js[b]), int(ks[b]))
 
 
 def _regular_mask(P: np.ndarray, reason: np.ndarray, eps: np.ndarray) -> np.ndarray:
@@ -365,12 +351,12 @@ def _solve_switch(robot: Robot, T06: np.ndarray, start: tuple[int, int, int], op
                     break
                 row = n + s
                 if abs(Pi[1]) < walker.wrist_eps(Pi):
-                    qf, Pf, kf = walker.fourbar(row, T06[row], cur)
+                    qf, Pf, ind4 = walker.fourbar(row, T06[row], cur)
                     if qf is not None:
                         q_out[row], P_out[row] = qf, Pf
                         reason_out[row] = REASON_OK
                         fb_out[row] = True
-                        cur = (cur[0], cur[1], kf)
+                        cur = ind4
                         ind_out[row] = cur
                         continue
                 rows = _rows_for(cur, P8l[s], r8l[s], eps)
@@ -577,10 +563,10 @@ def solve_reference(robot: Robot, T: ArrayLike, opts: SolveOptions,
             else:
                 best = None
                 if abs(Pi[1]) < walker.wrist_eps(Pi):
-                    qf, Pf, kf = walker.fourbar(n, T06[n], cur)
+                    qf, Pf, ind4 = walker.fourbar(n, T06[n], cur)
                     if qf is not None:
                         q_w[n], P[n], reason[n], fb[n] = qf, Pf, REASON_OK, True
-                        cur = (cur[0], cur[1], kf)
+                        cur = ind4
                         ind[n] = cur
                         continue
                 rows = _rows_for(cur, P8, r8, eps)

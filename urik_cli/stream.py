@@ -264,10 +264,9 @@ class OnlineSolver:
             self._buf[:idx] = self._past[-idx:]
         w = self._walker
         if r == REASON_OK and abs(P[1]) < w.wrist_eps(P):
-            qf, Pf, kf = w.fourbar(idx, _matrix(m), cur)
+            qf, Pf, ind4 = w.fourbar(idx, _matrix(m), cur)
             if qf is not None:
-                return (tuple(qf.tolist()), tuple(Pf.tolist()), REASON_OK,
-                        (cur[0], cur[1], kf), True)
+                return tuple(qf.tolist()), tuple(Pf.tolist()), REASON_OK, ind4, True
         sols = [self._ik(m, b[0], b[1], b[2], True) for b in _BRANCH_TUPLES]
         q8 = np.array([s[0] for s in sols])
         P8 = np.array([s[1] for s in sols])
