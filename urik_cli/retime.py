@@ -41,6 +41,7 @@ buys nothing here.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -66,7 +67,9 @@ _STILL = 1e-12  # a step moving less than this [m or rad] does not move (in that
 _MARGIN = 0.98  # planning margin on both limits; the sampled check removes what is left
 _REFINE = 0.25  # grid step: no joint moves more than this fraction of qdot_max/f_c
 _MAX_GRID = 4_000_000
-_ITER = 8
+_CUT_LEVELS = 24  # grid nodes at cut +- 2^-l rows, l = 1..24
+_MAX_SPLIT = 64  # at most this many grid steps per input row (a jump is not refined away)
+_ITER = 16
 
 
 def _spline_second(y: F) -> F:
@@ -136,14 +139,15 @@ class _Piece:
 class PathSpline:
     """C2 interpolation X(s) of poses T (N, 4, 4), s in [0, N-1] (see module docstring).
 
-    ``cuts``: rows where one piece ends and the next starts (kinks of the path)."""
+    ``cuts``: rows where one piece ends and the next starts (kinks of the path; the argument
+    adds to those found by `_cuts`)."""
 
-    def __init__(self, T: F) -> None:
+    def __init__(self, T: F, cuts: list[int] | None = None) -> None:
         T = np.asarray(T, dtype=float)
         self.T = T
         N = T.shape[0]
         self.N = N
-        self.cuts = _cuts(T)
+        self.cuts = np.union1d(_cuts(T), np.asarray(cuts or [], dtype=np.intp)).astype(np.intp)
         bounds = [0, *self.cuts.tolist(), N - 1]
         self.pieces: list[_Piece] = []
         self.piece_of = np.zeros(max(N - 1, 1), dtype=np.intp)  # interval k -> piece index
@@ -381,33 +385,42 @@ class RetimeResult:
     info: dict[str, Any] = field(default_factory=dict)
 
 
-def _grid(spline: PathSpline, robot: Robot, opts: SolveOptions, tool, step: F
+def _grid(spline: PathSpline, solve_at: Callable[[F, F], Trajectory], step: F
           ) -> tuple[F, F, Trajectory]:
     """Grid in s (input rows, refined where a joint moves more than ``step`` per grid step)
     and the joints on it."""
     N = spline.N
     s = np.arange(N, dtype=float)
-    traj = solve(robot, spline.T, opts, tool)
-    for _ in range(3):
+    c = spline.cuts.astype(float)
+    if c.size:  # geometric refinement towards each cut: a kink may be a square-root cusp
+        g = 2.0 ** -np.arange(1, _CUT_LEVELS + 1)
+        s = np.union1d(s, np.clip((c[:, None] + np.concatenate([g, -g])[None]).ravel(),
+                                  0.0, N - 1))
+    traj = solve_at(spline(s), s)
+    for _ in range(8):
         dq = np.abs(np.diff(traj.q, axis=0))
         m = np.ceil((dq / step).max(axis=1)).astype(np.int64) if dq.size else np.zeros(0, int)
-        m = np.maximum(m, 1)
-        if (m <= 1).all() or s.size * 2 > _MAX_GRID:
+        m = np.clip(m, 1, _MAX_SPLIT)
+        if (m <= 1).all() or s.size + int(m.sum()) > min(_MAX_GRID, 16 * spline.N + 1000):
             break
-        m = np.minimum(m, max(1, _MAX_GRID // max(s.size, 1)))
         reps = np.repeat(np.arange(s.size - 1), m)
         off = np.arange(reps.size) - np.repeat(np.cumsum(m) - m, m)
         s_new = np.concatenate([s[reps] + (s[reps + 1] - s[reps]) * off / m[reps], s[-1:]])
         s = s_new
-        traj = solve(robot, spline(s), opts, tool)
+        traj = solve_at(spline(s), s)
     return s, traj.q, traj
 
 
 def retime(robot: Robot, T: F, t: F, opts: SolveOptions, tool=None, *, fc: float,
-           qdot_max: F, qddot_max: F, mode: str = "requested") -> RetimeResult:
+           qdot_max: F, qddot_max: F, mode: str = "requested",
+           solve_at: Callable[[F, F], Trajectory] | None = None,
+           cuts: list[int] | None = None) -> RetimeResult:
     """Retime the path T (N, 4, 4) requested at times t (N,) [s] within qdot_max, qddot_max
     (6,) [rad/s, rad/s^2] at f_c [Hz]: see the module docstring. ``mode``: "requested" (never
-    faster than the requested path speed) or "optimal" (fastest within the limits)."""
+    faster than the requested path speed) or "optimal" (fastest within the limits).
+    ``solve_at(T, s)`` solves poses T at path positions s (default: `solve` with ``opts``;
+    `urik_cli.deviation.DeviatedPath.solve` for a deviated path); ``cuts``: rows where the
+    path has a kink besides those `PathSpline` finds (`DeviatedPath.cut_rows`)."""
     if mode not in MODES:
         raise OptionError(f"unknown retime mode '{mode}'", fix=f"use one of {', '.join(MODES)}")
     qd = np.asarray(qdot_max, dtype=float)
@@ -417,11 +430,14 @@ def retime(robot: Robot, T: F, t: F, opts: SolveOptions, tool=None, *, fc: float
     T = np.asarray(T, dtype=float)
     t = np.asarray(t, dtype=float)
     N = T.shape[0]
-    spline = PathSpline(T)
+    if solve_at is None:
+        def solve_at(Tx: F, sx: F) -> Trajectory:
+            return solve(robot, Tx, opts, tool)
+    spline = PathSpline(T, cuts)
     if N < 2:
-        traj = solve(robot, T, opts, tool)
+        traj = solve_at(T, np.zeros(N))
         return RetimeResult(np.zeros(N), T, np.zeros(N), traj, {})
-    s, q, gtraj = _grid(spline, robot, opts, tool, _REFINE * qd / fc)
+    s, q, gtraj = _grid(spline, solve_at, _REFINE * qd / fc)
     cut_nodes = np.isin(s, spline.cuts.astype(float))
     d1, d2, D = _derivatives(s, q, cut_nodes)
     # the requested path speed [rows/s] on each input interval, at the nodes
@@ -442,7 +458,7 @@ def retime(robot: Robot, T: F, t: F, opts: SolveOptions, tool=None, *, fc: float
         x, mvc = phase_plane(s, d1, d2, _MARGIN * qd, _MARGIN * qdd, cap)
         sn, dur = _resample(s, x, fc)
         Tn = spline(sn)
-        traj = solve(robot, Tn, opts, tool)
+        traj = solve_at(Tn, sn)
         sp, ac = sampled_limits(traj.q, fc)
         rs, ra = sp / qd, ac / qdd
         bad_s = np.flatnonzero(rs.max(axis=1) > 1.0)
@@ -452,11 +468,16 @@ def retime(robot: Robot, T: F, t: F, opts: SolveOptions, tool=None, *, fc: float
             break
         # cap the grid's speed around each offending sample (steps n -> n+1 of the rest-padded
         # rows: step m joins rows m-1 and m; acceleration row m is at row m-1)
+        # the window widens with each round: a violation between two grid nodes is capped
+        # through the nodes around it
         sp_ext = np.concatenate([sn[:1], sn, sn[-1:]])
+        w = 2 + 2 * it
         for rows, ratio, power in ((bad_s, rs, 2.0), (bad_a, ra, 1.0)):
             for m in rows.tolist():
-                lo, hi = sp_ext[max(m - 1, 0)], sp_ext[min(m + 2, sp_ext.size - 1)]
+                lo, hi = sp_ext[max(m - w, 0)], sp_ext[min(m + w, sp_ext.size - 1)]
                 sel = (s >= lo) & (s <= hi)
+                if not sel.any():
+                    sel[np.clip(np.searchsorted(s, lo) + np.array([-1, 0]), 0, s.size - 1)] = True
                 f = (0.97 / float(ratio[m].max())) ** power
                 cap[sel] = np.minimum(cap[sel], x[sel] * f)
     t_out = np.arange(sn.size) / fc
