@@ -216,6 +216,8 @@ def solve(
     urscript: Annotated[bool, typer.Option("--urscript", help="Also write program.script.")] = False,
     plot: Annotated[bool, typer.Option("--plot", help="Also write PNG figures.")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Only the verdict line.")] = False,
+    retime: Annotated[str | None, typer.Option("--retime", help="Retime within the joint speed and acceleration limits: requested (never faster than requested; the default when the flag is given bare) or optimal (fastest).")] = None,
+    max_deviation: Annotated[float | None, typer.Option("--max-deviation", help="Replace a pose out of reach by at most D (metres; mm with --units mm) with the nearest reachable one of the same orientation.")] = None,
 ) -> None:
     """Solve pose paths into joint trajectories: joints.csv, report.json (+ program.script)."""
     from . import render
@@ -234,7 +236,7 @@ def solve(
         eps_wrist=eps_wrist, start_indices=_indices(start_indices),
         start_q=_floats(start_q, "--start-q", 6, "0,-1.57,1.57,-1.57,-1.57,0"),
         tool=_tool(tool),
-        units=units, angles=angles, history=history,
+        units=units, angles=angles, history=history, retime=retime, max_deviation=max_deviation,
     )
     console = _console()
     worst = 0
@@ -415,9 +417,21 @@ def _parser_exceptions() -> tuple[type, type]:
     return ClickException, Abort
 
 
+def _bare_retime(argv: list[str]) -> list[str]:
+    """``--retime`` without a mode means ``--retime requested`` (click has no optional option
+    values)."""
+    out = []
+    for n, a in enumerate(argv):
+        out.append(a)
+        if a == "--retime" and (n + 1 == len(argv) or argv[n + 1] not in ("requested", "optimal")):
+            out.append("requested")
+    return out
+
+
 def main(argv: list[str] | None = None) -> None:
     """Console entry point: user errors -> one line on stderr and exit code 2 (or 1)."""
     debug = "--debug" in (argv if argv is not None else sys.argv[1:])
+    argv = _bare_retime(list(argv if argv is not None else sys.argv[1:]))
     try:
         rc = app(args=argv, standalone_mode=False)
     except UrikError as e:

@@ -18,10 +18,12 @@ __all__ = ["HEADER", "EVENT_KINDS", "JointFile", "read_joint_file", "read_report
 #: The exact header line of ``joints.csv``.
 HEADER = "step,t,q1,q2,q3,q4,q5,q6,i,j,k,P1,P2,P3,event"
 COLUMNS = tuple(HEADER.split(","))
+#: The header with --retime: a column ``s`` (path position, input-row units) after ``t``.
+HEADER_S = HEADER.replace("step,t,", "step,t,s,", 1)
 #: Event kinds a row may carry (``|``-joined in the ``event`` column).
 EVENT_KINDS = frozenset({
     "singular_enter", "singular_leave", "branch_switch", "fourbar", "unreachable", "jump",
-    "speed_limit", "joint_limit",
+    "speed_limit", "joint_limit", "deviated",
 })
 _N_NUM = 14  # step .. P3
 
@@ -127,13 +129,16 @@ def read_joint_file(path: str | Path) -> JointFile:
     events: list[str] = []
     with f:
         head = _ascii(p, [_strip_eol(f.readline())], 1)[0]
-        if head != HEADER:
+        if head not in (HEADER, HEADER_S):
             raise InputError(f"header is {head[:80]!r}", where=f"{p}:1",
                              fix=f"the first line must be exactly {HEADER}")
+        with_s = head == HEADER_S
         n = 0
         t_prev = None
         while block := f.readlines(_BLOCK_BYTES):
             lines = [_strip_eol(ln) for ln in block]
+            if with_s:  # the s column is for tracing rows to the input; not read here
+                lines = [_drop_third(ln) for ln in lines]
             num, ev = _parse_block(p, lines, n + 2)
             _check_rows(p, num, ev, n, t_prev)
             parts.append((num[:, 1].copy(), num[:, 2:8].copy(), num[:, 8:11].astype(np.int64),
@@ -149,6 +154,13 @@ def read_joint_file(path: str | Path) -> JointFile:
 
 
 _BLOCK_BYTES = 4 << 20  # lines per block of `read_joint_file`: ~20,000 joints.csv rows
+
+
+def _drop_third(line: bytes) -> bytes:
+    """A joints.csv line without its third field (``s``)."""
+    a = line.find(b",", line.find(b",") + 1)
+    b = line.find(b",", a + 1)
+    return line if a < 0 or b < 0 else line[:a] + line[b:]
 
 
 def _strip_eol(line: bytes) -> bytes:

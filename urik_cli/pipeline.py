@@ -41,6 +41,10 @@ class SolveRequest:
     units: str = "m"
     angles: str = "rad"
     history: int = 2
+    #: None: the requested timing; "requested" / "optimal": `urik_cli.retime` (--retime)
+    retime: str | None = None
+    #: --max-deviation [m] (`urik_cli.deviation`); None: never deviate
+    max_deviation: float | None = None
 
 
 @dataclass(frozen=True)
@@ -57,6 +61,8 @@ class SolveRun:
     analysis: Analysis
     report: dict[str, Any]
     notes: tuple[str, ...] = field(default=())
+    #: path position per output row (input-row units), with --retime only
+    s: np.ndarray | None = None
 
     @property
     def exit_code(self) -> int:
@@ -113,14 +119,80 @@ def solve_path(path: str | Path, req: SolveRequest,
     T, t = pp.T, pp.t
     if T.shape[0] == 0:
         raise InputError("the path has no poses", where=str(path))
-    traj = solve(robot, T, opts, tool)
+    if req.retime is None and req.max_deviation is None:
+        traj = solve(robot, T, opts, tool)
+        stage("solved")
+        _check_all_unreachable(path, traj, req)
+        an = analyse(robot, T, t, traj, tol, tool)
+        stage("analysed")
+        report = build_report(robot, traj, an, tol, source=str(path), t=t, tool=tool,
+                              notes=tuple(notes))
+        return SolveRun(path, robot, tol, T, t, tool, traj, an, report, tuple(notes))
+    return _solve_adapted(path, req, robot, tol, opts, T, t, tool, notes, stage)
+
+
+def _solve_adapted(path: Path, req: SolveRequest, robot: Robot, tol: Tolerances,
+                   opts: SolveOptions, T: np.ndarray, t: np.ndarray, tool, notes: list[str],
+                   stage: Callable[[str], None]) -> SolveRun:
+    """`solve_path` with --max-deviation (`urik_cli.deviation`) and/or --retime
+    (`urik_cli.retime`): report gains ``deviation`` / ``retime``, joints.csv a column ``s``."""
+    from .deviation import deviate
+    from .retime import retime
+
+    dev = None
+    s_out = None
+    if req.max_deviation is not None:
+        D = req.max_deviation * (1e-3 if req.units == "mm" else 1.0)
+        dev = deviate(robot, T, tool, D)
+        T = dev.T
+
+    def solve_at(Tx: np.ndarray, sx: np.ndarray) -> Trajectory:
+        if dev is None:
+            return solve(robot, Tx, opts, tool)
+        return dev.solve(robot, Tx, sx, opts, tool)
+
+    info = None
+    if req.retime is not None:
+        res = retime(robot, T, t, opts, tool, fc=tol.fc, qdot_max=np.asarray(tol.qdot_max),
+                     qddot_max=robot.accels, mode=req.retime, solve_at=solve_at,
+                     cuts=dev.cut_rows() if dev is not None else None)
+        T, t, traj, s_out, info = res.T, res.t, res.traj, res.s, res.info
+    else:
+        traj = solve_at(T, np.arange(T.shape[0], dtype=float))
     stage("solved")
     _check_all_unreachable(path, traj, req)
     an = analyse(robot, T, t, traj, tol, tool)
     stage("analysed")
+    if dev is not None and dev.ranges:
+        rows = None
+        if s_out is not None:  # input row -> first output row at or after it
+            rows = np.minimum(np.searchsorted(s_out, np.arange(dev.T.shape[0])),
+                              s_out.size - 1)
+        an = _with_events(an, t, dev.events(rows))
     report = build_report(robot, traj, an, tol, source=str(path), t=t, tool=tool,
                           notes=tuple(notes))
-    return SolveRun(path, robot, tol, T, t, tool, traj, an, report, tuple(notes))
+    if dev is not None:
+        report["counts"]["deviated"] = len(dev.ranges)
+        report["deviation"] = dev.summary()
+    if info is not None:
+        report["retime"] = info
+    return SolveRun(path, robot, tol, T, t, tool, traj, an, report, tuple(notes), s_out)
+
+
+def _with_events(an: Analysis, t: np.ndarray, extra: list[dict[str, Any]]) -> Analysis:
+    """The analysis with ``deviated`` events added (events and the rows' event cells)."""
+    from dataclasses import replace
+
+    row_events = list(an.row_events)
+    events = list(an.events)
+    for e in extra:
+        e = {"step": e["step"], "t": float(t[e["step"]]), **{k: v for k, v in e.items()
+                                                             if k != "step"}}
+        events.append(e)
+        for n in range(e["step"], e["end"] + 1):
+            row_events[n] = "|".join(x for x in (row_events[n], "deviated") if x)
+    events.sort(key=lambda e: e["step"])
+    return replace(an, events=events, row_events=row_events)
 
 
 def _check_all_unreachable(path: Path, traj: Trajectory, req: SolveRequest) -> None:
@@ -140,9 +212,32 @@ def write_run(run: SolveRun, out_dir: Path, extra: dict[Path, str | bytes] | Non
     atomic set."""
     ensure_dir(out_dir)
     files: dict[Path, Any] = {
-        out_dir / "joints.csv": joints_csv_chunks(run.t, run.traj, run.analysis.row_events),
+        out_dir / "joints.csv": joints_csv_chunks(run.t, run.traj, run.analysis.row_events)
+        if run.s is None else _with_s(joints_csv_chunks(run.t, run.traj, run.analysis.row_events),
+                                      run.s),
         out_dir / "report.json": report_json_text(run.report),
     }
     if extra:
         files.update(extra)
     return write_files(files)
+
+
+def _with_s(chunks, s: np.ndarray):
+    """joints.csv text chunks with a column ``s`` after ``t`` (--retime): the path position of
+    each row in input-row units."""
+    import orjson
+
+    it = iter(chunks)
+    head = next(it)
+    yield head.replace("step,t,", "step,t,s,", 1)
+    n = 0
+    for chunk in it:
+        lines = chunk.split("\n")[:-1]
+        sv = orjson.dumps(s[n:n + len(lines)], option=orjson.OPT_SERIALIZE_NUMPY
+                          ).decode()[1:-1].split(",")
+        out = []
+        for line, x in zip(lines, sv):
+            a = line.index(",", line.index(",") + 1)
+            out.append(f"{line[:a]},{x}{line[a:]}\n")
+        n += len(lines)
+        yield "".join(out)
