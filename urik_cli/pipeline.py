@@ -169,6 +169,12 @@ def _solve_adapted(path: Path, req: SolveRequest, robot: Robot, tol: Tolerances,
             rows = np.minimum(np.searchsorted(s_out, np.arange(dev.T.shape[0])),
                               s_out.size - 1)
         an = _with_events(an, t, dev.events(rows))
+    if info is not None and not info["limits_ok"]:
+        from dataclasses import replace
+
+        an = replace(an, violations=[*an.violations, "the retimed path still exceeds a joint "
+                                     "speed or acceleration limit (see retime.max_joint_speed / "
+                                     "max_joint_accel)"])
     report = build_report(robot, traj, an, tol, source=str(path), t=t, tool=tool,
                           notes=tuple(notes))
     if dev is not None:
