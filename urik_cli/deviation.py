@@ -51,11 +51,18 @@ class DeviatedPath:
     beyond: int = 0
 
     def events(self, rows: NDArray[np.int64] | None = None) -> list[dict]:
-        """One ``deviated`` event per range (step = first output row; ``rows`` maps input rows
-        to output rows when the path was resampled)."""
+        """One ``deviated`` event per range. ``rows[k]``: the last output row at or before
+        input row k when the path was resampled; the event then spans the output rows strictly
+        between input rows a - 1 and b + 1 (the chords from the path to the range lie off the
+        path by at most the range's largest distance)."""
         out = []
+        last = self.T.shape[0] - 1
         for a, b, kd in self.ranges:
-            ra, rb = (a, b) if rows is None else (int(rows[a]), int(rows[b]))
+            if rows is None:
+                ra, rb = a, b
+            else:
+                ra = int(rows[a - 1]) + 1 if a > 0 else 0
+                rb = int(rows[b + 1]) - (1 if b + 1 <= last else 0) if b < last else int(rows[-1])
             out.append({"step": ra, "kind": "deviated", "end": rb, "input_rows": [a, b],
                         "count": b - a + 1, "reason": _KIND_TEXT[kd],
                         "max_distance": float(self.distance[a:b + 1].max())})

@@ -165,9 +165,8 @@ def _solve_adapted(path: Path, req: SolveRequest, robot: Robot, tol: Tolerances,
     stage("analysed")
     if dev is not None and dev.ranges:
         rows = None
-        if s_out is not None:  # input row -> first output row at or after it
-            rows = np.minimum(np.searchsorted(s_out, np.arange(dev.T.shape[0])),
-                              s_out.size - 1)
+        if s_out is not None:
+            rows = np.searchsorted(s_out, np.arange(dev.T.shape[0]), side="right") - 1
         an = _with_events(an, t, dev.events(rows))
     if info is not None and not info["limits_ok"]:
         from dataclasses import replace

@@ -70,6 +70,7 @@ _MAX_GRID = 4_000_000
 _CUT_LEVELS = 24  # grid nodes at cut +- 2^-l rows, l = 1..24
 _MAX_SPLIT = 64  # at most this many grid steps per input row (a jump is not refined away)
 _ITER = 16
+_X_MAX = 1e12  # largest sdot^2 [(rows/s)^2] the pass works with
 
 
 def _spline_second(y: F) -> F:
@@ -311,8 +312,9 @@ def phase_plane(s: F, d1: F, d2: F, qdot_max: F, qddot_max: F, x_cap: F | None =
         mvc = np.minimum(mvc, lim.reshape(M, -1).min(axis=1))
     if x_cap is not None:
         mvc = np.minimum(mvc, x_cap)
-    mvc = np.maximum(mvc, 0.0)
-    c = np.where(zero, np.inf, qddot_max / np.where(zero, 1.0, aa))
+    # (a path that does not move a joint is not infinitely fast: 1e6 rows/s is beyond any use)
+    mvc = np.clip(mvc, 0.0, _X_MAX)
+    c = np.where(zero, _X_MAX, qddot_max / np.where(zero, 1.0, aa))
     r = np.where(zero, 0.0, d2 / safe)
     h = np.diff(s)
 
