@@ -70,6 +70,9 @@ _MAX_GRID = 4_000_000
 _CUT_LEVELS = 24  # grid nodes at cut +- 2^-l rows, l = 1..24
 _MAX_SPLIT = 64  # at most this many grid steps per input row (a jump is not refined away)
 _ITER = 16
+_NEAR_CUT = 40.0  # rows
+_CUT_MARGIN = 0.6
+_DEBUG = False
 _X_MAX = 1e12  # largest sdot^2 [(rows/s)^2] the pass works with
 
 
@@ -289,7 +292,7 @@ def phase_plane(s: F, d1: F, d2: F, qdot_max: F, qddot_max: F, x_cap: F | None =
                 ) -> tuple[F, F]:
     """x = sdot^2 at the grid nodes s (M,): the fastest timing from rest to rest with
     |d1 sdot| <= qdot_max and |d1 u + d2 x| <= qddot_max per joint (u = sddot, constant per
-    grid interval), x <= x_cap; returns (x, x_mvc)."""
+    grid interval), x <= x_cap; limits (6,) or per node (M, 6); returns (x, x_mvc)."""
     M = s.size
     a = d1
     aa = np.abs(a)
@@ -318,20 +321,52 @@ def phase_plane(s: F, d1: F, d2: F, qdot_max: F, qddot_max: F, x_cap: F | None =
     r = np.where(zero, 0.0, d2 / safe)
     h = np.diff(s)
 
-    # plain floats: the passes are sequential
+    # plain floats, the six joints unrolled: the passes are sequential
     mvl = mvc.tolist()
-    hl = h.tolist()
-    cl, rl = c.tolist(), r.tolist()
+    hl = (2.0 * h).tolist()
+    C = [tuple(v) for v in c.tolist()]
+    Rr = [tuple(v) for v in r.tolist()]
     B = [0.0] * M
     for i in range(M - 2, -1, -1):
         xb = B[i + 1]
-        um = max(-ci - ri * xb for ci, ri in zip(cl[i + 1], rl[i + 1]))
-        B[i] = min(mvl[i], xb - 2.0 * hl[i] * min(um, 0.0))
+        c0, c1, c2, c3, c4, c5 = C[i + 1]
+        r0, r1, r2, r3, r4, r5 = Rr[i + 1]
+        # largest deceleration there: max_j (-c_j - r_j x), negated -> min_j (c_j + r_j x)
+        d = c0 + r0 * xb
+        v = c1 + r1 * xb
+        d = v if v < d else d
+        v = c2 + r2 * xb
+        d = v if v < d else d
+        v = c3 + r3 * xb
+        d = v if v < d else d
+        v = c4 + r4 * xb
+        d = v if v < d else d
+        v = c5 + r5 * xb
+        d = v if v < d else d
+        xn = xb + hl[i] * (d if d > 0.0 else 0.0)
+        m = mvl[i]
+        B[i] = xn if xn < m else m
     X = [0.0] * M
     for i in range(M - 1):
         xi = X[i]
-        up = min(ci - ri * xi for ci, ri in zip(cl[i], rl[i]))
-        X[i + 1] = min(B[i + 1], mvl[i + 1], xi + 2.0 * hl[i] * max(up, 0.0))
+        c0, c1, c2, c3, c4, c5 = C[i]
+        r0, r1, r2, r3, r4, r5 = Rr[i]
+        up = c0 - r0 * xi
+        v = c1 - r1 * xi
+        up = v if v < up else up
+        v = c2 - r2 * xi
+        up = v if v < up else up
+        v = c3 - r3 * xi
+        up = v if v < up else up
+        v = c4 - r4 * xi
+        up = v if v < up else up
+        v = c5 - r5 * xi
+        up = v if v < up else up
+        xn = xi + hl[i] * (up if up > 0.0 else 0.0)
+        b = B[i + 1]
+        m = mvl[i + 1]
+        xn = b if b < xn else xn
+        X[i + 1] = m if m < xn else xn
     x = np.minimum(np.asarray(X), np.asarray(B))
     x[0] = x[-1] = 0.0
     return np.maximum(x, 0.0), mvc
@@ -455,9 +490,15 @@ def retime(robot: Robot, T: F, t: F, opts: SolveOptions, tool=None, *, fc: float
     cap = np.minimum(cap, kink.min(axis=1))
     if mode == "requested":
         cap = np.minimum(cap, x_req)
+    # next to a cut (a kink, maybe a square-root cusp) the grid's q'' is least accurate: plan
+    # with a wider acceleration margin there
+    qdd_plan = np.broadcast_to(_MARGIN * qdd, (s.size, 6)).copy()
+    if spline.cuts.size:
+        dist = np.abs(s[:, None] - spline.cuts[None, :].astype(float)).min(axis=1)
+        qdd_plan[dist < _NEAR_CUT] *= _CUT_MARGIN
     info: dict[str, Any] = {}
     for it in range(_ITER):
-        x, mvc = phase_plane(s, d1, d2, _MARGIN * qd, _MARGIN * qdd, cap)
+        x, mvc = phase_plane(s, d1, d2, _MARGIN * qd, qdd_plan, cap)
         sn, dur = _resample(s, x, fc)
         Tn = spline(sn)
         traj = solve_at(Tn, sn)
@@ -466,6 +507,9 @@ def retime(robot: Robot, T: F, t: F, opts: SolveOptions, tool=None, *, fc: float
         bad_s = np.flatnonzero(rs.max(axis=1) > 1.0)
         bad_a = np.flatnonzero(ra.max(axis=1) > 1.0)
         info["iterations"] = it + 1
+        if _DEBUG:
+            print(it, bad_s[:5], bad_a[:5], sn[bad_a[:5] - 1] if bad_a.size else "",
+                  ra.max() if ra.size else 0, rs.max())
         if bad_s.size == 0 and bad_a.size == 0:
             break
         # cap the grid's speed around each offending sample (steps n -> n+1 of the rest-padded
