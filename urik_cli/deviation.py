@@ -108,21 +108,43 @@ class DeviatedPath:
             if kd != KIND_SHOULDER or before.size == 0 or after.size == 0:
                 continue
             n0, e = int(before[-1]), int(after[0])
-            i0, ie = int(traj.indices[n0, 0]), int(traj.indices[e, 0])
-            if ie != i0:
-                traj = _one_i(traj, n0 + 1, e, ie)
-                continue
+            # the i the path comes in on: before P3 entered its window (inside it Algorithm 1
+            # may already have picked either)
+            clear = np.flatnonzero(np.abs(traj.P[:n0 + 1, 2]) >= opts.tol.eps[2])
+            i0 = int(traj.indices[clear[-1] if clear.size else 0, 0])
             ind = traj.indices[e]
-            sub = solve(robot, T[e:], replace(opts, start_indices=(-i0, int(ind[1]), int(ind[2])),
-                                              start_q=None, start_source="deviated range"), tool)
-            q2 = sub.q + 2 * math.pi * np.round((traj.q[e - 1] - sub.q[0]) / (2 * math.pi))
-            traj = replace(traj, q=np.concatenate([traj.q[:e], q2]),
-                           indices=np.concatenate([traj.indices[:e], sub.indices]),
-                           P=np.concatenate([traj.P[:e], sub.P]),
-                           reason=np.concatenate([traj.reason[:e], sub.reason]),
-                           fourbar=np.concatenate([traj.fourbar[:e], sub.fourbar]))
+            traj = _splice(traj, e, _leave_on(robot, T[e:], (-i0, int(ind[1]), int(ind[2])),
+                                              opts, tool))
             traj = _one_i(traj, n0 + 1, e, -i0)
         return traj
+
+
+def _leave_on(robot: Robot, T: F, start: tuple[int, int, int], opts: SolveOptions, tool
+              ) -> Trajectory:
+    """Poses T after a shoulder range, solved from branch ``start``: on that branch while P3
+    is still in its window (where both values of i are close and Algorithm 1 could pick
+    either), then by Algorithm 1 from the first pose outside it."""
+    o = replace(opts, start_indices=start, start_q=None, start_source="deviated range")
+    first = solve(robot, T, replace(o, strategy="fixed"), tool)
+    out = np.flatnonzero(np.abs(first.P[:, 2]) >= opts.tol.eps[2])
+    if out.size == 0:
+        return first
+    w = int(out[0])
+    if w == 0:
+        return solve(robot, T, o, tool)
+    rest = solve(robot, T[w:], replace(o, start_indices=tuple(int(v) for v in first.indices[w])),
+                 tool)
+    return _splice(first, w, rest)
+
+
+def _splice(traj: Trajectory, e: int, sub: Trajectory) -> Trajectory:
+    """Rows ..e-1 of ``traj`` followed by ``sub`` (whole turns added to stay continuous)."""
+    q2 = sub.q + 2 * math.pi * np.round((traj.q[e - 1] - sub.q[0]) / (2 * math.pi))
+    return replace(traj, q=np.concatenate([traj.q[:e], q2]),
+                   indices=np.concatenate([traj.indices[:e], sub.indices]),
+                   P=np.concatenate([traj.P[:e], sub.P]),
+                   reason=np.concatenate([traj.reason[:e], sub.reason]),
+                   fourbar=np.concatenate([traj.fourbar[:e], sub.fourbar]))
 
 
 def _one_i(traj: Trajectory, a: int, e: int, i: int) -> Trajectory:

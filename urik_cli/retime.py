@@ -68,11 +68,11 @@ _MARGIN = 0.98  # planning margin on both limits; the sampled check removes what
 _REFINE = 0.25  # grid step: no joint moves more than this fraction of qdot_max/f_c
 _MAX_GRID = 4_000_000
 _CUT_LEVELS = 24  # grid nodes at cut +- 2^-l rows, l = 1..24
+_CUT_SPLIT = 16  # grid steps per row over the 2 rows on each side of a cut
 _MAX_SPLIT = 64  # at most this many grid steps per input row (a jump is not refined away)
 _ITER = 16
 _NEAR_CUT = 40.0  # rows
 _CUT_MARGIN = 0.6
-_DEBUG = False
 _X_MAX = 1e12  # largest sdot^2 [(rows/s)^2] the pass works with
 
 
@@ -317,52 +317,66 @@ def phase_plane(s: F, d1: F, d2: F, qdot_max: F, qddot_max: F, x_cap: F | None =
         mvc = np.minimum(mvc, x_cap)
     # (a path that does not move a joint is not infinitely fast: 1e6 rows/s is beyond any use)
     mvc = np.clip(mvc, 0.0, _X_MAX)
-    c = np.where(zero, _X_MAX, qddot_max / np.where(zero, 1.0, aa))
-    r = np.where(zero, 0.0, d2 / safe)
     h = np.diff(s)
+    qdd = np.broadcast_to(qddot_max, (M, 6))
+    # Each interval's u must keep both of its nodes within the acceleration bounds. At the
+    # near node: u <= c - r x (forward) / -u <= c + r x (backward), c = qdd/|q'|, r = q''/q'.
+    # At the far node, with x_far = x_near +- 2 h u: the same form with q' -> q' +- 2 h q''.
+    def coeffs(a_: F, b_: F, q_: F) -> tuple[F, F]:
+        z = np.abs(a_) < 1e-12
+        c_ = np.where(z, _X_MAX, q_ / np.where(z, 1.0, np.abs(a_)))
+        r_ = np.where(z, 0.0, b_ / np.where(z, 1.0, a_))
+        return c_, r_
 
-    # plain floats, the six joints unrolled: the passes are sequential
+    cn, rn = coeffs(d1, d2, qdd)  # at each node
+    cf, rf = coeffs(d1[1:] + 2.0 * h[:, None] * d2[1:], d2[1:], qdd[1:])  # forward, far end
+    cb, rb = coeffs(d1[:-1] - 2.0 * h[:, None] * d2[:-1], d2[:-1], qdd[:-1])  # backward
+    # forward pass over interval i: terms (cn[i], rn[i]) and (cf[i], rf[i]);
+    # backward pass over interval i: terms (cn[i + 1], rn[i + 1]) and (cb[i], rb[i])
+    Fc = np.concatenate([cn[:-1], cf], axis=1).tolist()
+    Fr = np.concatenate([rn[:-1], rf], axis=1).tolist()
+    Bc = np.concatenate([cn[1:], cb], axis=1).tolist()
+    Br = np.concatenate([rn[1:], rb], axis=1).tolist()
+
+    # plain floats: the passes are sequential
     mvl = mvc.tolist()
     hl = (2.0 * h).tolist()
-    C = [tuple(v) for v in c.tolist()]
-    Rr = [tuple(v) for v in r.tolist()]
     B = [0.0] * M
     for i in range(M - 2, -1, -1):
         xb = B[i + 1]
-        c0, c1, c2, c3, c4, c5 = C[i + 1]
-        r0, r1, r2, r3, r4, r5 = Rr[i + 1]
-        # largest deceleration there: max_j (-c_j - r_j x), negated -> min_j (c_j + r_j x)
-        d = c0 + r0 * xb
-        v = c1 + r1 * xb
-        d = v if v < d else d
-        v = c2 + r2 * xb
-        d = v if v < d else d
-        v = c3 + r3 * xb
-        d = v if v < d else d
-        v = c4 + r4 * xb
-        d = v if v < d else d
-        v = c5 + r5 * xb
-        d = v if v < d else d
-        xn = xb + hl[i] * (d if d > 0.0 else 0.0)
+        d = _X_MAX
+        for cc, rr in zip(Bc[i], Br[i]):
+            v = cc + rr * xb
+            if v < d:
+                d = v
+        if d < 0.0:  # never more than the node itself allows (no u fits: above the MVC)
+            lo = -_X_MAX
+            for cc, rr in zip(Bc[i][:6], Br[i][:6]):
+                v = rr * xb - cc
+                if v > lo:
+                    lo = v
+            d = d if d > lo else lo
+        xn = xb + hl[i] * d  # d < 0: the bounds ask to speed up towards this node
+        xn = xn if xn > 0.0 else 0.0
         m = mvl[i]
         B[i] = xn if xn < m else m
     X = [0.0] * M
     for i in range(M - 1):
         xi = X[i]
-        c0, c1, c2, c3, c4, c5 = C[i]
-        r0, r1, r2, r3, r4, r5 = Rr[i]
-        up = c0 - r0 * xi
-        v = c1 - r1 * xi
-        up = v if v < up else up
-        v = c2 - r2 * xi
-        up = v if v < up else up
-        v = c3 - r3 * xi
-        up = v if v < up else up
-        v = c4 - r4 * xi
-        up = v if v < up else up
-        v = c5 - r5 * xi
-        up = v if v < up else up
-        xn = xi + hl[i] * (up if up > 0.0 else 0.0)
+        up = _X_MAX
+        for cc, rr in zip(Fc[i], Fr[i]):
+            v = cc - rr * xi
+            if v < up:
+                up = v
+        if up < 0.0:  # never brake harder than the node itself allows
+            lo = -_X_MAX
+            for cc, rr in zip(Fc[i][:6], Fr[i][:6]):
+                v = -cc - rr * xi
+                if v > lo:
+                    lo = v
+            up = up if up > lo else lo
+        xn = xi + hl[i] * up  # up < 0: the bounds ask to slow down
+        xn = xn if xn > 0.0 else 0.0
         b = B[i + 1]
         m = mvl[i + 1]
         xn = b if b < xn else xn
@@ -431,8 +445,9 @@ def _grid(spline: PathSpline, solve_at: Callable[[F, F], Trajectory], step: F
     c = spline.cuts.astype(float)
     if c.size:  # geometric refinement towards each cut: a kink may be a square-root cusp
         g = 2.0 ** -np.arange(1, _CUT_LEVELS + 1)
-        s = np.union1d(s, np.clip((c[:, None] + np.concatenate([g, -g])[None]).ravel(),
-                                  0.0, N - 1))
+        near = np.linspace(-2.0, 2.0, 4 * _CUT_SPLIT + 1)  # and uniformly over 2 rows each side
+        off = np.concatenate([g, -g, near])
+        s = np.union1d(s, np.clip((c[:, None] + off[None]).ravel(), 0.0, N - 1))
     traj = solve_at(spline(s), s)
     for _ in range(8):
         dq = np.abs(np.diff(traj.q, axis=0))
@@ -507,9 +522,6 @@ def retime(robot: Robot, T: F, t: F, opts: SolveOptions, tool=None, *, fc: float
         bad_s = np.flatnonzero(rs.max(axis=1) > 1.0)
         bad_a = np.flatnonzero(ra.max(axis=1) > 1.0)
         info["iterations"] = it + 1
-        if _DEBUG:
-            print(it, bad_s[:5], bad_a[:5], sn[bad_a[:5] - 1] if bad_a.size else "",
-                  ra.max() if ra.size else 0, rs.max())
         if bad_s.size == 0 and bad_a.size == 0:
             break
         # cap the grid's speed around each offending sample (steps n -> n+1 of the rest-padded
