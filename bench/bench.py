@@ -12,6 +12,8 @@ disturbed run):
   * ``urik stream`` latency per pose (`stream.measure_latency`: line in -> row out, in process),
     median and 99th percentile, plus the round trip through a real ``urik stream`` pipe;
   * ``urik --help`` and ``urik solve samples/pick_and_place.yaml`` wall time, start-up included;
+  * what ``--retime`` (with ``--max-deviation`` on the printed Pick&Place) adds to the plain
+    solve, in process, same run;
   * marginal end-to-end cost of ``urik solve`` (CSV in, joints.csv + report.json out): slope of
     the wall time between a small and a large CSV;
   * the 1,000,000-pose path (bench/make_long_path.py): solve per strategy and ``urik solve`` end
@@ -67,6 +69,7 @@ TARGETS: dict[str, tuple[float, str, str]] = {
     "stream_p99": (100.0, "us", "<="),
     "long_time": (5.0, "s", "<="),
     "long_mem": (500.0, "MB", "<="),
+    "retime_cost": (1.0, "s", "<="),
 }
 
 
@@ -301,6 +304,37 @@ def bench_startup(repeat: int) -> None:
     line("urik solve samples/pick_and_place.yaml", w, "s", "solve_yaml",
          f"exit {results[0][2]} (the printed path has unreachable poses), "
          f"peak {max(r[1] for r in results):.0f} MB")
+
+
+def bench_retime(repeat: int) -> None:
+    """What --retime (and --max-deviation) adds to `urik solve`'s library call (read, solve,
+    analyse, report; nothing written), best of ``repeat``, same run."""
+    from urik_cli.pipeline import SolveRequest, solve_path
+
+    section(f"--retime: cost beyond the plain solve (pipeline.solve_path in process), "
+            f"best of {repeat}")
+    cases = [("pick_and_place.yaml", {"max_deviation": 0.5e-3}),
+             ("pick_and_place_corrected.yaml", {})]
+    for name, extra in cases:
+        f = SAMPLES / name
+        times, cpu = {}, {}
+        for label, req in (("plain", SolveRequest(**extra)),
+                           ("retime", SolveRequest(retime="requested", **extra))):
+            def one(req=req, f=f, clock=time.perf_counter) -> float:
+                t0 = clock()
+                solve_path(f, req)
+                return clock() - t0
+            times[label] = best(one, repeat)
+            cpu[label] = best(lambda one=one: one(clock=time.process_time), repeat)
+        run = solve_path(f, SolveRequest(retime="requested", **extra))
+        rt = run.report["retime"]
+        flags = " --max-deviation 0.5e-3" if extra else ""
+        line(f"{name}{flags}: plain", times["plain"], "s")
+        line(f"{name}{flags} --retime: cost", times["retime"] - times["plain"], "s",
+             "retime_cost", f"{rt['requested_duration']:g} s requested -> {rt['duration']:g} s, "
+             f"ok {run.report['ok']}, end {run.report['end_indices']}")
+        line("  the same in CPU time (what a loaded machine does not inflate)",
+             cpu["retime"] - cpu["plain"], "s")
 
 
 def bench_marginal(repeat: int, n_small: int, n_large: int, tmp: Path) -> None:
@@ -556,7 +590,7 @@ def bench_peers(repeat: int, n_poses: int) -> None:
 
 
 # --------------------------------------------------------------------------- main
-SECTIONS = ("samples", "stream", "startup", "marginal", "long", "peers")
+SECTIONS = ("samples", "stream", "startup", "retime", "marginal", "long", "peers")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -584,6 +618,8 @@ def main(argv: list[str] | None = None) -> int:
         bench_stream_pipe()
     if "startup" in only:
         bench_startup(a.repeat)
+    if "retime" in only:
+        bench_retime(a.repeat)
     with tempfile.TemporaryDirectory(prefix="urik-bench-") as d:
         tmp = Path(d)
         if "marginal" in only:

@@ -95,8 +95,12 @@ class DeviatedPath:
         if not self.ranges:
             return solve(robot, T, opts, tool)
         # poses interpolated between deviated rows: onto the reachable set as well
-        dv = deviate(robot, T, tool, self.max_deviation)
-        T = dv.T
+        near = np.zeros(s.shape, dtype=bool)
+        for a, b, _ in self.ranges:
+            near |= (s > a - 1) & (s < b + 1)
+        if near.any():
+            T = T.copy()
+            T[near] = deviate(robot, T[near], tool, self.max_deviation).T
         traj = solve(robot, T, opts, tool)
         if opts.strategy == "fixed":
             return traj
@@ -114,16 +118,17 @@ class DeviatedPath:
             i0 = int(traj.indices[clear[-1] if clear.size else 0, 0])
             ind = traj.indices[e]
             traj = _splice(traj, e, _leave_on(robot, T[e:], (-i0, int(ind[1]), int(ind[2])),
-                                              opts, tool))
+                                              opts, tool, _tail(traj, e)))
             traj = _one_i(traj, n0 + 1, e, -i0)
         return traj
 
 
-def _leave_on(robot: Robot, T: F, start: tuple[int, int, int], opts: SolveOptions, tool
-              ) -> Trajectory:
+def _leave_on(robot: Robot, T: F, start: tuple[int, int, int], opts: SolveOptions, tool,
+              natural: Trajectory | None = None) -> Trajectory:
     """Poses T after a shoulder range, solved from branch ``start``: on that branch while P3
     is still in its window (where both values of i are close and Algorithm 1 could pick
-    either), then by Algorithm 1 from the first pose outside it."""
+    either), then by Algorithm 1 from the first pose outside it (``natural``, the same poses
+    already solved, is reused from there when it is on that branch)."""
     o = replace(opts, start_indices=start, start_q=None, start_source="deviated range")
     first = solve(robot, T, replace(o, strategy="fixed"), tool)
     out = np.flatnonzero(np.abs(first.P[:, 2]) >= opts.tol.eps[2])
@@ -132,9 +137,16 @@ def _leave_on(robot: Robot, T: F, start: tuple[int, int, int], opts: SolveOption
     w = int(out[0])
     if w == 0:
         return solve(robot, T, o, tool)
+    if natural is not None and np.array_equal(natural.indices[w], first.indices[w]):
+        return _splice(first, w, _tail(natural, w))  # the same branch from there: reuse it
     rest = solve(robot, T[w:], replace(o, start_indices=tuple(int(v) for v in first.indices[w])),
                  tool)
     return _splice(first, w, rest)
+
+
+def _tail(traj: Trajectory, w: int) -> Trajectory:
+    return replace(traj, q=traj.q[w:], indices=traj.indices[w:], P=traj.P[w:],
+                   reason=traj.reason[w:], fourbar=traj.fourbar[w:])
 
 
 def _splice(traj: Trajectory, e: int, sub: Trajectory) -> Trajectory:

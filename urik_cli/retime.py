@@ -333,54 +333,53 @@ def phase_plane(s: F, d1: F, d2: F, qdot_max: F, qddot_max: F, x_cap: F | None =
     cb, rb = coeffs(d1[:-1] - 2.0 * h[:, None] * d2[:-1], d2[:-1], qdd[:-1])  # backward
     # forward pass over interval i: terms (cn[i], rn[i]) and (cf[i], rf[i]);
     # backward pass over interval i: terms (cn[i + 1], rn[i + 1]) and (cb[i], rb[i])
-    Fc = np.concatenate([cn[:-1], cf], axis=1).tolist()
-    Fr = np.concatenate([rn[:-1], rf], axis=1).tolist()
-    Bc = np.concatenate([cn[1:], cb], axis=1).tolist()
-    Br = np.concatenate([rn[1:], rb], axis=1).tolist()
+    # plain floats, one flat list per column, the 12 terms written out: the passes are
+    # sequential and this is their whole cost
+    def cols(*arrs: F, rev: bool = False) -> list[list[float]]:
+        out = []
+        for arr in arrs:
+            for k in range(arr.shape[1]):
+                col = arr[::-1, k] if rev else arr[:, k]
+                out.append(col.tolist())
+        return out
 
-    # plain floats: the passes are sequential
-    mvl = mvc.tolist()
-    hl = (2.0 * h).tolist()
+    mv, h2 = mvc, 2.0 * h
     B = [0.0] * M
-    for i in range(M - 2, -1, -1):
-        xb = B[i + 1]
-        d = _X_MAX
-        for cc, rr in zip(Bc[i], Br[i]):
-            v = cc + rr * xb
-            if v < d:
-                d = v
+    xb = 0.0
+    for i, (c0, c1, c2, c3, c4, c5, c6, c7, c8, c9, c10, c11, r0, r1, r2, r3, r4, r5, r6, r7, r8,
+            r9, r10, r11, hh, m) in zip(
+            range(M - 2, -1, -1),
+            zip(*cols(cn[1:], cb, rev=True), *cols(rn[1:], rb, rev=True),
+                h2[::-1].tolist(), mv[-2::-1].tolist())):
+        d = min(c0 + r0 * xb, c1 + r1 * xb, c2 + r2 * xb, c3 + r3 * xb, c4 + r4 * xb,
+                c5 + r5 * xb, c6 + r6 * xb, c7 + r7 * xb, c8 + r8 * xb, c9 + r9 * xb,
+                c10 + r10 * xb, c11 + r11 * xb)
         if d < 0.0:  # never more than the node itself allows (no u fits: above the MVC)
-            lo = -_X_MAX
-            for cc, rr in zip(Bc[i][:6], Br[i][:6]):
-                v = rr * xb - cc
-                if v > lo:
-                    lo = v
+            lo = max(r0 * xb - c0, r1 * xb - c1, r2 * xb - c2, r3 * xb - c3, r4 * xb - c4,
+                    r5 * xb - c5)
             d = d if d > lo else lo
-        xn = xb + hl[i] * d  # d < 0: the bounds ask to speed up towards this node
+        xn = xb + hh * d  # d < 0: the bounds ask to speed up towards this node
         xn = xn if xn > 0.0 else 0.0
-        m = mvl[i]
-        B[i] = xn if xn < m else m
+        xb = xn if xn < m else m
+        B[i] = xb
     X = [0.0] * M
-    for i in range(M - 1):
-        xi = X[i]
-        up = _X_MAX
-        for cc, rr in zip(Fc[i], Fr[i]):
-            v = cc - rr * xi
-            if v < up:
-                up = v
+    xi = 0.0
+    for i, (c0, c1, c2, c3, c4, c5, c6, c7, c8, c9, c10, c11, r0, r1, r2, r3, r4, r5, r6, r7, r8,
+            r9, r10, r11, hh, m, bb) in enumerate(
+            zip(*cols(cn[:-1], cf), *cols(rn[:-1], rf), h2.tolist(), mv[1:].tolist(),
+                B[1:]), start=1):
+        up = min(c0 - r0 * xi, c1 - r1 * xi, c2 - r2 * xi, c3 - r3 * xi, c4 - r4 * xi,
+                c5 - r5 * xi, c6 - r6 * xi, c7 - r7 * xi, c8 - r8 * xi, c9 - r9 * xi,
+                c10 - r10 * xi, c11 - r11 * xi)
         if up < 0.0:  # never brake harder than the node itself allows
-            lo = -_X_MAX
-            for cc, rr in zip(Fc[i][:6], Fr[i][:6]):
-                v = -cc - rr * xi
-                if v > lo:
-                    lo = v
+            lo = max(-c0 - r0 * xi, -c1 - r1 * xi, -c2 - r2 * xi, -c3 - r3 * xi, -c4 - r4 * xi,
+                    -c5 - r5 * xi)
             up = up if up > lo else lo
-        xn = xi + hl[i] * up  # up < 0: the bounds ask to slow down
+        xn = xi + hh * up  # up < 0: the bounds ask to slow down
         xn = xn if xn > 0.0 else 0.0
-        b = B[i + 1]
-        m = mvl[i + 1]
-        xn = b if b < xn else xn
-        X[i + 1] = m if m < xn else xn
+        xn = bb if bb < xn else xn
+        xi = m if m < xn else xn
+        X[i] = xi
     x = np.minimum(np.asarray(X), np.asarray(B))
     x[0] = x[-1] = 0.0
     return np.maximum(x, 0.0), mvc
