@@ -15,27 +15,39 @@ The spline is linear in its data, so on a straight, constant-orientation stretch
 line and keeps the orientation exactly, and at integer s it returns the input row bit for bit.
 The path is cut into pieces where the kind of motion changes (translation only / rotation only /
 both), at zero-length steps (repeated samples) and at corners (the step direction turns by more
-than `CORNER` in one row); each piece is its own spline, and at the cuts the timing accounts for
+than `CORNER` in one row, and by 4x more than at the rows beside it); each piece is its own spline, and at the cuts the timing accounts for
 the kink that remains (the sampled acceleration |D| sdot f_c of a velocity step D = q'(k+) -
 q'(k-) is kept within qddot_max). A YAML path's segment ends are cuts at rest, where D ~ 0.
 
 Timing (`phase_plane`). The classic numerical integration in the phase plane (x = sdot^2 over a
-grid in s, u = sddot): per joint |q'(s)| sdot <= qdot_max and |q'(s) u + q''(s) x| <= qddot_max,
-a maximum-velocity curve from both (pairwise intersection of the acceleration bounds), then a
-backward pass at maximum deceleration from rest at the end and a forward pass at maximum
-acceleration from rest at the start; the timing is their minimum. By default x is also bounded
-by the requested path speed (never faster than requested); ``optimal`` drops that bound.
-The grid is the input rows, refined where |dq/ds| is large (near a wrist or shoulder
-singularity) so that one grid step moves no joint more than a fraction of qdot_max/f_c.
-The sampled result (speeds and second differences of the output rows, at rest before and after)
-is checked; where it exceeds a limit the grid's speed is capped there and the pass re-run.
+grid in s, u = sddot constant per grid interval): per joint |q'(s)| sdot <= qdot_max and
+|q'(s) u + q''(s) x| <= qddot_max at both nodes of every interval, a maximum-velocity curve
+from both (pairwise intersection of the acceleration bounds), then a backward pass from rest
+at the end and a forward pass from rest at the start; the timing is their minimum. By default
+x is also bounded by the requested path speed (never faster than requested); ``optimal`` drops
+that bound. The grid is the input rows, refined where a joint moves more than a quarter of
+qdot_max/f_c per grid step (near a wrist or shoulder singularity, |dq/ds| large) and
+geometrically towards every cut (a kink can be a square-root cusp, as where a deviated range
+meets the cylinder r = d4). The sampled result (speeds and second differences of the output
+rows, at rest before and after) is checked; where it exceeds a limit the grid's speed is capped
+there and the pass re-run (a few rounds near cusps; none on the shipped samples without them).
 
-Why hand-written and not TOPP-RA (`toppra`): measured on the printed Pick&Place (grid of
-~11k points, 6 joints, same limits; see bench/bench.py), toppra 0.6 takes about 0.9-1.2 s for
-the parameterisation (its LP per grid point, Cython + qpOASES wheels, ~60 MB with scipy),
-this numpy pass ~20-40 ms, with durations equal to within the grid discretisation. The pass is
-exact for these constraint forms (per-joint boxes, no coupling), so the compiled dependency
-buys nothing here.
+Figures (UR5e, qdot_max = pi rad/s, qddot_max = pi rad/s^2, f_c = 500 Hz):
+* the C2 spline removes the kinks' acceleration: the pass alone (no correction round) on the
+  corrected Pick&Place gives 7.934 s with the sampled acceleration at 0.9996 of the limit; on
+  Peg-in-Hole 1.464 s at 0.9992 (the positions-linear interpolation's timing breaks the sampled
+  q4 acceleration by 1.75x, the issue's figure).
+* path deviation of the spline between samples (`PathSpline.deviation`): corrected Pick&Place
+  1.3e-16 m / 3.4e-7 rad, wrist arc 1.2e-7 m (the chord of the arc) / 5e-16 rad, Peg 0; exact at
+  the input rows and on straight constant-orientation stretches.
+
+Why hand-written and not TOPP-RA (PyPI ``toppra`` 0.6.10, measured on the same grids, same
+limits): Peg-in-Hole, 2501 nodes: toppra 180 ms, 1.463 s; this pass ~20 ms, 1.464 s. Corrected
+Pick&Place: toppra fails ("not controllable") on the 11k-node grid with the nodes refined
+towards the cuts and needs the path parameter scaled to [0, 1]; on a uniform 2000-node grid it
+takes 120 ms for 7.985 s; this pass 120-140 ms for 7.934 s on 11.7k nodes, and handles the
+cusps, the kink bound and the per-node limits the sampled check needs. toppra brings a compiled
+extension, scipy and matplotlib (a 350 MB virtualenv here); numpy does the job.
 """
 
 from __future__ import annotations
