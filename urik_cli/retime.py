@@ -15,9 +15,10 @@ The spline is linear in its data, so on a straight, constant-orientation stretch
 line and keeps the orientation exactly, and at integer s it returns the input row bit for bit.
 The path is cut into pieces where the kind of motion changes (translation only / rotation only /
 both), at zero-length steps (repeated samples) and at corners (the step direction turns by more
-than `CORNER` in one row, and by 4x more than at the rows beside it); each piece is its own spline, and at the cuts the timing accounts for
-the kink that remains (the sampled acceleration |D| sdot f_c of a velocity step D = q'(k+) -
-q'(k-) is kept within qddot_max). A YAML path's segment ends are cuts at rest, where D ~ 0.
+than `CORNER` in one row, and by 4x more than at the rows beside it); each piece is its own
+spline, and at the cuts the timing accounts for the kink that remains (the sampled
+acceleration |D| sdot f_c of a velocity step D = q'(k+) - q'(k-) is kept within qddot_max).
+A YAML path's segment ends are cuts at rest, where D ~ 0.
 
 Timing (`phase_plane`). The classic numerical integration in the phase plane (x = sdot^2 over a
 grid in s, u = sddot constant per grid interval): per joint |q'(s)| sdot <= qdot_max and
@@ -572,6 +573,8 @@ def _summary(s, x, x_req, mvc, d1, d2, qd, qdd, fc, t, dur, sn, traj, spline) ->
     acc_ratio = np.abs(d1 * u[:, None] + d2 * x[:, None]) / qdd
     d = np.diff(np.concatenate([[0], slow.astype(np.int8), [0]]))
     for a, b in zip(np.flatnonzero(d == 1).tolist(), (np.flatnonzero(d == -1) - 1).tolist()):
+        if s[b] - s[a] < 0.5:  # a rest at a cut (a segment end), not a stretch slowed down
+            continue
         sr, ar = speed_ratio[a:b + 1], acc_ratio[a:b + 1]
         js, ja = int(sr.max(axis=0).argmax()), int(ar.max(axis=0).argmax())
         by_speed = float(sr.max()) >= float(ar.max())
