@@ -225,6 +225,16 @@ def test_printed_pick_and_place_deviated_and_retimed(name, tmp_path, capsys):
     # exactly at the input rows
     at = s == np.round(s)
     assert np.abs(pos[at & ~dev]).max() <= 1e-9
+    # slower than requested (one input row per period) only inside a reported slowed range, or
+    # next to a rest of the requested path (its segment ends and both ends of the path)
+    rests = np.concatenate([[0.0, 10504.0], PathSpline(T_req).cuts.astype(float)])
+    spans = [(r["s_start"] - 1, r["s_end"] + 1) for r in rep["retime"]["slowed"]]
+    spans += [(c - 2, c + 2) for c in rests]
+    slow = np.flatnonzero(np.diff(s) < 0.99)
+    explained = [any(lo <= s[n] <= hi for lo, hi in spans) for n in slow.tolist()]
+    assert all(explained), s[slow[~np.array(explained)]][:5]
+    assert rep["retime"]["slowed"] and all(r["bound_by"] in ("speed", "acceleration")
+                                           for r in rep["retime"]["slowed"])
 
 
 def test_compressed_peg_in_hole_comes_back_within_the_limits_on_the_path(tmp_path, capsys):
