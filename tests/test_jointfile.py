@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 from pathlib import Path
@@ -14,11 +15,18 @@ from urik_cli.jointfile import HEADER, read_joint_file
 from urik_cli.robots import HOME_Q, get_robot
 
 
-def smooth_q(n: int, fc: float = 500.0, amp: float = 0.3, omega: float = 1.5) -> np.ndarray:
-    """q(t) = q0 + A sin(w t) per joint, phases differ; peak speed A*w < every UR joint limit."""
-    t = np.arange(n) / fc
-    phase = np.arange(6) * 0.7
-    return HOME_Q + amp * np.sin(omega * t[:, None] + phase) - amp * np.sin(phase)
+def smooth_q(n: int, fc: float = 500.0, amp: float = 0.3) -> np.ndarray:
+    """Rest to rest: q0 + A_h (1 - cos(pi t / T)) / 2 over T = (n - 1) / fc, a different A_h per
+    joint (|A_h| <= amp), scaled down on short paths so that the peak acceleration
+    A pi^2 / (2 T^2) stays <= 1 rad/s^2 (and the speed far below every UR joint limit)."""
+    q0 = np.asarray(HOME_Q, dtype=float)
+    if n < 2:
+        return np.tile(q0, (max(n, 0), 1))
+    T = (n - 1) / fc
+    A = amp * np.array([1.0, -0.8, 0.6, -0.9, 0.7, -0.5])
+    A *= min(1.0, 2 * T * T / (math.pi**2 * amp))
+    tau = np.arange(n) / (n - 1)
+    return q0 + np.outer(0.5 * (1 - np.cos(math.pi * tau)), A)
 
 
 def write_trajectory(folder: Path, q: np.ndarray, *, fc: float = 500.0, robot: str = "ur5e",
@@ -35,11 +43,14 @@ def write_trajectory(folder: Path, q: np.ndarray, *, fc: float = 500.0, robot: s
         cells += ["1", "-1", "1", "0.4", "-0.1", "0.3", events.get(s, "")]
         rows.append(",".join(cells))
     path = folder / "joints.csv"
-    path.write_text("\n".join(rows) + "\n", encoding="ascii")
+    text = "\n".join(rows) + "\n"
+    path.write_text(text, encoding="ascii")
     if report is not False:
         r = get_robot(robot)
         doc = {
-            "robot": r.name, "robot_dh": r.as_dict()["dh"], "strategy": "switch", "fc": fc,
+            "joints_csv": {"rows": n, "sha256": hashlib.sha256(text.encode()).hexdigest()},
+            "robot": r.name, "robot_model": r.model(),
+            "robot_dh": r.as_dict()["dh"], "strategy": "switch", "fc": fc,
             "eps": [1e-3, 1e-3, 1e-3], "eps_wrist": 1e-9, "steps": n, "step_margin": 1e-6,
             "ok": True, "events": [], "unreachable": [],
             "max_joint_step": [0.0] * 6, "max_joint_speed": [0.0] * 6,

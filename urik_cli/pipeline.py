@@ -13,7 +13,14 @@ import numpy as np
 from .errors import InputError, OptionError
 from .kinematics import tool_matrix
 from .outputs import ensure_dir, write_files
-from .report import Analysis, analyse, build_report, joints_csv_chunks, report_json_text
+from .report import (
+    Analysis,
+    analyse,
+    build_report,
+    joints_csv_chunks,
+    joints_csv_digest,
+    report_json_text,
+)
 from .robots import Robot, get_robot, load_robot_file
 from .solver import SolveOptions, Trajectory, solve
 from .tolerances import Tolerances, epsilon
@@ -33,6 +40,7 @@ class SolveRequest:
     robot_file: Path | None = None
     fc: float | None = None
     qdot_max: tuple[float, ...] | None = None
+    qddot_max: tuple[float, ...] | None = None
     eps: tuple[float, float, float] | None = None
     eps_wrist: float | None = None
     start_indices: tuple[int, int, int] | None = None
@@ -102,7 +110,7 @@ def solve_path(path: str | Path, req: SolveRequest,
     robot, how = resolve_robot(req.robot, req.robot_file, pp.robot)
     notes.append(f"robot {robot.name} {how}")
     fc = req.fc if req.fc is not None else (pp.fc if pp.fc is not None else 500.0)
-    tol = epsilon(robot, fc, req.qdot_max, req.eps, req.eps_wrist)
+    tol = epsilon(robot, fc, req.qdot_max, req.eps, req.eps_wrist, req.qddot_max)
     if req.tool is not None:
         tool = tool_matrix(np.asarray(req.tool, dtype=float))
     else:
@@ -126,7 +134,8 @@ def solve_path(path: str | Path, req: SolveRequest,
         an = analyse(robot, T, t, traj, tol, tool)
         stage("analysed")
         report = build_report(robot, traj, an, tol, source=str(path), t=t, tool=tool,
-                              notes=tuple(notes))
+                              notes=tuple(notes),
+                              joints=joints_csv_digest(t, traj, an.row_events))
         return SolveRun(path, robot, tol, T, t, tool, traj, an, report, tuple(notes))
     return _solve_adapted(path, req, robot, tol, opts, T, t, tool, notes, stage)
 
@@ -153,8 +162,9 @@ def _solve_adapted(path: Path, req: SolveRequest, robot: Robot, tol: Tolerances,
 
     info = None
     if req.retime is not None:
+        qdd = np.asarray(tol.qddot_max if tol.qddot_max else robot.qddot_max, dtype=float)
         res = retime(robot, T, t, opts, tool, fc=tol.fc, qdot_max=np.asarray(tol.qdot_max),
-                     qddot_max=robot.accels, mode=req.retime, solve_at=solve_at,
+                     qddot_max=qdd, mode=req.retime, solve_at=solve_at,
                      cuts=dev.cut_rows() if dev is not None else None)
         T, t, traj, s_out, info = res.T, res.t, res.traj, res.s, res.info
     else:
@@ -175,7 +185,7 @@ def _solve_adapted(path: Path, req: SolveRequest, robot: Robot, tol: Tolerances,
                                      "speed or acceleration limit (see retime.max_joint_speed / "
                                      "max_joint_accel)"])
     report = build_report(robot, traj, an, tol, source=str(path), t=t, tool=tool,
-                          notes=tuple(notes))
+                          notes=tuple(notes), joints=_digest(_joints_chunks(t, traj, an, s_out)))
     if dev is not None:
         report["counts"]["deviated"] = len(dev.ranges)
         report["deviation"] = dev.summary()
@@ -217,14 +227,30 @@ def write_run(run: SolveRun, out_dir: Path, extra: dict[Path, str | bytes] | Non
     atomic set."""
     ensure_dir(out_dir)
     files: dict[Path, Any] = {
-        out_dir / "joints.csv": joints_csv_chunks(run.t, run.traj, run.analysis.row_events)
-        if run.s is None else _with_s(joints_csv_chunks(run.t, run.traj, run.analysis.row_events),
-                                      run.s),
+        out_dir / "joints.csv": _joints_chunks(run.t, run.traj, run.analysis, run.s),
         out_dir / "report.json": report_json_text(run.report),
     }
     if extra:
         files.update(extra)
     return write_files(files)
+
+
+def _joints_chunks(t: np.ndarray, traj: Trajectory, an: Analysis, s: np.ndarray | None):
+    """joints.csv as written: with a column ``s`` when the path was retimed."""
+    chunks = joints_csv_chunks(t, traj, an.row_events)
+    return chunks if s is None else _with_s(chunks, s)
+
+
+def _digest(chunks) -> dict[str, Any]:
+    """`joints_csv_digest` of the chunks actually written (rows = lines after the header)."""
+    import hashlib
+
+    h = hashlib.sha256()
+    rows = -1
+    for chunk in chunks:
+        h.update(chunk.encode("ascii"))
+        rows += chunk.count("\n")
+    return {"rows": rows, "sha256": h.hexdigest()}
 
 
 def _with_s(chunks, s: np.ndarray):

@@ -11,12 +11,58 @@ import numpy as np
 
 from .errors import RobotError
 
-__all__ = ["Robot", "BUILTIN", "get_robot", "load_robot_file", "robot_names", "HOME_Q"]
+__all__ = ["Robot", "BUILTIN", "get_robot", "load_robot_file", "robot_names", "HOME_Q",
+           "implausible", "MAX_PLAUSIBLE", "builtin_key"]
 
 _D = math.radians
 
 #: The "home" configuration of a UR arm as shipped (all joints 0 except shoulder/wrist1 at -pi/2).
 HOME_Q = np.array([0.0, -math.pi / 2, 0.0, -math.pi / 2, 0.0, 0.0])
+
+
+#: Largest limit urik believes for a UR-like arm, per key [rad, rad/s, rad/s^2]. Joint range:
+#: +-10 turns (the bound urik puts on UR3 wrist 3, which is unlimited). Speed: 4*pi rad/s, twice
+#: the fastest published UR joint (360 deg/s). Acceleration: 100 rad/s^2, about 30x the default
+#: pi rad/s^2 (at 500 Hz one period then changes a joint's speed by 0.2 rad/s). Beyond them a
+#: value is far more likely a unit slip (deg/s typed as rad/s) than an arm.
+MAX_PLAUSIBLE = {"q": 20 * math.pi, "qdot_max": 4 * math.pi, "qddot_max": 100.0}
+_UNIT = {"q": "rad", "qdot_max": "rad/s", "qddot_max": "rad/s^2"}
+
+
+def implausible(key: str, values) -> str | None:
+    """Why a limit (``q_min``/``q_max``/``qdot_max``/``qddot_max``, rad-based) cannot be a UR
+    arm's, with the likely cause; None if every value is plausible."""
+    kind = "q" if key in ("q_min", "q_max") else key
+    top = MAX_PLAUSIBLE[kind] * (1 + 1e-12)
+    for h, v in enumerate(values):
+        v = float(v)
+        if abs(v) > top:
+            hint = ("; degrees typed as radians?" if abs(math.radians(v)) <= top
+                    else "; a unit slip or a typo?")
+            return (f"{key}[{h}] = {v:g} {_UNIT[kind]} is beyond any UR-like arm (urik "
+                    f"accepts |value| <= {MAX_PLAUSIBLE[kind]:.4g} {_UNIT[kind]}){hint}")
+    return None
+
+
+_MODEL_LIMITS = ("q_min", "q_max", "qdot_max", "qddot_max")
+
+
+def _sha256(doc: dict[str, Any]) -> str:
+    import hashlib
+    import json
+
+    text = json.dumps(doc, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(text.encode("ascii")).hexdigest()
+
+
+def _close(a: float, b: float) -> bool:
+    return abs(float(a) - float(b)) <= 1e-12 * max(1.0, abs(float(b)))
+
+
+def builtin_key(name: str) -> str | None:
+    """The built-in model ``name`` denotes (case, ``-`` and ``_`` ignored), else None."""
+    key = name.strip().lower().replace("-", "").replace("_", "")
+    return key if key in BUILTIN else None
 
 
 @dataclass(frozen=True)
@@ -72,6 +118,11 @@ class Robot:
         if any(not (a > 0 and math.isfinite(a)) for a in self.qddot_max):
             raise RobotError("every joint acceleration limit must be > 0 and finite",
                              where=f"{self.name}: limits.qddot_max", fix="e.g. qddot_max: 3.14")
+        for key in ("q_min", "q_max", "qdot_max", "qddot_max"):
+            why = implausible(key, getattr(self, key))
+            if why:
+                raise RobotError(why, where=f"{self.name}: limits.{key}",
+                                 fix="give radians (rad/s, rad/s^2), or units: {angles: deg}")
 
     @property
     def dh_a(self) -> np.ndarray:
@@ -104,6 +155,28 @@ class Robot:
     def accels(self) -> np.ndarray:
         """qddot_max [rad/s^2], shape (6,)."""
         return np.array(self.qddot_max, dtype=float)
+
+    def model(self) -> dict[str, Any]:
+        """The parameters that make the arm (DH and limits, no name or source) with their
+        SHA-256: what report.json records as ``robot_model`` and `urik export-urscript` checks."""
+        doc: dict[str, Any] = {
+            "dh": {k: float(getattr(self, k)) for k in ("d1", "a2", "a3", "d4", "d5", "d6")},
+            **{k: [float(v) for v in getattr(self, k)] for k in _MODEL_LIMITS},
+        }
+        return {"name": self.name, **doc, "sha256": _sha256(doc)}
+
+    def differs_from(self, other: Robot) -> list[str]:
+        """Keys (``dh.d1``, ``qdot_max[2]``, ...) whose values differ from ``other``'s
+        (relative 1e-12: a degree file converted to radians still matches)."""
+        out = []
+        for k in ("d1", "a2", "a3", "d4", "d5", "d6"):
+            if not _close(getattr(self, k), getattr(other, k)):
+                out.append(f"dh.{k}")
+        for k in _MODEL_LIMITS:
+            out += [f"{k}[{h}]" for h, (a, b) in enumerate(zip(getattr(self, k),
+                                                               getattr(other, k)))
+                    if not _close(a, b)]
+        return out
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -265,18 +338,23 @@ def load_robot_file(path: str | Path) -> Robot:
     deg = doc.get("units", {}).get("angles", "rad") == "deg"
     conv = math.radians if deg else float
     lim = doc.get("limits", {})
-    q_min = tuple(conv(v) for v in lim.get("q_min", [-360.0 if deg else -2 * math.pi] * 6))
-    q_max = tuple(conv(v) for v in lim.get("q_max", [360.0 if deg else 2 * math.pi] * 6))
-    speeds = lim.get("qdot_max", [180.0 if deg else math.pi] * 6)
-    if isinstance(speeds, (int, float)):
-        speeds = [speeds] * 6
-    qdot = tuple(conv(v) for v in speeds)
-    accels = lim.get("qddot_max", [math.degrees(_ACCEL[0]) if deg else _ACCEL[0]] * 6)
-    if isinstance(accels, (int, float)):
-        accels = [accels] * 6
-    qddot = tuple(conv(v) for v in accels)
+    # A file named like a built-in takes that model's limits where it gives none (it must
+    # match them anyway: `_not_a_builtin_in_disguise`); other files default to +-2 pi, pi rad/s
+    # and pi rad/s^2 on every joint.
+    key = builtin_key(str(doc.get("name", p.stem)))
+    base = BUILTIN[key] if key else Robot("default", 1, -1, -1, 1, 1, 1)
+
+    def limit(name: str) -> tuple[float, ...]:
+        v = lim.get(name)
+        if v is None:
+            return tuple(getattr(base, name))
+        if isinstance(v, (int, float)):
+            v = [v] * 6
+        return tuple(conv(x) for x in v)
+
+    q_min, q_max, qdot, qddot = (limit(k) for k in ("q_min", "q_max", "qdot_max", "qddot_max"))
     try:
-        return Robot(
+        robot = Robot(
             str(doc.get("name", p.stem)),
             float(dh["d1"]), float(dh["a2"]), float(dh["a3"]),
             float(dh["d4"]), float(dh["d5"]), float(dh["d6"]),
@@ -285,3 +363,22 @@ def load_robot_file(path: str | Path) -> Robot:
     except RobotError as e:  # name the file and key, not the robot
         key = (e.where or "").split(": ", 1)[-1] if e.where and ": " in e.where else ""
         raise RobotError(e.what, where=f"{p}: {key}" if key else str(p), fix=e.fix) from None
+    _not_a_builtin_in_disguise(robot, p, "name" in doc)
+    return robot
+
+
+def _not_a_builtin_in_disguise(robot: Robot, p: Path, named: bool) -> None:
+    """A robot file whose name is a built-in model's must carry that model's parameters:
+    reports, programs and their headers name the robot, and a reader takes ``ur5e`` for a
+    UR5e."""
+    key = builtin_key(robot.name)
+    if key is None:
+        return
+    diff = robot.differs_from(BUILTIN[key])
+    if diff:
+        shown = ", ".join(diff[:4]) + (f" and {len(diff) - 4} more" if len(diff) > 4 else "")
+        raise RobotError(
+            f"the robot is named '{robot.name}' like the built-in {key}, but its {shown} "
+            f"differ from {key}'s",
+            where=f"{p}: {'name' if named else '(name from the file name)'}",
+            fix=f"give it its own name (e.g. name: my_{key}), or use --robot {key}")
