@@ -398,15 +398,22 @@ def phase_plane(s: F, d1: F, d2: F, qdot_max: F, qddot_max: F, x_cap: F | None =
     return np.maximum(x, 0.0), mvc
 
 
-def _resample(s: F, x: F, fc: float) -> tuple[F, float]:
+def _resample(s: F, x: F, fc: float, u_rest: F | None = None) -> tuple[F, float]:
     """Positions s_n at t_n = n / f_c of the timing x (constant sddot per grid interval), time
-    stretched uniformly (at most one period) so the end falls on a sample; returns (s_n, T)."""
+    stretched uniformly (at most one period) so the end falls on a sample; returns (s_n, T).
+    An interval with both ends at rest (next to a cusp) is crossed from rest to rest at
+    +-``u_rest`` (per interval [rows/s^2]: the acceleration bound there with sdot ~ 0)."""
     sd = np.sqrt(x)
     h = np.diff(s)
     den = sd[:-1] + sd[1:]
+    still = (den <= 0) & (h > 0)
     dt = np.where(h > 0, 2.0 * h / np.where(den > 0, den, 1.0), 0.0)
-    dt = np.where((den <= 0) & (h > 0), np.inf, dt)
-    if not np.all(np.isfinite(dt)):
+    if u_rest is not None:
+        ur = np.where(u_rest > 0, u_rest, np.inf)
+        dt = np.where(still, 2.0 * np.sqrt(h / ur), dt)
+    else:
+        dt = np.where(still, np.inf, dt)
+    if not np.all(np.isfinite(dt)) or (still & ~(dt > 0)).any():
         raise OptionError("the retimed path stops inside the path (a limit allows no motion "
                           "there)", fix="check --qdot-max and the acceleration limit")
     tn = np.concatenate([[0.0], np.cumsum(dt)])
@@ -418,6 +425,13 @@ def _resample(s: F, x: F, fc: float) -> tuple[F, float]:
     tau = tq - tn[i]
     u = np.where(h[i] > 0, (x[i + 1] - x[i]) / (2.0 * np.where(h[i] > 0, h[i], 1.0)), 0.0)
     sn = s[i] + sd[i] * tau + 0.5 * u * tau * tau
+    if u_rest is not None and still.any():
+        st = still[i]
+        half = 0.5 * dt[i[st]]
+        ta = tau[st]
+        ua = u_rest[i[st]]
+        sn[st] = np.where(ta <= half, s[i[st]] + 0.5 * ua * ta * ta,
+                          s[i[st] + 1] - 0.5 * ua * (dt[i[st]] - ta) ** 2)
     sn = np.clip(sn, s[i], s[i + 1])
     sn = np.maximum.accumulate(sn)
     sn[0] = s[0]
@@ -523,10 +537,19 @@ def retime(robot: Robot, T: F, t: F, opts: SolveOptions, tool=None, *, fc: float
     if spline.cuts.size:
         dist = np.abs(s[:, None] - spline.cuts[None, :].astype(float)).min(axis=1)
         qdd_plan[dist < _NEAR_CUT] *= _CUT_MARGIN
+    with np.errstate(divide="ignore"):
+        c_node = (qdd_plan / np.abs(d1)).min(axis=1)
+    u_rest = np.minimum(c_node[:-1], c_node[1:])
     info: dict[str, Any] = {}
     for it in range(_ITER):
-        x, mvc = phase_plane(s, d1, d2, _MARGIN * qd, qdd_plan, cap)
-        sn, dur = _resample(s, x, fc)
+        x_new, mvc = phase_plane(s, d1, d2, _MARGIN * qd, qdd_plan, cap)
+        try:
+            sn_new, dur_new = _resample(s, x_new, fc, u_rest)
+        except OptionError:
+            if it == 0:
+                raise
+            break  # a cap stopped the path: keep the last timing (reported as over a limit)
+        x, sn, dur = x_new, sn_new, dur_new
         Tn = spline(sn)
         traj = solve_at(Tn, sn)
         sp, ac = sampled_limits(traj.q, fc)
