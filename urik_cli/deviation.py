@@ -87,6 +87,44 @@ class DeviatedPath:
             rows.update(r for r in (a - 1, a, b, b + 1) if 0 < r < N - 1)
         return sorted(rows)
 
+    def cusps(self, robot: Robot, X, tool=None, n: int = 2000) -> list[float]:
+        """Path positions s where the interpolated path X(s) (`urik_cli.retime.PathSpline` of
+        the deviated poses) meets the cylinder r = d4 inside the intervals next to a shoulder
+        range (a chord there can dip inside, where the solver projects it again): the kinks of
+        the solved path, to 1e-12 rows (sampled ``n`` points an interval, then bisection)."""
+        out = []
+        N = self.T.shape[0]
+        d4 = abs(robot.d4)
+
+        def inside(sv: F) -> NDArray[np.bool_]:
+            T06 = flange_poses(X(sv), tool)
+            p5 = T06[:, :3, 3] - robot.d6 * T06[:, :3, 2]
+            return np.hypot(p5[:, 0], p5[:, 1]) < d4 - 1e-12
+
+        for a, b, kd in self.ranges:
+            if kd != KIND_SHOULDER:
+                continue
+            for lo, hi, entry in ((a - 1, a, True), (b, b + 1, False)):
+                if lo < 0 or hi > N - 1:
+                    continue
+                u = np.linspace(lo, hi, n + 1)[1:-1]
+                ins = inside(u)
+                if not ins.any():
+                    continue
+                k = int(np.argmax(ins)) if entry else int(ins.size - 1 - np.argmax(ins[::-1]))
+                # bisect between the outside neighbour and the first/last inside sample
+                o = k - 1 if entry else k + 1
+                x_out = u[o] if 0 <= o < u.size else (float(lo) if entry else float(hi))
+                x_in = u[k]
+                for _ in range(50):
+                    mid = 0.5 * (x_out + x_in)
+                    if inside(np.array([mid]))[0]:
+                        x_in = mid
+                    else:
+                        x_out = mid
+                out.append(0.5 * (x_out + x_in))
+        return sorted(out)
+
     def solve(self, robot: Robot, T: F, s: F, opts: SolveOptions, tool=None) -> Trajectory:
         """Algorithm 1 on poses T (M, 4, 4) at path positions s (M,) (input-row units), with
         index i switched across every shoulder range the path was crossing: when the branch

@@ -165,7 +165,8 @@ def _solve_adapted(path: Path, req: SolveRequest, robot: Robot, tol: Tolerances,
         qdd = np.asarray(tol.qddot_max if tol.qddot_max else robot.qddot_max, dtype=float)
         res = retime(robot, T, t, opts, tool, fc=tol.fc, qdot_max=np.asarray(tol.qdot_max),
                      qddot_max=qdd, mode=req.retime, solve_at=solve_at,
-                     cuts=dev.cut_rows() if dev is not None else None)
+                     cuts=dev.cut_rows() if dev is not None else None,
+                     kinks=(lambda X: dev.cusps(robot, X, tool)) if dev is not None else None)
         T, t, traj, s_out, info = res.T, res.t, res.traj, res.s, res.info
     else:
         traj = solve_at(T, np.arange(T.shape[0], dtype=float))

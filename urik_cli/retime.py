@@ -462,13 +462,14 @@ class RetimeResult:
     info: dict[str, Any] = field(default_factory=dict)
 
 
-def _grid(spline: PathSpline, solve_at: Callable[[F, F], Trajectory], step: F
-          ) -> tuple[F, F, Trajectory]:
-    """Grid in s (input rows, refined where a joint moves more than ``step`` per grid step)
-    and the joints on it."""
+def _grid(spline: PathSpline, solve_at: Callable[[F, F], Trajectory], step: F,
+          extra: F | None = None) -> tuple[F, F, Trajectory]:
+    """Grid in s (input rows and ``extra`` kinks, refined where a joint moves more than
+    ``step`` per grid step) and the joints on it."""
     N = spline.N
-    s = np.arange(N, dtype=float)
-    c = spline.cuts.astype(float)
+    ex = np.zeros(0) if extra is None else np.asarray(extra, dtype=float)
+    s = np.union1d(np.arange(N, dtype=float), ex)
+    c = np.concatenate([spline.cuts.astype(float), ex])
     if c.size:  # geometric refinement towards each cut: a kink may be a square-root cusp
         g = 2.0 ** -np.arange(1, _CUT_LEVELS + 1)
         near = np.linspace(-2.0, 2.0, 4 * _CUT_SPLIT + 1)  # and uniformly over 2 rows each side
@@ -492,13 +493,15 @@ def _grid(spline: PathSpline, solve_at: Callable[[F, F], Trajectory], step: F
 def retime(robot: Robot, T: F, t: F, opts: SolveOptions, tool=None, *, fc: float,
            qdot_max: F, qddot_max: F, mode: str = "requested",
            solve_at: Callable[[F, F], Trajectory] | None = None,
-           cuts: list[int] | None = None) -> RetimeResult:
+           cuts: list[int] | None = None,
+           kinks: Callable[[PathSpline], list[float]] | None = None) -> RetimeResult:
     """Retime the path T (N, 4, 4) requested at times t (N,) [s] within qdot_max, qddot_max
     (6,) [rad/s, rad/s^2] at f_c [Hz]: see the module docstring. ``mode``: "requested" (never
     faster than the requested path speed) or "optimal" (fastest within the limits).
     ``solve_at(T, s)`` solves poses T at path positions s (default: `solve` with ``opts``;
     `urik_cli.deviation.DeviatedPath.solve` for a deviated path); ``cuts``: rows where the
-    path has a kink besides those `PathSpline` finds (`DeviatedPath.cut_rows`)."""
+    path has a kink besides those `PathSpline` finds (`DeviatedPath.cut_rows`); ``kinks(X)``:
+    path positions of kinks between rows (`DeviatedPath.cusps`), made grid nodes and cuts."""
     if mode not in MODES:
         raise OptionError(f"unknown retime mode '{mode}'", fix=f"use one of {', '.join(MODES)}")
     qd = np.asarray(qdot_max, dtype=float)
@@ -515,8 +518,10 @@ def retime(robot: Robot, T: F, t: F, opts: SolveOptions, tool=None, *, fc: float
     if N < 2:
         traj = solve_at(T, np.zeros(N))
         return RetimeResult(np.zeros(N), T, np.zeros(N), traj, {})
-    s, q, gtraj = _grid(spline, solve_at, _REFINE * qd / fc)
-    cut_nodes = np.isin(s, spline.cuts.astype(float))
+    extra = np.asarray(kinks(spline) if kinks is not None else [], dtype=float)
+    s, q, gtraj = _grid(spline, solve_at, _REFINE * qd / fc, extra)
+    all_cuts = np.concatenate([spline.cuts.astype(float), extra])
+    cut_nodes = np.isin(s, all_cuts)
     d1, d2, D = _derivatives(s, q, cut_nodes)
     # the requested path speed [rows/s] on each input interval, at the nodes
     dt_req = np.diff(t)
@@ -534,8 +539,8 @@ def retime(robot: Robot, T: F, t: F, opts: SolveOptions, tool=None, *, fc: float
     # next to a cut (a kink, maybe a square-root cusp) the grid's q'' is least accurate: plan
     # with a wider acceleration margin there
     qdd_plan = np.broadcast_to(_MARGIN * qdd, (s.size, 6)).copy()
-    if spline.cuts.size:
-        dist = np.abs(s[:, None] - spline.cuts[None, :].astype(float)).min(axis=1)
+    if all_cuts.size:
+        dist = np.abs(s[:, None] - all_cuts[None, :]).min(axis=1)
         qdd_plan[dist < _NEAR_CUT] *= _CUT_MARGIN
     with np.errstate(divide="ignore"):
         c_node = (qdd_plan / np.abs(d1)).min(axis=1)
