@@ -237,6 +237,27 @@ def test_printed_pick_and_place_deviated_and_retimed(name, tmp_path, capsys):
                                            for r in rep["retime"]["slowed"])
 
 
+@pytest.mark.parametrize("dy", [1e-4, 2e-4])
+def test_pick_and_place_grazing_the_cylinder_at_other_depths(dy, tmp_path, capsys):
+    """The printed path moved sideways: it enters the d4 cylinder at another depth and angle
+    (the chords next to the range dip inside it for some)."""
+    pp = load_path(SAMPLES / "pick_and_place.yaml")
+    T = pp.T.copy()
+    T[:, 1, 3] += dy
+    f = tmp_path / "moved.csv"
+    with open(f, "w") as fh:
+        fh.write("t,x,y,z,rx,ry,rz\n")
+        for tt, r in zip(pp.t, pose_rows(T)):
+            fh.write(",".join(repr(float(v)) for v in (tt, *r)) + "\n")
+    out = tmp_path / "out"
+    assert run(["solve", f, "--start-indices=-1,1,1", "--retime", "--max-deviation", "0.5e-3",
+                "--out", out], capsys) == 0
+    rep = json.loads((out / "report.json").read_text())
+    assert rep["ok"] and rep["end_indices"] == [1, 1, 1]
+    _, _, q, _, _ = read_joints(out / "joints.csv")
+    check_limits(q, UR5E)
+
+
 def test_compressed_peg_in_hole_comes_back_within_the_limits_on_the_path(tmp_path, capsys):
     f, T_req = _peg_csv(tmp_path, 0.2)  # 5 s -> 1 s
     out = tmp_path / "out"
