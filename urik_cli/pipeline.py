@@ -50,6 +50,10 @@ class SolveRequest:
     angles: str = "rad"
     history: int = 2
     calibration: Path | None = None
+    #: None: the requested timing; "requested" / "optimal": `urik_cli.retime` (--retime)
+    retime: str | None = None
+    #: --max-deviation [m] (`urik_cli.deviation`); None: never deviate
+    max_deviation: float | None = None
 
 
 @dataclass(frozen=True)
@@ -66,6 +70,8 @@ class SolveRun:
     analysis: Analysis
     report: dict[str, Any]
     notes: tuple[str, ...] = field(default=())
+    #: path position per output row (input-row units), with --retime only
+    s: np.ndarray | None = None
 
     @property
     def exit_code(self) -> int:
@@ -127,7 +133,50 @@ def solve_path(path: str | Path, req: SolveRequest,
         from .calibration import read_calibration
 
         cal = read_calibration(req.calibration, robot)
-    traj = solve(robot, T, opts, tool)
+    if req.retime is None and req.max_deviation is None and cal is None:
+        traj = solve(robot, T, opts, tool)
+        stage("solved")
+        _check_all_unreachable(path, traj, req)
+        an = analyse(robot, T, t, traj, tol, tool)
+        stage("analysed")
+        report = build_report(robot, traj, an, tol, source=str(path), t=t, tool=tool,
+                              notes=tuple(notes),
+                              joints=joints_csv_digest(t, traj, an.row_events))
+        return SolveRun(path, robot, tol, T, t, tool, traj, an, report, tuple(notes))
+    return _solve_adapted(path, req, robot, tol, opts, T, t, tool, notes, stage, cal)
+
+
+def _solve_adapted(path: Path, req: SolveRequest, robot: Robot, tol: Tolerances,
+                   opts: SolveOptions, T: np.ndarray, t: np.ndarray, tool, notes: list[str],
+                   stage: Callable[[str], None], cal=None) -> SolveRun:
+    """`solve_path` with --max-deviation (`urik_cli.deviation`), --retime (`urik_cli.retime`)
+    and/or --calibration (`urik_cli.calibrated_path`: every row refined on the real arm):
+    report gains ``deviation`` / ``retime`` / ``calibration``, joints.csv a column ``s``."""
+    from .deviation import deviate
+    from .retime import retime
+
+    dev = None
+    s_out = None
+    if req.max_deviation is not None:
+        D = req.max_deviation * (1e-3 if req.units == "mm" else 1.0)
+        dev = deviate(robot, T, tool, D)
+        T = dev.T
+
+    def solve_at(Tx: np.ndarray, sx: np.ndarray) -> Trajectory:
+        if dev is None:
+            return solve(robot, Tx, opts, tool)
+        return dev.solve(robot, Tx, sx, opts, tool)
+
+    info = None
+    if req.retime is not None:
+        qdd = np.asarray(tol.qddot_max if tol.qddot_max else robot.qddot_max, dtype=float)
+        res = retime(robot, T, t, opts, tool, fc=tol.fc, qdot_max=np.asarray(tol.qdot_max),
+                     qddot_max=qdd, mode=req.retime, solve_at=solve_at,
+                     cuts=dev.cut_rows() if dev is not None else None,
+                     kinks=(lambda X: dev.cusps(robot, X, tool)) if dev is not None else None)
+        T, t, traj, s_out, info = res.T, res.t, res.traj, res.s, res.info
+    else:
+        traj = solve_at(T, np.arange(T.shape[0], dtype=float))
     stage("solved")
     _check_all_unreachable(path, traj, req)
     kin = cpath = None
@@ -140,8 +189,19 @@ def solve_path(path: str | Path, req: SolveRequest,
         kin = lambda qq, tt: calibrated.fk_components(cal, qq, tt)  # noqa: E731
     an = analyse(robot, T, t, traj, tol, tool, kin)
     stage("analysed")
+    if dev is not None and dev.ranges:
+        rows = None
+        if s_out is not None:
+            rows = np.searchsorted(s_out, np.arange(dev.T.shape[0]), side="right") - 1
+        an = _with_events(an, t, dev.events(rows))
+    if info is not None and not info["limits_ok"]:
+        from dataclasses import replace
+
+        an = replace(an, violations=[*an.violations, "the retimed path still exceeds a joint "
+                                     "speed or acceleration limit (see retime.max_joint_speed / "
+                                     "max_joint_accel)"])
     report = build_report(robot, traj, an, tol, source=str(path), t=t, tool=tool,
-                          notes=tuple(notes), joints=joints_csv_digest(t, traj, an.row_events))
+                          notes=tuple(notes), joints=_digest(_joints_chunks(t, traj, an, s_out)))
     if cpath is not None:
         report["calibration"] = cpath.report(cal)
         if cpath.not_refined.size:
@@ -149,7 +209,28 @@ def solve_path(path: str | Path, req: SolveRequest,
                 f"calibrated arm: {cpath.not_refined.size} row(s) not refined to 1e-12 "
                 f"(max residual {cpath.residual['position']:.2g} m); first at step "
                 f"{int(cpath.not_refined[0])}")
-    return SolveRun(path, robot, tol, T, t, tool, traj, an, report, tuple(notes))
+    if dev is not None:
+        report["counts"]["deviated"] = len(dev.ranges)
+        report["deviation"] = dev.summary()
+    if info is not None:
+        report["retime"] = info
+    return SolveRun(path, robot, tol, T, t, tool, traj, an, report, tuple(notes), s_out)
+
+
+def _with_events(an: Analysis, t: np.ndarray, extra: list[dict[str, Any]]) -> Analysis:
+    """The analysis with ``deviated`` events added (events and the rows' event cells)."""
+    from dataclasses import replace
+
+    row_events = list(an.row_events)
+    events = list(an.events)
+    for e in extra:
+        e = {"step": e["step"], "t": float(t[e["step"]]), **{k: v for k, v in e.items()
+                                                             if k != "step"}}
+        events.append(e)
+        for n in range(e["step"], e["end"] + 1):
+            row_events[n] = "|".join(x for x in (row_events[n], "deviated") if x)
+    events.sort(key=lambda e: e["step"])
+    return replace(an, events=events, row_events=row_events)
 
 
 def _check_all_unreachable(path: Path, traj: Trajectory, req: SolveRequest) -> None:
@@ -169,9 +250,48 @@ def write_run(run: SolveRun, out_dir: Path, extra: dict[Path, str | bytes] | Non
     atomic set."""
     ensure_dir(out_dir)
     files: dict[Path, Any] = {
-        out_dir / "joints.csv": joints_csv_chunks(run.t, run.traj, run.analysis.row_events),
+        out_dir / "joints.csv": _joints_chunks(run.t, run.traj, run.analysis, run.s),
         out_dir / "report.json": report_json_text(run.report),
     }
     if extra:
         files.update(extra)
     return write_files(files)
+
+
+def _joints_chunks(t: np.ndarray, traj: Trajectory, an: Analysis, s: np.ndarray | None):
+    """joints.csv as written: with a column ``s`` when the path was retimed."""
+    chunks = joints_csv_chunks(t, traj, an.row_events)
+    return chunks if s is None else _with_s(chunks, s)
+
+
+def _digest(chunks) -> dict[str, Any]:
+    """`joints_csv_digest` of the chunks actually written (rows = lines after the header)."""
+    import hashlib
+
+    h = hashlib.sha256()
+    rows = -1
+    for chunk in chunks:
+        h.update(chunk.encode("ascii"))
+        rows += chunk.count("\n")
+    return {"rows": rows, "sha256": h.hexdigest()}
+
+
+def _with_s(chunks, s: np.ndarray):
+    """joints.csv text chunks with a column ``s`` after ``t`` (--retime): the path position of
+    each row in input-row units."""
+    import orjson
+
+    it = iter(chunks)
+    head = next(it)
+    yield head.replace("step,t,", "step,t,s,", 1)
+    n = 0
+    for chunk in it:
+        lines = chunk.split("\n")[:-1]
+        sv = orjson.dumps(s[n:n + len(lines)], option=orjson.OPT_SERIALIZE_NUMPY
+                          ).decode()[1:-1].split(",")
+        out = []
+        for line, x in zip(lines, sv):
+            a = line.index(",", line.index(",") + 1)
+            out.append(f"{line[:a]},{x}{line[a:]}\n")
+        n += len(lines)
+        yield "".join(out)
