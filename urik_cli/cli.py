@@ -328,6 +328,32 @@ def export_urscript(
         console.print(f"wrote {p}")
 
 
+@app.command("export-ros2")
+def export_ros2(
+    joints: Annotated[Path, typer.Argument(help="joints.csv written by urik solve.")],
+    output: Annotated[Path | None, typer.Option("-o", "--output", help="YAML file (default: trajectory.yaml beside joints.csv).")] = None,
+    fc: Annotated[float | None, typer.Option("--fc", help="Control rate in Hz (default: the report's).")] = None,
+    robot: RobotOpt = None,
+    robot_file: RobotFileOpt = None,
+    decimate: Annotated[int, typer.Option(help="Keep every N-th sample (the controller splines between points).")] = 1,
+) -> None:
+    """Write a ROS 2 trajectory_msgs/msg/JointTrajectory (UR joint names, positions, velocities,
+    time_from_start) from joints.csv, refusing what export-urscript refuses."""
+    from .jointfile import read_joint_file
+    from .outputs import write_files
+    from .ros2 import export_ros2 as build
+
+    r = _robot(robot, robot_file) if (robot or robot_file) else None
+    jf = read_joint_file(joints)
+    traj, text, warnings = build(jf, r, fc, decimate)
+    console = _console(stderr=True)
+    for w in warnings:
+        console.print(f"[yellow]warning:[/] {w}")
+    target = output or joints.parent / "trajectory.yaml"
+    for p in write_files({target: text}):
+        _console().print(f"wrote {p} ({traj.n_points} points, {traj.duration:g} s)")
+
+
 # ---------------------------------------------------------------- plot / compare / stream
 @app.command()
 def plot(out_dir: Annotated[Path, typer.Argument(help="A folder written by urik solve.")]) -> None:
