@@ -289,3 +289,15 @@ def test_allocator_setting_applies_exactly_on_glibc_linux():
 
     glibc = sys.platform.startswith("linux") and platform.libc_ver()[0] == "glibc"
     assert retain_freed_memory() is glibc
+
+
+@pytest.mark.parametrize("cmd", [[], ["solve"], ["export-urscript"], ["export-ros2"], ["ik"],
+                                 ["fk"], ["epsilon"], ["robots"], ["stream"], ["compare"],
+                                 ["plot"]])
+def test_dash_h_is_help_and_units_in_brackets_survive(cmd, capsys, monkeypatch) -> None:
+    monkeypatch.setenv("COLUMNS", "80")
+    code, out, err = run([*cmd, "-h"], capsys)
+    assert code == 0 and out.startswith("Usage: urik") and not err
+    assert max(len(line) for line in out.splitlines()) <= 80
+    if cmd == ["solve"]:
+        assert "[rad/s]" in out and "x,y,z [m]" in out

@@ -19,6 +19,9 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    # help text is plain text: units in brackets ("[rad/s]") must not be read as rich markup
+    rich_markup_mode=None,
+    context_settings={"help_option_names": ["-h", "--help"]},
 )
 
 _STATE = {"debug": False}
@@ -445,7 +448,7 @@ def main(argv: list[str] | None = None) -> None:
     """Console entry point: user errors -> one line on stderr and exit code 2 (or 1)."""
     debug = "--debug" in (argv if argv is not None else sys.argv[1:])
     try:
-        rc = app(args=argv, standalone_mode=False)
+        rc = app(args=argv, prog_name="urik", standalone_mode=False)
     except UrikError as e:
         if debug:
             raise
