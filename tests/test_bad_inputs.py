@@ -206,9 +206,12 @@ def test_batch_error_line_is_not_markup(tmp_path: Path) -> None:
     (tmp_path / "a.csv").write_text("t,x,y,z,rx,ry,rz,[bold]\n0,0.4,0.1,0.4,3.1,0,0,1\n",
                                     encoding="utf-8")
     (tmp_path / "b.csv").write_text(BASE, encoding="utf-8")
-    r = run_cli(["solve", "a.csv", "b.csv", "--out", OUT, "--quiet"], tmp_path)
+    r = run_cli(["solve", "a.csv", "b.csv", "--out", OUT, "--quiet", "--strict"], tmp_path)
     assert r.code == 2
     assert "'[bold]'" in " ".join(error_lines(r))
+    # without --strict the column is ignored, and the warning shows it as written
+    r = run_cli(["solve", "a.csv", "--out", OUT + "2", "--quiet"], tmp_path)
+    assert r.code == 0 and "ignored column [bold]" in r.stderr
 
 
 def test_batch_bad_file_does_not_stop_the_good_one(tmp_path: Path) -> None:

@@ -185,7 +185,7 @@ ROW = "0,0.3,0.1,0.3,0,0,0\n"
         ("# only a comment\n\n", "p.csv", ["empty"]),
         (H, "p.csv:1", ["header only"]),
         ("# c\n" + H + "# nothing\n", "p.csv:2", ["header only"]),
-        ("t,x,y,z,rx,ry,rz,speed,foo\n" + ROW, "p.csv:1", ["'speed'", "'foo'", "qx,qy,qz,qw"]),
+        ("t,x,y,z,rx,ry,rz,speed,foo\n" + ROW, "p.csv:2", ["7 cells", "9 columns"]),
         ("t,x,y,rx,ry,rz\n0,1,2,0,0,0\n", "p.csv:1", ["missing", "z"]),
         ("t,x,y,z,rx,ry\n0,1,2,3,0,0\n", "p.csv:1", ["missing", "rz"]),
         ("t,x,y,z\n0,1,2,3\n", "p.csv:1", ["no orientation"]),

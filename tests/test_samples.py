@@ -41,6 +41,11 @@ def test_csv_twin_equals_yaml(name: str) -> None:
     np.testing.assert_allclose(c.t, y.t, rtol=0, atol=1e-12)
     np.testing.assert_allclose(c.T, y.T, rtol=0, atol=1e-12)
     assert float(np.max(rotation_angle(c.T[:, :3, :3], y.T[:, :3, :3]))) < 1e-12
+    # what the YAML says besides the poses travels as `# urik` directives
+    assert (c.robot, c.start) == (y.robot, y.start)
+    assert (c.tool is None) == (y.tool is None)
+    if y.tool is not None:
+        np.testing.assert_allclose(c.tool, y.tool, rtol=0, atol=1e-15)
 
 
 def _split_csv(text: str) -> tuple[list[str], np.ndarray]:
@@ -98,8 +103,7 @@ def test_peg_in_hole_geometry_and_tool_comment() -> None:
     np.testing.assert_allclose(p.T[:, :3, :3], np.broadcast_to(R, (2501, 3, 3)), atol=1e-15)
     np.testing.assert_allclose(p.tool[:3, 3], [0, 0, 0.051])
     assert p.start == {"indices": [1, -1, 1]}
-    assert "# tool offset 0.051 m along z6: solve with --tool 0,0,0.051" in (
-        SAMPLES / "peg_in_hole.csv").read_text().splitlines()
+    assert "# urik tool: 0.0,0.0,0.051" in (SAMPLES / "peg_in_hole.csv").read_text().splitlines()
     # the path crosses the wrist singularity on the start branch: P2 changes sign
     q, P, reason = ik_branch(UR5E, p.T @ np.linalg.inv(p.tool), 1, -1, 1)
     assert np.all(reason == 0)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 import sys
 from pathlib import Path
 from typing import Annotated
@@ -43,11 +44,39 @@ def _root(
 
 
 # ---------------------------------------------------------------- option parsing helpers
+_LITERAL = re.compile(r"^\s*p?\s*\[(.*)\]\s*$", re.S)
+_MM, _DEG = 1e-3, math.pi / 180.0
+
+
+def _check_units(units: str, angles: str) -> None:
+    if units not in ("m", "mm"):
+        raise OptionError(f"--units must be m or mm, got '{units}'")
+    if angles not in ("rad", "deg"):
+        raise OptionError(f"--angles must be rad or deg, got '{angles}'")
+
+
+def _scaled_pose(vals: tuple[float, ...] | None, units: str, angles: str
+                 ) -> tuple[float, ...] | None:
+    """x,y,z[,rx,ry,rz] given in --units/--angles, in metres and radians."""
+    if vals is None:
+        return None
+    ls, aa = (_MM if units == "mm" else 1.0), (_DEG if angles == "deg" else 1.0)
+    return tuple(v * (ls if k < 3 else aa) for k, v in enumerate(vals))
+
+
+def _scaled_joints(vals: tuple[float, ...] | None, angles: str) -> tuple[float, ...] | None:
+    if vals is None:
+        return None
+    return tuple(v * (_DEG if angles == "deg" else 1.0) for v in vals)
+
+
 def _floats(text: str | None, name: str, n: int | tuple[int, ...] | None = None,
             example: str = "") -> tuple[float, ...] | None:
     if text is None:
         return None
-    parts = [p for p in text.replace(";", ",").replace(" ", ",").split(",") if p != ""]
+    lit = _LITERAL.match(text)  # p[x, y, z, rx, ry, rz] or [q1, ..., q6], as UR prints them
+    inner = lit.group(1) if lit else text
+    parts = [p for p in inner.replace(";", ",").replace(" ", ",").split(",") if p != ""]
     try:
         vals = tuple(float(p) for p in parts)
     except ValueError:
@@ -122,21 +151,26 @@ def fk(
     robot: RobotOpt = "ur5e",
     robot_file: RobotFileOpt = None,
     tool: ToolOpt = None,
-    deg: Annotated[bool, typer.Option("--deg", help="Joints in degrees.")] = False,
+    deg: Annotated[bool, typer.Option("--deg", help="Joints in degrees (same as --angles deg).")] = False,
+    units: Annotated[str, typer.Option(help="Length unit of --tool: m or mm.")] = "m",
+    angles: Annotated[str, typer.Option(help="Angle unit of --q and --tool: rad or deg.")] = "rad",
     as_json: JsonOpt = False,
 ) -> None:
-    """Forward kinematics: the TCP pose p[x,y,z,rx,ry,rz] (base frame, rotation vector)."""
+    """Forward kinematics: the TCP pose p[x,y,z,rx,ry,rz] (base frame, rotation vector).
+
+    Example: urik fk --robot ur5e --q "[0, -90, 90, -90, -90, 0]" --angles deg"""
     import numpy as np
 
     from . import render
     from .kinematics import factors, tool_matrix
     from .kinematics import fk as fk_
 
+    _check_units(units, angles)
+    angles = "deg" if deg else angles
     r = _robot(robot, robot_file)
-    qv = np.array(_floats(q, "--q", 6, "0,-1.5708,1.5708,-1.5708,-1.5708,0"))
-    if deg:
-        qv = np.radians(qv)
-    Tt = tool_matrix(_tool(tool))
+    qv = np.array(_scaled_joints(_floats(q, "--q", 6, "0,-1.5708,1.5708,-1.5708,-1.5708,0"),
+                                 angles))
+    Tt = tool_matrix(_scaled_pose(_tool(tool), units, angles))
     T = fk_(r, qv, Tt)
     render.fk_result(r, qv, T, factors(r, qv), as_json)
 
@@ -148,9 +182,14 @@ def ik(
     robot_file: RobotFileOpt = None,
     tool: ToolOpt = None,
     fc: Annotated[float, typer.Option("--fc", help="Control rate [Hz] for eps (eq. 17).")] = 500.0,
+    units: Annotated[str, typer.Option(help="Length unit of --pose and --tool: m or mm.")] = "m",
+    angles: Annotated[str, typer.Option(help="Angle unit of --pose and --tool rotations: rad or deg.")] = "rad",
     as_json: JsonOpt = False,
 ) -> None:
-    """The 8 closed-form IK solutions of one pose, indexed by (i, j, k)."""
+    """The 8 closed-form IK solutions of one pose, indexed by (i, j, k).
+
+    Example: urik ik --robot ur5e --pose "p[-0.49, -0.13, 0.49, 0, 3.14, 0]"
+    """
     import numpy as np
 
     from . import render
@@ -160,14 +199,19 @@ def ik(
     from .rotations import rotvec_to_matrix
     from .tolerances import epsilon
 
+    _check_units(units, angles)
     r = _robot(robot, robot_file)
-    p = _floats(pose, "--pose", 6, "0.3,-0.2,0.4,3.1416,0,0")
+    p = _scaled_pose(_floats(pose, "--pose", 6, "0.3,-0.2,0.4,3.1416,0,0"), units, angles)
     T = np.eye(4)
     T[:3, :3] = rotvec_to_matrix(np.array(p[3:]))
     T[:3, 3] = p[:3]
-    Tt = tool_matrix(_tool(tool))
+    Tt = tool_matrix(_scaled_pose(_tool(tool), units, angles))
     tol = epsilon(r, fc)
     sol = ik_(r, T, tool=Tt)
+    if not sol.valid.any() and math.dist(p[:3], (0.0, 0.0, 0.0)) > 5.0:
+        _console(stderr=True).print(
+            f"warning: the pose is {math.dist(p[:3], (0, 0, 0)):g} m from the base, beyond any "
+            "UR arm's reach: millimetres? (--units mm)")
     Tb = fk_(r, sol.q[0], Tt)
     render.ik_table(r, T, sol, Tb, tol, as_json)
 
@@ -211,10 +255,12 @@ def solve(
     eps: Annotated[str | None, typer.Option("--eps", help="Override e1,e2,e3.")] = None,
     eps_wrist: Annotated[float | None, typer.Option("--eps-wrist", help="eps' (default 1e-9).")] = None,
     start_indices: Annotated[str | None, typer.Option("--start-indices", help="i,j,k e.g. --start-indices=1,-1,1")] = None,
-    start_q: Annotated[str | None, typer.Option("--start-q", help="The robot's measured joints q1..q6 [rad].")] = None,
+    start_q: Annotated[str | None, typer.Option("--start-q", help="The robot's measured joints q1..q6 (rad, or --angles deg), e.g. \"[0,-1.57,1.57,-1.57,-1.57,0]\".")] = None,
     tool: ToolOpt = None,
-    units: Annotated[str, typer.Option(help="Length unit of CSV positions: m or mm.")] = "m",
-    angles: Annotated[str, typer.Option(help="Angle unit of CSV orientations: rad or deg.")] = "rad",
+    base: Annotated[str | None, typer.Option("--base", help="The robot base's pose x,y,z,rx,ry,rz in the path's frame (world or cell), in --units/--angles; poses are mapped into the base frame.")] = None,
+    units: Annotated[str, typer.Option(help="Length unit of the CSV positions, --tool and --base: m or mm.")] = "m",
+    angles: Annotated[str, typer.Option(help="Angle unit of the CSV orientations, --start-q, --tool and --base rotations: rad or deg.")] = "rad",
+    strict: Annotated[bool, typer.Option("--strict", help="Refuse CSV columns urik does not use (default: ignore them with a warning).")] = False,
     history: Annotated[int, typer.Option(help="M past samples for the 4-bar q6 extrapolation.")] = 2,
     urscript: Annotated[bool, typer.Option("--urscript", help="Also write program.script.")] = False,
     plot: Annotated[bool, typer.Option("--plot", help="Also write PNG figures.")] = False,
@@ -226,18 +272,17 @@ def solve(
     from .pipeline import SolveRequest
 
     retain_freed_memory()
-    if units not in ("m", "mm"):
-        raise OptionError(f"--units must be m or mm, got '{units}'")
-    if angles not in ("rad", "deg"):
-        raise OptionError(f"--angles must be rad or deg, got '{angles}'")
+    _check_units(units, angles)
     req = SolveRequest(
         strategy=strategy, select=select, robot=robot, robot_file=robot_file, fc=fc,
         qdot_max=_floats(qdot_max, "--qdot-max", (1, 6), "3.1416"),
         eps=_floats(eps, "--eps", 3, "6.283e-3,6.283e-3,2.23e-2"),  # type: ignore[arg-type]
         eps_wrist=eps_wrist, start_indices=_indices(start_indices),
-        start_q=_floats(start_q, "--start-q", 6, "0,-1.57,1.57,-1.57,-1.57,0"),
-        tool=_tool(tool),
-        units=units, angles=angles, history=history,
+        start_q=_scaled_joints(_floats(start_q, "--start-q", 6, "0,-1.57,1.57,-1.57,-1.57,0"),
+                               angles),
+        tool=_scaled_pose(_tool(tool), units, angles),
+        base=_scaled_pose(_floats(base, "--base", 6, "0,0,0.8,3.1416,0,0"), units, angles),
+        units=units, angles=angles, history=history, strict=strict,
     )
     console = _console()
     worst = 0
@@ -262,6 +307,8 @@ def _solve_one(p: Path, paths: list[Path], out: Path | None, req, urscript: bool
     target = (out / p.stem if len(paths) > 1 else out) if out else default_out_dir(p)
     try:
         run = solve_path(p, req, stage=lambda s: step(f"{p.name} {s}"))
+        for w in run.warnings:
+            _console(stderr=True).print(f"warning: {w}", markup=False)
         write_run(run, target)
         step(f"{p.name} written")
         if urscript:

@@ -40,6 +40,9 @@ __all__ = [
     "read_csv_path",
     "read_yaml_path",
     "parse_csv_text",
+    "parse_header",
+    "parse_pose_literal",
+    "CsvHeader",
     "pose_rows",
     "ORIENTATION_COLUMNS",
     "FAR_LIMIT",
@@ -83,7 +86,8 @@ class PosePath:
     source: the file as given; robot / tool (4, 4 flange->TCP) / fc [Hz] / start: what the file
     said (YAML), else None; start is ``{"indices": [i, j, k]}`` or ``{"q": [6 floats, rad]}``;
     t_given: the file had times (CSV ``t`` column; always True for YAML);
-    notes: things the user should know (re-orthonormalised rows, rounded durations, ...).
+    notes: things the user should know (re-orthonormalised rows, rounded durations, ...);
+    warnings: what the user must see even with --quiet (ignored columns).
     """
 
     T: F
@@ -95,6 +99,7 @@ class PosePath:
     start: dict | None = None
     t_given: bool = False
     notes: tuple[str, ...] = ()
+    warnings: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         T, t = np.asarray(self.T), np.asarray(self.t)
@@ -128,7 +133,7 @@ class PosePath:
 
 
 def load_path(path: str | Path, *, units: str = "m", angles: str = "rad",
-              fc: float = 500.0) -> PosePath:
+              fc: float = 500.0, strict: bool = False) -> PosePath:
     """Read a pose path, CSV (.csv, .txt) or YAML spec (.yaml, .yml), by suffix.
 
     ``units``/``angles`` apply to CSV only (a YAML file states its own units); ``fc`` [Hz] is the
@@ -136,7 +141,7 @@ def load_path(path: str | Path, *, units: str = "m", angles: str = "rad",
     """
     suffix = Path(path).suffix.lower()
     if suffix in _CSV_SUFFIXES:
-        return read_csv_path(path, units=units, angles=angles, fc=fc)
+        return read_csv_path(path, units=units, angles=angles, fc=fc, strict=strict)
     if suffix in _YAML_SUFFIXES:
         return read_yaml_path(path, fc=fc)
     raise PathFileError(
@@ -174,7 +179,7 @@ _POSE_BLOCK = 8192
 
 
 def read_csv_path(path: str | Path, *, units: str = "m", angles: str = "rad",
-                  fc: float = 500.0) -> PosePath:
+                  fc: float = 500.0, strict: bool = False) -> PosePath:
     """Read a header-driven CSV pose table (see `parse_csv_text`).
 
     Large files take a bounded-memory path: the header is found in the first lines, the body is
@@ -186,12 +191,14 @@ def read_csv_path(path: str | Path, *, units: str = "m", angles: str = "rad",
     except OSError:
         size = 0
     if size < _BIG_CSV or not p.is_file():
-        return parse_csv_text(_read_text(path), str(path), units=units, angles=angles, fc=fc)
+        return parse_csv_text(_read_text(path), str(path), units=units, angles=angles, fc=fc,
+                              strict=strict)
     _check_options(units, angles, fc)
-    got = _csv_from_bytes(p, str(path), units, angles, fc)
+    got = _csv_from_bytes(p, str(path), units, angles, fc, strict)
     if got is not None:
         return got
-    return parse_csv_text(_read_text(path), str(path), units=units, angles=angles, fc=fc)
+    return parse_csv_text(_read_text(path), str(path), units=units, angles=angles, fc=fc,
+                          strict=strict)
 
 
 def _find_header(buf: str | bytes, pos: int) -> tuple[str | None, int, int]:
@@ -213,16 +220,142 @@ def _find_header(buf: str | bytes, pos: int) -> tuple[str | None, int, int]:
     return None, line_no, pos
 
 
-def _parse_header(header: str, where: str) -> tuple[str, list[str], dict[str, int], str]:
-    """Delimiter, column names, column index and orientation form of a header line."""
+@dataclass(frozen=True)
+class CsvHeader:
+    """What a CSV header line says.
+
+    ``names``: every file column, canonical (lower case, unit stripped); ``idx``: urik column
+    (t, x, y, z and the orientation form's) -> file column; ``use``: the file columns parsed,
+    ascending (all of them when nothing is ignored); ``pos_scale`` / ``ang_scale`` / ``t_scale``:
+    factors to metres / radians / seconds stated by the header (None: not stated);
+    ``start_q``: file columns of recorded joints (RTDE ``actual_q_0..5``), else None;
+    ``ignored``: names of the columns urik does not use; ``notes``: what the reader inferred."""
+
+    delim: str | None
+    names: tuple[str, ...]
+    idx: dict[str, int]
+    form: str
+    use: tuple[int, ...]
+    pos_scale: float | None = None
+    ang_scale: float | None = None
+    t_scale: float = 1.0
+    t_relative: bool = False
+    start_q: tuple[int, ...] | None = None
+    ignored: tuple[str, ...] = ()
+    notes: tuple[str, ...] = ()
+    warnings: tuple[str, ...] = ()
+
+
+#: Units a header may state in brackets or parentheses: ``x (mm)``, ``rx [deg]``, ``t [s]``.
+_LENGTH_UNITS = {"m": 1.0, "mm": 1e-3, "cm": 1e-2}
+_DEG = math.pi / 180.0
+_ANGLE_UNITS = {"rad": 1.0, "deg": _DEG, "°": _DEG, "degrees": _DEG}
+_TIME_UNITS = {"s": 1.0, "sec": 1.0, "ms": 1e-3}
+_UNIT_RE = re.compile(r"^(?P<name>[^\[\(]*?)\s*[\[\(]\s*(?P<unit>[^\]\)]*?)\s*[\]\)]$")
+#: UR's RTDE recorders (record.py, ur_rtde): a field per index, e.g. actual_TCP_pose_0..5.
+_RTDE_POSE = ("actual_tcp_pose", "target_tcp_pose")
+_RTDE_Q = ("actual_q", "target_q")
+
+
+def _split_unit(name: str, where: str) -> tuple[str, str | None]:
+    m = _UNIT_RE.match(name)
+    if m is None or not m.group("name"):
+        return name, None
+    return m.group("name").strip(), m.group("unit").strip()
+
+
+def _group_scale(names: list[str], units: dict[str, str | None], table: dict[str, float],
+                 what: str, where: str) -> float | None:
+    """The one factor that the header's units give a group of columns (None: none stated)."""
+    given = {units[n] for n in names if units.get(n) is not None}
+    if not given:
+        return None
+    bad = sorted(u for u in given if u not in table)
+    if bad:
+        raise PathFileError(f"unknown {what} unit '{bad[0]}' in the header", where=where,
+                            fix=f"use one of {', '.join(table)} (or no unit and --units/--angles)")
+    factors = {table[u] for u in given}
+    if len(factors) > 1 or any(units.get(n) is None for n in names):
+        raise PathFileError(f"{what} columns {','.join(names)} state different units",
+                            where=where, fix=f"give every {what} column the same unit")
+    return factors.pop()
+
+
+def parse_header(header: str, where: str, strict: bool = False) -> CsvHeader:
+    """Read a CSV header line: delimiter (``;``, ``,``, tab, else whitespace), column names with
+    optional units, the orientation form, and what is ignored. An RTDE recording
+    (``timestamp``, ``actual_TCP_pose_0..5``, ``actual_q_0..5``, ...) maps onto t, x..rz and a
+    start posture. Unknown columns are ignored (listed in ``ignored``); ``strict`` refuses them."""
     delim = _sniff(header)
-    names = [c.strip().strip('"').strip().lower() for c in header.split(delim)]
-    idx, form = _columns(names, where)
-    return delim, names, idx, form
+    raw = [c.strip().strip('"').strip() for c in header.split(delim)]
+    split = [_split_unit(c, where) for c in raw]
+    names = [n.lower() for n, _ in split]
+    units = {}
+    for n, (_, u) in zip(names, split):
+        units[n] = u.lower() if u is not None and u != "°" else u
+    notes: list[str] = []
+    alias: dict[str, str] = {}
+    start_q = None
+    t_relative = False
+    known = {"t", *_POSITION, *(n for cols in ORIENTATION_COLUMNS.values() for n in cols)}
+    if not any(n in known for n in names):
+        for field_ in _RTDE_POSE:
+            cols = [f"{field_}_{k}" for k in range(6)]
+            if all(c in names for c in cols):
+                alias.update(zip(cols, ("x", "y", "z", "rx", "ry", "rz")))
+                spelled = raw[names.index(cols[0])][:-2]
+                notes.append(f"RTDE recording: the path is {spelled}_0..5"
+                             + (", t is timestamp - its first value" if "timestamp" in names
+                                else ""))
+                if "timestamp" in names:
+                    alias["timestamp"] = "t"
+                    t_relative = True
+                break
+    for field_ in _RTDE_Q:
+        cols = [f"{field_}_{k}" for k in range(6)]
+        if alias and all(c in names for c in cols):
+            start_q = tuple(names.index(c) for c in cols)
+            notes.append(f"RTDE recording: start posture from {raw[start_q[0]][:-2]}_0..5 of "
+                         "the first row (--start-q overrides)")
+            break
+    canon = [alias.get(n, n) for n in names]
+    cunits = {alias.get(n, n): u for n, u in units.items()}
+    idx, form, ignored = _column_index(canon, where, strict=strict)
+    for c in (start_q or ()):
+        ignored = [n for n in ignored if n != names[c]]
+    warn: list[str] = []
+    if ignored:
+        shown = ", ".join(ignored[:8]) + (f" and {len(ignored) - 8} more" if len(ignored) > 8
+                                          else "")
+        (notes if alias else warn).append(
+            f"ignored column{'s' if len(ignored) > 1 else ''} {shown} "
+            "(--strict refuses columns urik does not use)")
+    pos_scale = _group_scale(list(_POSITION), cunits, _LENGTH_UNITS, "position", where)
+    ang_cols = list(ORIENTATION_COLUMNS[form]) if form in ("rotvec", "rpy") else []
+    for c in ORIENTATION_COLUMNS[form] if form in ("quat", "matrix") else ():
+        if cunits.get(c) is not None:
+            raise PathFileError(f"column {c} takes no unit, the header says '{cunits[c]}'",
+                                where=where, fix="quaternion and matrix entries are unitless")
+    ang_scale = _group_scale(ang_cols, cunits, _ANGLE_UNITS, "angle", where) if ang_cols else None
+    t_scale = 1.0
+    if "t" in idx and cunits.get("t") is not None:
+        t_scale = _group_scale(["t"], cunits, _TIME_UNITS, "time", where) or 1.0
+    if pos_scale is not None or ang_scale is not None or t_scale != 1.0:
+        notes.append("units from the header: " + ", ".join(
+            f"{what} {u}" for what, u in (("x,y,z", cunits.get("x")),
+                                          ("orientation", cunits.get(ang_cols[0]) if ang_cols
+                                           else None), ("t", cunits.get("t")))
+            if u is not None))
+    used = set(idx.values()) | set(start_q or ())
+    use = tuple(sorted(used)) if ignored or start_q else tuple(range(len(names)))
+    return CsvHeader(delim=delim, names=tuple(canon), idx=idx, form=form, use=use,
+                     pos_scale=pos_scale, ang_scale=ang_scale, t_scale=t_scale,
+                     t_relative=t_relative, start_q=start_q, ignored=tuple(ignored),
+                     notes=tuple(notes), warnings=tuple(warn))
 
 
-def _csv_from_bytes(path: Path, source: str, units: str, angles: str, fc: float
-                    ) -> PosePath | None:
+def _csv_from_bytes(path: Path, source: str, units: str, angles: str, fc: float,
+                    strict: bool = False) -> PosePath | None:
     """The fast path of `read_csv_path`, or None where it does not apply (the text path then
     gives the full diagnosis). numpy parses the body straight from the open file (no copy of
     the file in memory); a message that needs a line number reads the file again."""
@@ -236,18 +369,26 @@ def _csv_from_bytes(path: Path, source: str, units: str, angles: str, fc: float
                 return None
             if header is None or pos > len(head):  # no complete header line in the head
                 return None
-            delim, names, idx, form = _parse_header(header, f"{source}:{line_no}")
+            if _is_pose_literal(header):
+                return None
+            try:
+                meta = _directives(head[:pos].decode("utf-8"), source)
+            except UnicodeDecodeError:
+                return None
+            h = parse_header(header, f"{source}:{line_no}", strict)
+            if len(h.use) != len(h.names):  # ignored columns: the text path checks cell counts
+                return None
             f.seek(pos)
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 try:
-                    data = np.loadtxt(f, delimiter=delim, comments="#", dtype=float, ndmin=2,
+                    data = np.loadtxt(f, delimiter=h.delim, comments="#", dtype=float, ndmin=2,
                                       quotechar='"', encoding="utf-8")
                 except (ValueError, UnicodeDecodeError):
                     return None
     except OSError as e:
         raise PathFileError(f"cannot read: {e.strerror}", where=source) from None
-    if data.shape[0] == 0 or data.shape[1] != len(names):
+    if data.shape[0] == 0 or data.shape[1] != len(h.use):
         return None
     head = head[:pos]
 
@@ -256,7 +397,7 @@ def _csv_from_bytes(path: Path, source: str, units: str, angles: str, fc: float
         return s, len(head.decode("utf-8", errors="replace"))
 
     lines = _Lines(text, 0, line_no + 1, data.shape[0])
-    return _build_path(data, names, idx, form, lines, source, units, angles, fc)
+    return _build_path(data, h, lines, source, units, angles, fc, meta)
 
 
 def _check_options(units: str, angles: str, fc: float) -> None:
@@ -273,11 +414,13 @@ def _strip_comment(line: str) -> str:
     return (line if i < 0 else line[:i]).strip()
 
 
-def _sniff(header: str) -> str:
+def _sniff(header: str) -> str | None:
+    """The delimiter of a header line: ';', ',' or tab, else None (runs of whitespace, as UR's
+    RTDE record.py writes)."""
     for d in (";", ",", "\t"):
         if d in header:
             return d
-    return ","
+    return None if " " in header.strip() else ","
 
 
 def _accepted() -> str:
@@ -286,7 +429,15 @@ def _accepted() -> str:
 
 
 def _columns(names: list[str], where: str) -> tuple[dict[str, int], str]:
-    """Map header names to indices; return (index by name, orientation form)."""
+    """Map header names to indices; return (index by name, orientation form). Unknown names
+    are refused."""
+    idx, form, _ = _column_index(names, where, strict=True)
+    return idx, form
+
+
+def _column_index(names: list[str], where: str, strict: bool = False
+                  ) -> tuple[dict[str, int], str, list[str]]:
+    """(index by urik column name, orientation form, ignored names) of a header."""
     try:
         float(names[0])
         raise PathFileError("the first line holds numbers, not column names", where=where,
@@ -304,10 +455,12 @@ def _columns(names: list[str], where: str) -> tuple[dict[str, int], str]:
         idx[name] = c
     known = {"t", *_POSITION, *(n for cols in ORIENTATION_COLUMNS.values() for n in cols)}
     unknown = [n for n in names if n not in known]
-    if unknown:
+    if unknown and strict:
         raise PathFileError(
             f"unknown column{'s' if len(unknown) > 1 else ''} "
             + ", ".join(f"'{n}'" for n in unknown), where=where, fix=f"accepted: {_accepted()}")
+    for n in unknown:
+        del idx[n]
     missing_pos = [n for n in _POSITION if n not in idx]
     present = [f for f, cols in ORIENTATION_COLUMNS.items() if any(c in idx for c in cols)]
     if len(present) > 1:
@@ -326,7 +479,7 @@ def _columns(names: list[str], where: str) -> tuple[dict[str, int], str]:
     if missing:
         raise PathFileError(f"missing column{'s' if len(missing) > 1 else ''} "
                             + ", ".join(missing), where=where, fix=f"expected {_accepted()}")
-    return idx, form
+    return idx, form, unknown
 
 
 class _Lines:
@@ -369,12 +522,15 @@ class _Lines:
         return ("line " if len(lines) == 1 else "lines ") + txt
 
 
-def _slow_scan(text: str, body_start: int, first_line: int, names: list[str], delim: str,
+def _slow_scan(text: str, body_start: int, first_line: int, h: CsvHeader,
                source: str) -> tuple[list[str], list[int]]:
     """Scan a CSV body that `np.loadtxt` refused, line by line: raise naming the first bad
-    line/column, else return the cleaned data lines and their file line numbers (lines that
-    loadtxt trips on but that hold no data, e.g. whitespace only, are dropped)."""
+    line/column, else return the cleaned data lines (the parsed columns only, tab-separated
+    when columns are ignored) and their file line numbers (lines that loadtxt trips on but that
+    hold no data, e.g. whitespace only, are dropped)."""
+    names, delim = h.names, h.delim
     ncol = len(names)
+    sep = "whitespace" if delim is None else f"'{delim}'"
     body = text[body_start:]
     kept: list[str] = []
     numbers: list[int] = []
@@ -387,8 +543,10 @@ def _slow_scan(text: str, body_start: int, first_line: int, names: list[str], de
         if len(cells) != ncol:
             raise PathFileError(
                 f"{len(cells)} cells but the header has {ncol} columns", where=f"{source}:{ln}",
-                fix=f"give one value per column ({delim.join(names)}), separated by '{delim}'")
-        for c, cell in enumerate(cells):
+                fix=f"give one value per column ({(delim or ' ').join(names)}), separated by "
+                    f"{sep}")
+        for c in h.use:
+            cell = cells[c]
             try:
                 float(cell.strip('"'))
             except ValueError:
@@ -401,21 +559,121 @@ def _slow_scan(text: str, body_start: int, first_line: int, names: list[str], de
                     what = f"'{cell}' is not a number"
                 raise PathFileError(what, where=f"{source}:{ln}, column {names[c]}",
                                     fix=hint) from None
-        kept.append(line)
+        kept.append(line if len(h.use) == ncol else "\t".join(cells[c] for c in h.use))
         numbers.append(ln)
     return kept, numbers
 
 
+#: A pose written as UR prints it: ``p[x, y, z, rx, ry, rz]`` (``p`` optional).
+_POSE_LITERAL = re.compile(r"^\s*p?\s*\[([^\]]*)\]\s*$")
+
+
+def _is_pose_literal(line: str) -> bool:
+    return _POSE_LITERAL.match(line) is not None
+
+
+def parse_pose_literal(text: str) -> tuple[float, ...] | None:
+    """The numbers of a ``p[...]`` or ``[...]`` literal, None if ``text`` is not one.
+    Raises ValueError on a non-number inside the brackets."""
+    m = _POSE_LITERAL.match(text)
+    if m is None:
+        return None
+    return tuple(float(c.strip()) for c in m.group(1).split(","))
+
+
+def _pose_literal_lines(text: str, source: str) -> tuple[F, list[int]]:
+    """A file of ``p[x, y, z, rx, ry, rz]`` lines (as copied from the pendant or a script)."""
+    rows: list[tuple[float, ...]] = []
+    numbers: list[int] = []
+    for ln, raw in enumerate(text.split("\n"), start=1):
+        line = _strip_comment(raw.replace("\r", ""))
+        if not line:
+            continue
+        try:
+            vals = parse_pose_literal(line)
+        except ValueError:
+            vals = ()
+        if vals is None or len(vals) != 6:
+            raise PathFileError(f"'{line[:60]}' is not a pose p[x, y, z, rx, ry, rz]",
+                                where=f"{source}:{ln}",
+                                fix="one pose literal of 6 numbers per line, or a CSV with a "
+                                    "header")
+        rows.append(vals)
+        numbers.append(ln)
+    return np.array(rows, dtype=float), numbers
+
+
+#: Directives in the comment lines above a CSV header: ``# urik robot: ur5e``,
+#: ``# urik tool: 0,0,0.051`` (m, rad: x,y,z or x,y,z,rx,ry,rz),
+#: ``# urik start: indices 1,-1,1`` or ``# urik start: q q1,...,q6`` (rad).
+_DIRECTIVE = re.compile(r"^#\s*urik\s+(?P<key>[A-Za-z_]+)\s*:\s*(?P<value>.*?)\s*$")
+
+
+def _directives(head: str, source: str) -> dict[str, Any]:
+    """The ``# urik KEY: VALUE`` lines above the header: robot, tool, start."""
+    out: dict[str, Any] = {}
+    for ln, raw in enumerate(head.split("\n"), start=1):
+        m = _DIRECTIVE.match(raw.strip().lstrip("\ufeff"))
+        if m is None:
+            continue
+        key, value, where = m.group("key").lower(), m.group("value"), f"{source}:{ln}"
+        if key in out:
+            raise PathFileError(f"'# urik {key}:' given twice", where=where,
+                                fix="keep one line per directive")
+        if key == "robot":
+            out["robot"] = value.strip().lower()
+        elif key == "tool":
+            from .kinematics import tool_matrix
+
+            out["tool"] = tool_matrix(np.array(_directive_numbers(value, where, (3, 6), "tool")))
+        elif key == "start":
+            kind, _, rest = value.partition(" ")
+            if kind == "indices":
+                v = _directive_numbers(rest, where, (3,), "start indices")
+                if any(x not in (-1.0, 1.0) for x in v):
+                    raise PathFileError("start indices must be three of -1/1", where=where,
+                                        fix="e.g. # urik start: indices 1,-1,1")
+                out["start"] = {"indices": [int(x) for x in v]}
+            elif kind == "q":
+                out["start"] = {"q": list(_directive_numbers(rest, where, (6,), "start q"))}
+            else:
+                raise PathFileError(f"'# urik start: {value}' names no start", where=where,
+                                    fix="# urik start: indices i,j,k  or  # urik start: q "
+                                        "q1,...,q6")
+        else:
+            raise PathFileError(f"unknown directive '# urik {key}:'", where=where,
+                                fix="known: robot, tool, start")
+    return out
+
+
+def _directive_numbers(text: str, where: str, counts: tuple[int, ...], what: str
+                       ) -> tuple[float, ...]:
+    parts = [c for c in re.split(r"[,\s]+", text.strip().strip("[]")) if c]
+    try:
+        vals = tuple(float(c) for c in parts)
+    except ValueError:
+        raise PathFileError(f"{what} must be numbers, got '{text}'", where=where) from None
+    if len(vals) not in counts or not all(math.isfinite(v) for v in vals):
+        raise PathFileError(f"{what} needs {' or '.join(map(str, counts))} finite numbers, got "
+                            f"'{text}'", where=where)
+    return vals
+
+
 def parse_csv_text(text: str, source: str, *, units: str = "m", angles: str = "rad",
-                   fc: float = 500.0) -> PosePath:
+                   fc: float = 500.0, strict: bool = False) -> PosePath:
     """Parse a CSV pose table.
 
     Header (case-insensitive, spaces ignored): x,y,z [m] plus exactly one orientation form,
     rx,ry,rz (UR rotation vector) | qx,qy,qz,qw | roll,pitch,yaw (UR RPY, extrinsic X-Y-Z) |
     r11..r33 (row-major matrix), and an optional t [s]; without t the samples are 1/fc apart
-    from 0. Delimiter ',' or ';' (or tab) sniffed from the header; '#' comments; blank lines,
-    BOM and CRLF accepted. ``units="mm"`` divides x,y,z by 1000; ``angles="deg"`` converts
-    rx..rz / roll..yaw. Raises `PathFileError` naming ``source:LINE`` and the column.
+    from 0. Names may carry a unit (``x (mm)``, ``rx [deg]``, ``t [ms]``), which wins over
+    ``units``/``angles``. Other columns are ignored with a note (``strict`` refuses them). UR
+    RTDE recordings (``timestamp``, ``actual_TCP_pose_0..5``, optional ``actual_q_0..5`` as the
+    start posture) and files of ``p[x, y, z, rx, ry, rz]`` lines are read too. Comment lines
+    above the header may carry ``# urik robot|tool|start: ...`` directives. Delimiter ',' or
+    ';' (or tab, or whitespace) sniffed from the header; '#' comments; blank lines, BOM and CRLF
+    accepted. ``units="mm"`` divides x,y,z by 1000; ``angles="deg"`` converts rx..rz /
+    roll..yaw. Raises `PathFileError` naming ``source:LINE`` and the column.
     """
     _check_options(units, angles, fc)
     if text.startswith("\ufeff"):
@@ -427,35 +685,53 @@ def parse_csv_text(text: str, source: str, *, units: str = "m", angles: str = "r
                             fix="first line: the column names, e.g. t,x,y,z,rx,ry,rz "
                                 f"({_accepted()})")
     hwhere = f"{source}:{line_no}"
-    delim, names, idx, form = _parse_header(header, hwhere)
+    meta = _directives(text[:pos], source)
+    if _is_pose_literal(header):
+        data, numbers = _pose_literal_lines(text, source)
+        cols = ("x", "y", "z", "rx", "ry", "rz")
+        h = CsvHeader(delim=",", names=cols, idx={k: c for c, k in enumerate(cols)},
+                      form="rotvec", use=tuple(range(6)),
+                      notes=("pose literals p[x, y, z, rx, ry, rz]: no times, samples 1/fc "
+                             "apart",))
+        lines = _Lines(text, 0, 1, data.shape[0], numbers)
+        return _build_path(data, h, lines, source, units, angles, fc, meta)
+    h = parse_header(header, hwhere, strict)
     body_start, first = min(pos, n), line_no + 1
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # "input contained no data"
-        try:
-            # bytes, not a StringIO of the body: StringIO holds 4 bytes per character
-            raw = io.BytesIO(text.encode("utf-8"))
-            raw.seek(len(text[:body_start].encode("utf-8")))
-            data = np.loadtxt(raw, delimiter=delim, comments="#", dtype=float, ndmin=2,
-                              quotechar='"', encoding="utf-8")
-            del raw
-            numbers = None
-        except ValueError:
-            data = None
-        if data is None or (data.shape[0] and data.shape[1] != len(names)):
-            kept, numbers = _slow_scan(text, body_start, first, names, delim, source)
-            data = np.loadtxt(kept, delimiter=delim, comments=None, dtype=float, ndmin=2,
-                              quotechar='"') if kept else np.zeros((0, len(names)))
+        data = None
+        if len(h.use) == len(h.names):  # with ignored columns: the scan checks cell counts
+            try:
+                # bytes, not a StringIO of the body: StringIO holds 4 bytes per character
+                raw = io.BytesIO(text.encode("utf-8"))
+                raw.seek(len(text[:body_start].encode("utf-8")))
+                data = np.loadtxt(raw, delimiter=h.delim, comments="#", dtype=float, ndmin=2,
+                                  quotechar='"', encoding="utf-8")
+                del raw
+                numbers = None
+            except ValueError:
+                data = None
+        if data is None or (data.shape[0] and data.shape[1] != len(h.use)):
+            kept, numbers = _slow_scan(text, body_start, first, h, source)
+            sub = h.delim if len(h.use) == len(h.names) else "\t"
+            data = np.loadtxt(kept, delimiter=sub, comments=None, dtype=float, ndmin=2,
+                              quotechar='"') if kept else np.zeros((0, len(h.use)))
     if data.shape[0] == 0:
         raise PathFileError("header only: no data rows", where=hwhere,
                             fix="add one row per pose below the header")
     lines = _Lines(text, body_start, first, data.shape[0], numbers)
-    return _build_path(data, names, idx, form, lines, source, units, angles, fc)
+    return _build_path(data, h, lines, source, units, angles, fc, meta)
 
 
-def _build_path(data: F, names: list[str], idx: dict[str, int], form: str, lines: _Lines,
-                source: str, units: str, angles: str, fc: float) -> PosePath:
-    """Poses and times from the parsed table (finite cells, orientation, monotonic t)."""
+def _build_path(data: F, h: CsvHeader, lines: _Lines, source: str, units: str, angles: str,
+                fc: float, meta: dict[str, Any] | None = None) -> PosePath:
+    """Poses and times from the parsed table (finite cells, orientation, monotonic t).
+    ``data`` holds the file columns ``h.use``, in that order; ``meta``: the directives."""
+    col = {c: k for k, c in enumerate(h.use)}
+    idx = {name: col[c] for name, c in h.idx.items()}
+    names = [h.names[c] for c in h.use]
+    form = h.form
     bad = ~np.isfinite(data)
     if bad.any():
         r, c = np.argwhere(bad)[0]
@@ -463,12 +739,20 @@ def _build_path(data: F, names: list[str], idx: dict[str, int], form: str, lines
                             where=f"{source}:{lines[int(r)]}, column {names[c]}",
                             fix="every cell must be a finite number")
 
-    notes: list[str] = []
+    notes: list[str] = [f"{source}: {n}" for n in h.notes]
+    meta = dict(meta or {})
     N = data.shape[0]
     pcols = [idx[k] for k in _POSITION]
     ocols = [idx[k] for k in ORIENTATION_COLUMNS[form]]
-    scale = 1e-3 if units == "mm" else None
-    ang = math.pi / 180.0 if angles == "deg" else 1.0
+    scale = h.pos_scale if h.pos_scale is not None else (1e-3 if units == "mm" else None)
+    if scale == 1.0:
+        scale = None
+    if h.ang_scale is not None:
+        ang = h.ang_scale
+    else:
+        ang = math.pi / 180.0 if angles == "deg" else 1.0
+    if h.start_q is not None and "start" not in meta:
+        meta["start"] = {"q": [float(v) for v in data[0, [col[c] for c in h.start_q]]]}
     blocks = [(a, min(a + _POSE_BLOCK, N)) for a in range(0, N, _POSE_BLOCK)]
     R = None  # rotvec, rpy: converted block by block below (bounded memory on long files)
     if form == "rotvec":
@@ -491,6 +775,10 @@ def _build_path(data: F, names: list[str], idx: dict[str, int], form: str, lines
 
     if "t" in idx:
         t = np.ascontiguousarray(data[:, idx["t"]])
+        if h.t_relative:
+            t = t - t[0]
+        if h.t_scale != 1.0:
+            t = t * h.t_scale
         dt = np.diff(t)
         if (dt <= 0).any():
             r = int(np.argmax(dt <= 0)) + 1
@@ -518,7 +806,9 @@ def _build_path(data: F, names: list[str], idx: dict[str, int], form: str, lines
     for a, b in blocks:
         T[a:b, :3, 3] = positions(a, b)
         T[a:b, :3, :3] = R[a:b] if R is not None else conv(data[a:b, ocols] * ang)
-    return PosePath(T=T, t=t, source=source, t_given=t_given, notes=tuple(notes))
+    return PosePath(T=T, t=t, source=source, t_given=t_given, notes=tuple(notes),
+                    robot=meta.get("robot"), tool=meta.get("tool"), start=meta.get("start"),
+                    warnings=tuple(f"{source}: {w}" for w in h.warnings))
 
 
 def _quat(q: F, lines: _Lines, source: str, notes: list[str]) -> F:

@@ -4,7 +4,7 @@ solve, analyse, and write ``joints.csv`` + ``report.json`` (atomically)."""
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -25,7 +25,10 @@ __all__ = ["SolveRequest", "SolveRun", "resolve_robot", "solve_path", "write_run
 @dataclass(frozen=True)
 class SolveRequest:
     """Everything `urik solve` takes besides the path file. ``None`` means: from the file, else
-    the default."""
+    the default. ``tool`` and ``start_q`` are in metres and radians; ``units``/``angles`` are
+    the CSV columns' units (a YAML file states its own); ``base``: the robot base's pose
+    ``x,y,z,rx,ry,rz`` [m, rad] in the path's frame (None: the path is in the base frame);
+    ``strict``: refuse unknown CSV columns instead of ignoring them."""
 
     strategy: str = "switch"
     select: str = "predicted"
@@ -41,6 +44,8 @@ class SolveRequest:
     units: str = "m"
     angles: str = "rad"
     history: int = 2
+    strict: bool = False
+    base: tuple[float, ...] | None = None
 
 
 @dataclass(frozen=True)
@@ -57,6 +62,7 @@ class SolveRun:
     analysis: Analysis
     report: dict[str, Any]
     notes: tuple[str, ...] = field(default=())
+    warnings: tuple[str, ...] = field(default=())  # about the input: shown even with --quiet
 
     @property
     def exit_code(self) -> int:
@@ -79,9 +85,14 @@ def _load(path: Path, req: SolveRequest):
 
     suffix = path.suffix.lower()
     if suffix in (".yaml", ".yml"):
+        if req.units != "m" or req.angles != "rad":
+            raise OptionError(
+                f"units {req.units}/{req.angles} do not apply to a YAML path: it states its own "
+                "(units: {length: mm, angles: deg} in the file)", where=str(path),
+                fix="drop --units/--angles and give --tool/--start-q in m and rad")
         return paths.read_yaml_path(path, fc=req.fc)
     return paths.load_path(path, units=req.units, angles=req.angles,
-                           fc=req.fc if req.fc is not None else 500.0)
+                           fc=req.fc if req.fc is not None else 500.0, strict=req.strict)
 
 
 def solve_path(path: str | Path, req: SolveRequest,
@@ -92,15 +103,28 @@ def solve_path(path: str | Path, req: SolveRequest,
     stage = stage or (lambda label: None)
     pp = _load(path, req)
     stage("read")
-    notes = list(pp.notes)
+    notes = list(pp.notes) + list(pp.warnings)
     robot, how = resolve_robot(req.robot, req.robot_file, pp.robot)
     notes.append(f"robot {robot.name} {how}")
-    fc = req.fc if req.fc is not None else (pp.fc if pp.fc is not None else 500.0)
+    if req.fc is not None:
+        fc = req.fc
+    elif pp.fc is not None:
+        fc = pp.fc
+    else:
+        fc = robot.fc
+        notes.append(f"f_c = {fc:g} Hz: the {robot.name} controller's servo rate "
+                     f"({'CB3' if fc == 125.0 else 'e-Series and later'}; --fc to change)")
+        if not pp.t_given and fc != 500.0:  # the reader spaced the samples at 500 Hz
+            pp = replace(pp, t=np.arange(len(pp), dtype=float) / fc)
     tol = epsilon(robot, fc, req.qdot_max, req.eps, req.eps_wrist)
+    tool = pp.tool
     if req.tool is not None:
         tool = tool_matrix(np.asarray(req.tool, dtype=float))
-    else:
-        tool = pp.tool
+        if pp.tool is not None and not np.allclose(tool, pp.tool, rtol=0, atol=1e-12):
+            raise OptionError(
+                "--tool contradicts the tool offset the path file gives "
+                f"({', '.join(f'{v:g}' for v in pp.tool[:3, 3])} m)", where=str(path),
+                fix="drop --tool (the file's offset is used) or edit the file")
     start_indices, start_q, start_src = req.start_indices, req.start_q, ""
     if start_indices is None and start_q is None:
         start_indices, start_q, key = pp.start_posture()
@@ -111,6 +135,11 @@ def solve_path(path: str | Path, req: SolveRequest,
     opts = SolveOptions(tol=tol, strategy=req.strategy, select=req.select, history=req.history,
                         start_indices=start_indices, start_q=start_q, start_source=start_src)
     T, t = pp.T, pp.t
+    if req.base is not None:
+        B = tool_matrix(np.asarray(req.base, dtype=float))
+        T = np.linalg.inv(B) @ T
+        notes.append("poses given in the path's frame, robot base at "
+                     f"p[{', '.join(f'{v:g}' for v in req.base)}] in it (--base)")
     if T.shape[0] == 0:
         raise InputError("the path has no poses", where=str(path))
     traj = solve(robot, T, opts, tool)
@@ -120,7 +149,8 @@ def solve_path(path: str | Path, req: SolveRequest,
     stage("analysed")
     report = build_report(robot, traj, an, tol, source=str(path), t=t, tool=tool,
                           notes=tuple(notes))
-    return SolveRun(path, robot, tol, T, t, tool, traj, an, report, tuple(notes))
+    return SolveRun(path, robot, tol, T, t, tool, traj, an, report, tuple(notes),
+                    tuple(pp.warnings))
 
 
 def _check_all_unreachable(path: Path, traj: Trajectory, req: SolveRequest) -> None:
