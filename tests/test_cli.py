@@ -301,3 +301,34 @@ def test_dash_h_is_help_and_units_in_brackets_survive(cmd, capsys, monkeypatch) 
     assert max(len(line) for line in out.splitlines()) <= 80
     if cmd == ["solve"]:
         assert "[rad/s]" in out and "x,y,z [m]" in out
+
+
+@pytest.mark.parametrize("cmd", [["robots"], ["robots", "ur20"], ["ik", "--pose",
+                                 "0.3,-0.2,0.4,3.1416,0,0"], ["epsilon"],
+                                 ["compare", str(SAMPLES / "wrist_arc.yaml")]])
+def test_tables_fit_80_columns_piped_and_cut_no_value(cmd, capsys, monkeypatch, tmp_path):
+    """Piped (not a terminal) at COLUMNS=80 every line fits and no cell is cut with '…'."""
+    monkeypatch.setenv("COLUMNS", "80")
+    monkeypatch.chdir(tmp_path)
+    code, out, _ = run(cmd, capsys)
+    assert code == 0
+    assert max(len(line) for line in out.splitlines()) <= 80
+    assert "…" not in out
+    if cmd == ["robots"]:
+        assert "-0.24365" in out and "0.089159" in out and "0.163941" in out  # whole values
+    if cmd[0] == "compare":
+        assert "continuous" in out and "nearest" in out
+
+
+def test_solve_summary_fits_80_columns_and_warnings_go_to_stderr(capsys, monkeypatch,
+                                                                   tmp_path):
+    monkeypatch.setenv("COLUMNS", "80")
+    f = tmp_path / "p.csv"
+    f.write_text("t,x,y,z,rx,ry,rz,speed\n" + "\n".join(
+        f"{k * 0.01},0.4,0.1,0.4,3.1,0,0,1" for k in range(20)) + "\n")
+    code, out, err = run(["solve", f, "--out", tmp_path / "o"], capsys)
+    assert code == 0
+    lines = out.splitlines()
+    assert lines[-1].startswith("OK ")  # the verdict: one line, for grep, however long
+    assert max(len(line) for line in lines[:-1]) <= 80 and "…" not in out
+    assert "warning:" not in out and "warning:" in err  # ignored column, sampling mismatch

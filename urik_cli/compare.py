@@ -32,7 +32,8 @@ def _row(run) -> dict[str, Any]:
     return {
         "strategy": rep["strategy"],
         "max_joint_step": rep["max_joint_step"],
-        "jumps": c["jump"],
+        # steps with a jump, as `urik solve` counts them (one event per joint and step)
+        "jumps": len({e["step"] for e in rep["events"] if e["kind"] == "jump"}),
         "jump_joints": sorted({e["joint"] for e in rep["events"] if e["kind"] == "jump"}),
         "switches": c["branch_switch"],
         "fourbar_steps": c["fourbar"],

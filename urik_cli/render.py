@@ -23,6 +23,73 @@ from .rotations import matrix_to_rotvec
 _OUT = Console(highlight=False, soft_wrap=True)
 
 
+def _table(title: str | None = None, **kw: Any) -> Table:
+    """A table that stays readable piped and at 80 columns: no vertical rules, one space of
+    padding, and cells that fold onto a second line instead of being cut with an ellipsis."""
+    kw.setdefault("box", box.SIMPLE_HEAD)
+    kw.setdefault("padding", (0, 1, 0, 0))
+    kw.setdefault("pad_edge", False)
+    kw.setdefault("show_edge", False)
+    t = Table(**kw)
+    t.urik_title = title  # type: ignore[attr-defined]  # printed by _show, wrapped
+    return t
+
+
+def _show(console: Console, t: Table) -> None:
+    """Print a `_table`: its title wrapped to the terminal width, then the fitted table."""
+    import textwrap
+
+    title = getattr(t, "urik_title", None)
+    if title:
+        for line in textwrap.wrap(title, width=max(console.width, 40)):
+            console.print(escape(line))
+    with console.capture() as cap:
+        console.print(_fit(t), width=max(console.width - 1, 40))
+    # the last column's right padding counts in rich's width: render one narrower, strip it
+    console.file.write("".join(line.rstrip() + "\n" for line in cap.get().splitlines()))
+
+
+def _col(t: Table, name: str, right: bool = False, **kw: Any) -> None:
+    kw.setdefault("overflow", "fold")
+    t.add_column(escape(name), justify="right" if right else "left", **kw)
+
+
+def _fit(t: Table) -> Table:
+    """Give each column the width of its longest word (cells and header), so that rich wraps
+    cells at spaces rather than cutting through a number when the terminal is narrow."""
+    from rich.text import Text
+
+    for col in t.columns:
+        words = [w for cell in col.cells
+                 for w in (cell.plain if isinstance(cell, Text) else Text.from_markup(str(cell))
+                           .plain).split()]
+        header = col.header.plain if isinstance(col.header, Text) else str(col.header)
+        words += header.split()
+        col.min_width = max((len(w) for w in words), default=1)
+    return t
+
+
+def _say(console: Console, text: str, markup: bool = False) -> None:
+    """A long line of plain text wrapped to the terminal width (never cut)."""
+    import textwrap
+
+    for line in textwrap.wrap(text, width=max(console.width, 40), break_long_words=False,
+                              break_on_hyphens=False) or [""]:
+        console.print(line if markup else escape(line))
+
+
+def _runs(values: list[str]) -> str:
+    """``180 180 180 360 360 360`` -> ``180x3 360x3`` (how a speed list fits a table cell)."""
+    out: list[str] = []
+    for v in values:
+        if out and out[-1].split("x")[0] == v:
+            head, _, n = out[-1].partition("x")
+            out[-1] = f"{head}x{int(n or 1) + 1}"
+        else:
+            out.append(v)
+    return " ".join(out)
+
+
 def _json(doc: Any) -> None:
     print(json.dumps(doc, indent=2, allow_nan=False))
 
@@ -35,33 +102,33 @@ def robots_table(robots: list[Robot], as_json: bool) -> None:
     if as_json:
         _json([r.as_dict() for r in robots])
         return
-    t = Table(title="Built-in robots (distal DH, metres; speeds deg/s)")
-    for c in ("name", "d1", "a2", "a3", "d4", "d5", "d6", "max speed q1..q6"):
-        t.add_column(c, justify="right" if c != "name" else "left")
+    t = _table("Built-in robots (distal DH [m]; speed limits q1..q6 [deg/s]; f_c [Hz])")
+    for c in ("name", "d1", "a2", "a3", "d4", "d5", "d6", "speeds", "f_c"):
+        _col(t, c, right=c not in ("name", "speeds"))
     for r in robots:
         t.add_row(r.name, *(f"{getattr(r, k):g}" for k in ("d1", "a2", "a3", "d4", "d5", "d6")),
-                  " ".join(f"{math.degrees(v):.0f}" for v in r.qdot_max))
-    _OUT.print(t)
+                  _runs([f"{math.degrees(v):.0f}" for v in r.qdot_max]), f"{r.fc:g}")
+    _show(_OUT, t)
 
 
 def robot_detail(r: Robot, as_json: bool) -> None:
     if as_json:
         _json(r.as_dict())
         return
-    t = Table(title=f"{r.name}", show_header=True)
-    t.add_column("joint")
-    t.add_column("a [m]", justify="right")
-    t.add_column("d [m]", justify="right")
-    t.add_column("alpha [rad]", justify="right")
-    t.add_column("q_min..q_max [deg]", justify="right")
-    t.add_column("max speed [deg/s]", justify="right")
+    t = _table(f"{r.name} (f_c {r.fc:g} Hz)")
+    _col(t, "joint")
+    _col(t, "a [m]", right=True)
+    _col(t, "d [m]", right=True)
+    _col(t, "alpha [rad]", right=True)
+    _col(t, "q range [deg]", right=True)
+    _col(t, "speed [deg/s]", right=True)
     for h in range(6):
         t.add_row(f"q{h + 1}", f"{r.dh_a[h]:g}", f"{r.dh_d[h]:g}", f"{r.dh_alpha[h]:.4f}",
                   f"{_deg(r.q_min[h])} .. {_deg(r.q_max[h])}", f"{math.degrees(r.qdot_max[h]):.0f}")
-    _OUT.print(t)
-    _OUT.print(f"source: {escape(r.source)}")
+    _show(_OUT, t)
+    _say(_OUT, f"source: {r.source}")
     for n in r.notes:
-        _OUT.print(f"note: {escape(n)}")
+        _say(_OUT, f"note: {n}")
 
 
 def _pose6(T: np.ndarray) -> list[float]:
@@ -97,12 +164,11 @@ def ik_table(r: Robot, T: np.ndarray, sol, Tb: np.ndarray, tol, as_json: bool) -
     if as_json:
         _json({"robot": r.name, "eps": list(tol.eps), "solutions": rows})
         return
-    t = Table(title=f"IK of p[{', '.join(f'{v:.4f}' for v in _pose6(T))}] on {r.name} "
-              "(one column per branch i,j,k)", box=box.SIMPLE_HEAD, padding=(0, 1))
-    t.add_column("", style="bold", no_wrap=True)
+    t = _table(f"IK of p[{', '.join(f'{v:.4f}' for v in _pose6(T))}] on {r.name} "
+               "(one column per branch i,j,k)")
+    _col(t, "", style="bold")
     for row in rows:
-        t.add_column(f"{row['i']:+d}{row['j']:+d}{row['k']:+d}", justify="right", no_wrap=True,
-                     min_width=7)
+        _col(t, f"{row['i']:+d}{row['j']:+d}{row['k']:+d}", right=True)
     abbrev = {"left": "L", "right": "R", "up": "up", "down": "dn", "undefined": "?"}
     t.add_row("sh/wr/el", *("/".join(abbrev[v] for v in row["posture"].values()) for row in rows))
     for h in range(6):
@@ -116,60 +182,61 @@ def ik_table(r: Robot, T: np.ndarray, sol, Tb: np.ndarray, tol, as_json: bool) -
         "[red]unreach[/]" if not row["reachable"]
         else (f"[yellow]{','.join(row['singular'])}=0[/]" if row["singular"] else "ok")
         for row in rows))
-    _OUT.print(t)
+    _show(_OUT, t)
     for row in rows:
         if not row["reachable"]:
-            _OUT.print(f"{row['i']:+d},{row['j']:+d},{row['k']:+d}: unreachable, "
-                       f"{escape(row['reason'])} (nearest reachable configuration shown)")
+            _say(_OUT, f"{row['i']:+d},{row['j']:+d},{row['k']:+d}: unreachable, "
+                 f"{row['reason']} (nearest reachable configuration shown)")
 
 
 def epsilon_result(r: Robot, tol, G: np.ndarray, as_json: bool) -> None:
     if as_json:
         _json({"robot": r.name, **tol.as_dict(), "gradient_bounds": G.tolist()})
         return
-    _OUT.print(f"robot {r.name}, f_c = {tol.fc:g} Hz, qdot_max = "
-               + ", ".join(f"{v:.4g}" for v in tol.qdot_max) + " rad/s")
+    _say(_OUT, f"robot {r.name}, f_c = {tol.fc:g} Hz, qdot_max = "
+         + ", ".join(f"{v:.4g}" for v in tol.qdot_max) + " rad/s")
     for n in range(3):
         _OUT.print(f"eps{n + 1} = {tol.eps[n]:.3e}")
     _OUT.print(f"eps' (wrist, 4-bar) = {tol.eps_wrist:g}")
-    _OUT.print(escape(tol.source))
+    _say(_OUT, tol.source)
 
 
 def solve_summary(console: Console, run, out: Path) -> None:
     rep = run.report
     ev = [e for e in rep["events"] if e["kind"] not in ("singular_leave",)]
     if ev:
-        t = Table(title=f"Events ({len(rep['events'])} in all)")
+        t = _table(f"Events ({len(rep['events'])} in all)")
         for c in ("step", "t [s]", "kind", "detail"):
-            t.add_column(c)
+            _col(t, c, right=c in ("step", "t [s]"))
         shown = ev[:40]
         for e in shown:
             detail = {k: v for k, v in e.items() if k not in ("step", "t", "kind")}
             txt = ", ".join(f"{k}={_fmt(v)}" for k, v in detail.items())
             t.add_row(str(e["step"]), f"{e['t']:.4f}", e["kind"], escape(txt))
-        console.print(t)
+        _show(console, t)
         if len(ev) > len(shown):
             console.print(f"... {len(ev) - len(shown)} more in {out / 'report.json'}")
-    t = Table(title="Worst joint step and speed against the limits")
-    t.add_column("joint")
-    t.add_column("max |dq| per step [rad]", justify="right")
-    t.add_column("bound", justify="right")
-    t.add_column("max speed [rad/s]", justify="right")
-    t.add_column("limit", justify="right")
+    t = _table("Worst joint step and speed against the limits")
+    _col(t, "joint")
+    _col(t, "max |dq| per step [rad]", right=True)
+    _col(t, "bound", right=True)
+    _col(t, "max speed [rad/s]", right=True)
+    _col(t, "limit", right=True)
     for h in range(6):
         over = rep["max_joint_step"][h] > rep["step_bound"][h]
         style = "red" if over else ""
         t.add_row(f"q{h + 1}", f"[{style}]{rep['max_joint_step'][h]:.5f}[/]" if style
                   else f"{rep['max_joint_step'][h]:.5f}", f"{rep['step_bound'][h]:.5f}",
                   f"{rep['max_joint_speed'][h]:.3f}", f"{rep['joint_speed_limit'][h]:.3f}")
-    console.print(t)
+    _show(console, t)
     fe = rep["max_fk_error"]
-    console.print(f"max FK error {fe['position']:.2e} m / {fe['orientation']:.2e} rad; "
-                  f"midpoint deviation {rep['midpoint_deviation']['position']:.2e} m; "
-                  f"{rep['timing']['us_per_pose']:.2f} µs/pose; start {tuple(rep['start_indices'])}"
-                  f" ({escape(rep['start_note'])}), end {tuple(rep['end_indices'])}")
+    _say(console, f"max FK error {fe['position']:.2e} m / {fe['orientation']:.2e} rad; "
+         f"midpoint deviation {rep['midpoint_deviation']['position']:.2e} m; "
+         f"{rep['timing']['us_per_pose']:.2f} us/pose; start {tuple(rep['start_indices'])}"
+         f" ({rep['start_note']}), end {tuple(rep['end_indices'])}")
+    warn = Console(stderr=True, highlight=False, soft_wrap=True)
     for w in rep["warnings"]:
-        console.print(f"[yellow]warning:[/] {escape(w)}")
+        warn.print(f"[yellow]warning:[/] {escape(w)}")
 
 
 def _fmt(v: Any) -> str:
@@ -192,33 +259,35 @@ def verdict(console: Console, run, out: Path) -> None:
 
 
 def batch_summary(console: Console, rows: list) -> None:
-    t = Table(title="Batch summary")
+    t = _table("Batch summary")
     for c in ("file", "exit", "poses", "output", "problems"):
-        t.add_column(c)
+        _col(t, c, right=c in ("exit", "poses"))
     for f, code, n, out, probs in rows:
         t.add_row(escape(f), str(code), str(n), escape(str(out)), escape("; ".join(probs)))
-    console.print(t)
+    _show(console, t)
 
 
 def compare_table(console: Console, result: dict, as_json: bool) -> None:
     if as_json:
         _json(result)
         return
-    t = Table(title=f"Strategies on {escape(result['source'])} ({result['steps']} poses, "
-              f"eps = {', '.join(f'{e:.4g}' for e in result['eps'])})", box=box.SIMPLE_HEAD)
-    for c in ("strategy", "max dq [rad]", "jumps", "switch", "4bar", "FK err m", "v/vmax",
-              "µs/pose", "verdict"):
-        t.add_column(c, no_wrap=True)
+    t = _table(f"Strategies on {escape(result['source'])} ({result['steps']} poses, "
+               f"eps = {', '.join(f'{e:.4g}' for e in result['eps'])})")
+    # (time per pose: in compare.json / --json; it is the one number that varies run to run)
+    for c in ("strategy", "max dq [rad]", "jump steps", "switch", "4bar", "FK err [m]",
+              "v/vmax", "verdict"):
+        _col(t, c, right=c not in ("strategy", "jump steps", "verdict"))
     for s in result["strategies"]:
         m = s["max_joint_step"]
         h = max(range(6), key=lambda n: m[n])
         joints = ",".join(s["jump_joints"])
-        t.add_row(s["strategy"], f"{m[h]:.3f} q{h + 1}",
-                  f"{s['jumps']}" + (f" {joints}" if joints else ""), str(s["switches"]),
+        jumped = f" ({joints.replace(',', ' ')})" if joints else ""
+        t.add_row(s["strategy"], f"{m[h]:.3f} q{h + 1}", f"{s['jumps']}{jumped}",
+                  str(s["switches"]),
                   str(s["fourbar_steps"]), f"{s['max_fk_error']['position']:.0e}",
-                  f"{s['max_speed_ratio']:.1f}", f"{s['us_per_pose']:.1f}",
+                  f"{s['max_speed_ratio']:.1f}",
                   ("[green]" if s["ok"] else "[red]") + s["verdict"] + "[/]")
-    console.print(t)
+    _show(console, t)
 
 
 @contextmanager
