@@ -102,13 +102,18 @@ def robots_table(robots: list[Robot], as_json: bool) -> None:
     if as_json:
         _json([r.as_dict() for r in robots])
         return
-    t = _table("Built-in robots (distal DH [m]; speed limits q1..q6 [deg/s]; f_c [Hz])")
-    for c in ("name", "d1", "a2", "a3", "d4", "d5", "d6", "speeds", "f_c"):
-        _col(t, c, right=c not in ("name", "speeds"))
+    cb3 = ", ".join(r.name for r in robots if r.fc != 500.0)
+    t = _table("Built-in robots: distal DH [m]; speed limits [deg/s] and acceleration "
+               "limits [deg/s^2] of q1..q6 (180x3 = 180 on three joints)")
+    for c in ("name", "d1", "a2", "a3", "d4", "d5", "d6", "speeds", "accels"):
+        _col(t, c, right=c not in ("name", "speeds", "accels"))
     for r in robots:
         t.add_row(r.name, *(f"{getattr(r, k):g}" for k in ("d1", "a2", "a3", "d4", "d5", "d6")),
-                  _runs([f"{math.degrees(v):.0f}" for v in r.qdot_max]), f"{r.fc:g}")
+                  _runs([f"{math.degrees(v):.0f}" for v in r.qdot_max]),
+                  _runs([f"{math.degrees(v):.0f}" for v in r.qddot_max]))
     _show(_OUT, t)
+    if cb3:
+        _say(_OUT, f"default f_c: 125 Hz for the CB3 arms ({cb3}), 500 Hz for the others")
 
 
 def robot_detail(r: Robot, as_json: bool) -> None:
@@ -122,9 +127,11 @@ def robot_detail(r: Robot, as_json: bool) -> None:
     _col(t, "alpha [rad]", right=True)
     _col(t, "q range [deg]", right=True)
     _col(t, "speed [deg/s]", right=True)
+    _col(t, "accel [deg/s^2]", right=True)
     for h in range(6):
         t.add_row(f"q{h + 1}", f"{r.dh_a[h]:g}", f"{r.dh_d[h]:g}", f"{r.dh_alpha[h]:.4f}",
-                  f"{_deg(r.q_min[h])} .. {_deg(r.q_max[h])}", f"{math.degrees(r.qdot_max[h]):.0f}")
+                  f"{math.degrees(r.q_min[h]):.0f}..{math.degrees(r.q_max[h]):.0f}",
+                  f"{math.degrees(r.qdot_max[h]):.0f}", f"{math.degrees(r.qddot_max[h]):.0f}")
     _show(_OUT, t)
     _say(_OUT, f"source: {r.source}")
     for n in r.notes:
