@@ -343,7 +343,7 @@ CASES: list[Case] = [
     Case("huge-rotvec", "rotation vector `rx = 1e200` (overflows to NaN)",
          {"p.csv": _with_cell(3, "rx", "1e200")}, _solve("p.csv"), 2, ("p.csv:5", "rx")),
     Case("not-utf8", "a file that is not UTF-8 (Latin-1 byte)",
-         {"p.csv": BASE.replace("# urik robot: ur5e", "# urik robot: \xe9").encode("latin-1")},
+         {"p.csv": BASE.replace("# the wrist arc", "# the wrist \xe9rc").encode("latin-1")},
          _solve("p.csv"), 2, ("p.csv", "not UTF-8", "save the file as UTF-8")),
     Case("bom", "UTF-8 BOM before the header", {"p.csv": ("\ufeff" + BASE).encode("utf-8")},
          _solve("p.csv"), 0, written=True, check=_times_as_given, show="verdict"),

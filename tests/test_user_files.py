@@ -19,7 +19,7 @@ from urik_cli.rotations import rotvec_to_matrix
 
 UR5E = get_robot("ur5e")
 ROOT = Path(__file__).resolve().parents[1]
-N = 120
+N = 600
 
 
 def _run(args, capsys):
@@ -35,10 +35,12 @@ def _joints(d: Path) -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def path():
-    """A smooth UR5e joint path away from singularities, its TCP poses (rows x..rz) and times."""
-    s = np.linspace(0.0, 1.0, N)[:, None]
+    """A smooth rest-to-rest UR5e joint path (cubic law, within the speed and acceleration
+    limits) away from singularities, its TCP poses (rows x..rz) and times."""
+    tau = np.linspace(0.0, 1.0, N)[:, None]
+    s = tau * tau * (3.0 - 2.0 * tau)
     q0 = np.array([0.3, -1.4, 1.6, -1.8, -1.5, 0.4])
-    q = q0 + 0.05 * np.sin(np.pi * s) * np.array([1, -1, 1, 1, -1, 1])
+    q = q0 + 0.05 * s * np.array([1, -1, 1, 1, -1, 1])
     T = fk(UR5E, q)
     t = np.arange(N) / 500.0
     return q, pose_rows(T), t
@@ -217,8 +219,8 @@ def test_sample_csv_solves_to_the_yaml_joints(tmp_path, capsys):
 def test_cb3_default_control_rate_is_125_hz(tmp_path, capsys):
     ur5 = get_robot("ur5")
     assert ur5.fc == 125.0 and get_robot("ur5e").fc == 500.0
-    s = np.linspace(0, 1, 60)[:, None]
-    q = np.array([0.3, -1.4, 1.6, -1.8, -1.5, 0.4]) + 0.02 * s
+    tau = np.linspace(0, 1, 250)[:, None]  # 2 s at 125 Hz, rest to rest
+    q = np.array([0.3, -1.4, 1.6, -1.8, -1.5, 0.4]) + 0.02 * tau * tau * (3.0 - 2.0 * tau)
     rows = pose_rows(fk(ur5, q))
     f = _write(tmp_path / "p.csv", "x,y,z,rx,ry,rz\n" + "\n".join(
         ",".join(repr(float(v)) for v in r) for r in rows) + "\n")
