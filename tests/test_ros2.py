@@ -100,3 +100,15 @@ def test_cli_export_ros2_refuses_what_export_urscript_refuses(tmp_path: Path, ca
     code, out, err = _run(["export-ros2", tmp_path / "joints.csv"], capsys)
     assert code == 1 and "error:" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "trajectory.yaml").exists()
+
+
+def test_cli_export_ros2_refuses_a_joint_file_its_report_does_not_bind(tmp_path, capsys):
+    code, _, _ = _run(["solve", SAMPLES / "wrist_arc.yaml", "--out", tmp_path, "-q"], capsys)
+    assert code == 0
+    jc = tmp_path / "joints.csv"
+    lines = jc.read_text().splitlines()
+    lines = lines[:800]  # cut: the report says 1001 rows and names the file's SHA-256
+    jc.write_text("\n".join(lines) + "\n")
+    code, _, err = _run(["export-ros2", jc, "-o", tmp_path / "t.yaml"], capsys)
+    assert code in (1, 2) and "error:" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "t.yaml").exists()

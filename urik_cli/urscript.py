@@ -287,6 +287,17 @@ def _resolve(jf: JointFile, opts: ExportOptions) -> tuple[Robot, float, list[str
     return robot, float(fc), []
 
 
+def verify(jf: JointFile, robot: Robot | None = None, fc: float | None = None
+           ) -> tuple[Robot, float, list[str]]:
+    """The robot and fc a joint file is exported with, after every check that guards a
+    controller (`_resolve`, then `check_safe` with urik's own step margin, never the
+    report's). Shared by every exporter (URScript, ROS 2). Raises ``SafetyError`` /
+    ``OptionError``."""
+    r, f, notes = _resolve(jf, ExportOptions(robot=robot, fc=fc))
+    check_safe(jf, r, f, STEP_MARGIN)
+    return r, f, notes
+
+
 def _check_timing(jf: JointFile, fc: float, servo_t: float) -> None:
     """servoj t must be >= the 2 ms e-Series period and <= MAX_SERVO_T (8 ms); the t column
     must be spaced 1/fc (else servoj would replay the path at the wrong speed)."""
