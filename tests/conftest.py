@@ -105,15 +105,30 @@ def reference_frames(robot, q: np.ndarray) -> list[np.ndarray]:
     return out
 
 
-def sigma_min(robot, q: np.ndarray) -> float:
-    """Smallest singular value of the geometric Jacobian (base frame, [v; w]) at one joint
-    vector, from `reference_frames`: how well a pose pins the joints down (|dq| <= |dx| /
-    sigma_min)."""
+def geometric_jacobian(robot, q: np.ndarray) -> np.ndarray:
+    """[J_v; J_w] (6, 6) at the flange origin in the base frame: J_v = z_{t-1} x (o6 - o_{t-1}),
+    J_w = z_{t-1}, from the reference DH chain (`reference_frames`)."""
     F = reference_frames(robot, q)
     o6 = F[6][:3, 3]
     J = np.zeros((6, 6))
-    for i in range(6):
-        z, o = F[i][:3, 2], F[i][:3, 3]
-        J[:3, i] = np.cross(z, o6 - o)
-        J[3:, i] = z
-    return float(np.linalg.svd(J, compute_uv=False)[-1])
+    for t in range(6):
+        z, o = F[t][:3, 2], F[t][:3, 3]
+        J[:3, t] = np.cross(z, o6 - o)
+        J[3:, t] = z
+    return J
+
+
+def sigma_min(robot, q: np.ndarray) -> float:
+    """Smallest singular value of the geometric Jacobian at one joint vector: how well a pose
+    pins the joints down (|dq| <= |dx| / sigma_min)."""
+    return float(np.linalg.svd(geometric_jacobian(robot, q), compute_uv=False)[-1])
+
+
+def run_cli(args, capsys) -> tuple[int, str, str]:
+    """``urik ARGS`` in this process: (exit code, stdout, stderr)."""
+    from urik_cli.cli import main
+
+    with pytest.raises(SystemExit) as e:
+        main([str(a) for a in args])
+    out = capsys.readouterr()
+    return e.value.code, out.out, out.err

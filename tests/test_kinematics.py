@@ -36,9 +36,21 @@ from urik_cli.kinematics import (
 from urik_cli.robots import BUILTIN, get_robot
 
 try:  # helpers live in tests/conftest.py (package or rootdir-style test layout)
-    from .conftest import angle_diff, assert_pose_close, pose_error, reference_frames
+    from .conftest import (
+        angle_diff,
+        assert_pose_close,
+        geometric_jacobian,
+        pose_error,
+        reference_frames,
+    )
 except ImportError:
-    from conftest import angle_diff, assert_pose_close, pose_error, reference_frames
+    from conftest import (
+        angle_diff,
+        assert_pose_close,
+        geometric_jacobian,
+        pose_error,
+        reference_frames,
+    )
 
 ROBOTS = list(BUILTIN.values())
 PI = math.pi
@@ -190,17 +202,7 @@ def test_wrap_to_pi():
 
 # -- factors and det J (eqs. 13, 14) ----------------------------------------------------------
 
-def _geometric_jacobian(robot, q: np.ndarray) -> np.ndarray:
-    """[J_v; J_w] (6, 6) at the flange origin in the base frame: J_v = z_{t-1} x (o6 - o_{t-1}),
-    J_w = z_{t-1}, from the reference DH chain."""
-    F = reference_frames(robot, q)
-    o6 = F[6][:3, 3]
-    J = np.zeros((6, 6))
-    for t in range(6):
-        z, o = F[t][:3, 2], F[t][:3, 3]
-        J[:3, t] = np.cross(z, o6 - o)
-        J[3:, t] = z
-    return J
+_geometric_jacobian = geometric_jacobian
 
 
 @pytest.mark.parametrize("robot", ROBOTS, ids=lambda r: r.name)

@@ -8,19 +8,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from conftest import run_cli
 
-from urik_cli.cli import main
 from urik_cli.jointfile import read_joint_file
 from urik_cli.ros2 import JOINT_NAMES, joint_trajectory, trajectory_yaml_text
 
 SAMPLES = Path(__file__).resolve().parents[1] / "samples"
 
 
-def _run(args, capsys):
-    with pytest.raises(SystemExit) as e:
-        main([str(a) for a in args])
-    out = capsys.readouterr()
-    return e.value.code, out.out, out.err
+_run = run_cli
 
 
 def _through_cdr(doc: dict):

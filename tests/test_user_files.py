@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import run_cli
 
 from urik_cli.cli import main
 from urik_cli.kinematics import fk
@@ -22,11 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
 N = 600
 
 
-def _run(args, capsys):
-    with pytest.raises(SystemExit) as e:
-        main([str(a) for a in args])
-    out = capsys.readouterr()
-    return e.value.code, out.out, out.err
+_run = run_cli
 
 
 def _joints(d: Path) -> np.ndarray:
