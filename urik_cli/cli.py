@@ -12,6 +12,10 @@ import typer
 from . import __version__
 from .errors import EXIT_BAD_INPUT, OptionError, UrikError
 
+#: Exit code of a failure urik did not foresee (a bug): neither "solved" (0, 1) nor a refused
+#: input (2).
+EXIT_INTERNAL = 3
+
 app = typer.Typer(
     name="urik",
     help="Cartesian pose paths -> continuous joint trajectories for UR-like arms, through "
@@ -21,7 +25,7 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 
-_STATE = {"debug": False}
+_STATE: dict[str, bool] = {"debug": False}
 
 
 def _version(value: bool) -> None:
@@ -254,24 +258,17 @@ def _solve_one(p: Path, paths: list[Path], out: Path | None, req, urscript: bool
     """Solve one input of `urik solve` and render it; returns its exit code. With several
     inputs a bad one is reported and the batch goes on."""
     from . import render
-    from .pipeline import default_out_dir, solve_path, write_run
+    from .pipeline import default_out_dir, solve_path
 
     target = (out / p.stem if len(paths) > 1 else out) if out else default_out_dir(p)
     try:
         run = solve_path(p, req, stage=lambda s: step(f"{p.name} {s}"))
-        write_run(run, target)
-        step(f"{p.name} written")
-        if urscript:
-            _urscript_for(target / "joints.csv", target / "program.script", run, console)
-            step(f"{p.name} program")
-        if plot:
-            from .plots import PlotData, plot_outputs
-
-            plot_outputs(target, data=PlotData.from_run(run))
-            step(f"{p.name} figures")
+        refused = _write_solve_set(run, target, urscript, plot, console, step)
         if not quiet:
             render.solve_summary(console, run, target)
         render.verdict(console, run, target)
+        if refused is not None:
+            raise refused
         summary.append((str(p), run.exit_code, run.report["steps"], target,
                         run.analysis.violations))
         return run.exit_code
@@ -281,6 +278,43 @@ def _solve_one(p: Path, paths: list[Path], out: Path | None, req, urscript: bool
         _error_line(e)
         summary.append((str(p), e.exit_code, 0, target, [e.render()]))
         return e.exit_code
+
+
+def _write_solve_set(run, target: Path, urscript: bool, plot: bool, console, step
+                     ) -> UrikError | None:
+    """Write the run's whole set (joints.csv, report.json, program.script, figures) into
+    ``target`` as one commit: every older urik file there goes. A program the exporter refuses
+    is left out of the set (the refusal is returned, to be raised after the summary)."""
+    from .outputs import OutputSet
+    from .pipeline import stage_run
+
+    refused = None
+    name = run.source.name
+    with OutputSet(target, inputs=run.inputs) as out:
+        stage_run(run, out)
+        step(f"{name} written")
+        if urscript:
+            try:
+                _urscript_for(out.file("joints.csv"), out.file("program.script"), run, console)
+            except UrikError as e:
+                refused = _renamed(e, out.stage, target)
+            step(f"{name} program")
+        if plot:
+            from .plots import PlotData, plot_outputs
+
+            plot_outputs(out.stage, data=PlotData.from_run(run))
+            step(f"{name} figures")
+        out.commit()
+    return refused
+
+
+def _renamed(e: UrikError, stage: Path, target: Path) -> UrikError:
+    """``e`` naming the final folder instead of the staging directory."""
+    for attr in ("where", "what", "fix"):
+        v = getattr(e, attr)
+        if v:
+            setattr(e, attr, v.replace(str(stage), str(target)))
+    return e
 
 
 def _urscript_for(joints: Path, out: Path, run, console) -> list[Path]:
@@ -312,19 +346,28 @@ def export_urscript(
 ) -> None:
     """Write a URScript servoj program from joints.csv, refusing anything unsafe."""
     from .jointfile import read_joint_file
+    from .outputs import OutputSet
     from .urscript import ExportOptions, export_program, write_program
 
     r = _robot(robot, robot_file) if (robot or robot_file) else None
-    jf = read_joint_file(joints)
-    opts = ExportOptions(robot=r, fc=fc, lookahead=lookahead, gain=gain,
-                         approach_speed=approach_speed, approach_accel=approach_accel,
-                         layout=layout, decimate=decimate)
-    res = export_program(jf, opts)
-    console = _console()
-    for w in res.warnings:
-        console.print(f"[yellow]warning:[/] {w}")
     target = output or joints.parent / "program.script"
-    for p in write_program(res, target):
+    if target.is_dir():
+        raise OptionError(f"-o names a folder: {target}",
+                          fix=f"give a file name, e.g. -o {target / 'program.script'}")
+    names = {target.name, "program_stream.py"}
+    inputs = (joints, joints.parent / "report.json", robot_file)
+    with OutputSet(target.parent, replaces=names, inputs=inputs, option="-o") as out:
+        jf = read_joint_file(joints)
+        opts = ExportOptions(robot=r, fc=fc, lookahead=lookahead, gain=gain,
+                             approach_speed=approach_speed, approach_accel=approach_accel,
+                             layout=layout, decimate=decimate)
+        res = export_program(jf, opts)
+        console = _console()
+        for w in res.warnings:
+            console.print(f"[yellow]warning:[/] {w}")
+        write_program(res, out.file(target.name))
+        written = out.commit()
+    for p in written:
         console.print(f"wrote {p}")
 
 
@@ -332,11 +375,18 @@ def export_urscript(
 @app.command()
 def plot(out_dir: Annotated[Path, typer.Argument(help="A folder written by urik solve.")]) -> None:
     """PNG figures of a solved trajectory (joints, factors, speeds, TCP path)."""
-    from .plots import plot_outputs
+    from .outputs import FIGURES, OutputSet
+    from .plots import load_plot_data, plot_outputs
 
     console = _console()
-    for info in plot_outputs(out_dir).values():
-        console.print(f"wrote {info.path}")
+    if not out_dir.is_dir():
+        raise OptionError("not a folder", where=str(out_dir),
+                          fix="give the folder urik solve wrote (joints.csv, report.json)")
+    with OutputSet(out_dir, replaces=FIGURES) as out:
+        plot_outputs(out.stage, data=load_plot_data(out_dir))
+        written = out.commit()
+    for p in written:
+        console.print(f"wrote {p}")
 
 
 @app.command()
@@ -415,31 +465,97 @@ def _parser_exceptions() -> tuple[type, type]:
     return ClickException, Abort
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread so that it unwinds like Ctrl-C: every open output
+    set discards its staging directory on the way out."""
+
+
+def _on_sigterm(signum, frame) -> None:
+    _STATE["sigterm"] = True
+    raise Terminated()
+
+
+def _install_sigterm():
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    try:
+        return signal.signal(signal.SIGTERM, _on_sigterm)
+    except (ValueError, OSError):  # pragma: no cover - no SIGTERM here
+        return None
+
+
 def main(argv: list[str] | None = None) -> None:
-    """Console entry point: user errors -> one line on stderr and exit code 2 (or 1)."""
-    debug = "--debug" in (argv if argv is not None else sys.argv[1:])
+    """Console entry point: user errors -> one line on stderr and exit code 2 (or 1); SIGINT
+    exits 130, SIGTERM 143, after the output sets are cleaned up. Input that drives Python
+    past its limits (recursion, memory) is a bad input too: exit 2, one line."""
+    import signal
+
+    args = argv if argv is not None else sys.argv[1:]
+    debug = "--debug" in args
+    previous = _install_sigterm()
+    try:
+        rc = _run(argv, debug)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+    sys.exit(rc)
+
+
+def _run(argv: list[str] | None, debug: bool) -> int:
+    _STATE.pop("sigterm", None)
     try:
         rc = app(args=argv, standalone_mode=False)
     except UrikError as e:
         if debug:
             raise
-        from rich.markup import escape
-
-        _console(stderr=True).print(f"[bold red]error:[/] {escape(e.render())}")
-        sys.exit(e.exit_code)
+        _error_line(e)
+        return e.exit_code
     except typer.Exit as e:
-        sys.exit(e.exit_code)
-    except KeyboardInterrupt:
-        sys.exit(130)
-    except Exception as e:  # usage errors of the option parser
+        if isinstance(e.__cause__, KeyboardInterrupt):  # typer turns it into Exit(130)
+            return _interrupted(e.__cause__)
+        return e.exit_code
+    except KeyboardInterrupt as e:
+        return _interrupted(e)
+    except RecursionError:
+        if debug:
+            raise
+        _stderr_line("error: input nested too deeply to read (fix the input file)")
+        return EXIT_BAD_INPUT
+    except MemoryError:
+        if debug:
+            raise
+        _stderr_line("error: out of memory reading the input (is it the right file?)")
+        return EXIT_BAD_INPUT
+    except Exception as e:  # usage errors of the option parser, else a bug
         ClickException, Abort = _parser_exceptions()
         if isinstance(e, ClickException):
             e.show()
-            sys.exit(EXIT_BAD_INPUT)
-        if isinstance(e, Abort):
-            sys.exit(130)
-        raise
-    sys.exit(rc if isinstance(rc, int) else 0)
+            return EXIT_BAD_INPUT
+        if isinstance(e, Abort):  # the parser turns KeyboardInterrupt into Abort
+            return _interrupted(e.__cause__ or e.__context__)
+        if debug:
+            raise
+        _stderr_line(f"error: internal error {type(e).__name__}: {e} (nothing was written; "
+                     "please report it with the output of `urik --debug ...`)")
+        return EXIT_INTERNAL
+    if rc == 130:  # typer returns Exit(130) for a KeyboardInterrupt (ours: Terminated too)
+        return _interrupted(Terminated() if _STATE.pop("sigterm", False) else None)
+    return rc if isinstance(rc, int) else 0
+
+
+def _interrupted(e: BaseException | None) -> int:
+    if isinstance(e, Terminated):
+        _stderr_line("error: terminated (SIGTERM); no partial output was written")
+        return 143
+    _stderr_line("error: interrupted (SIGINT); no partial output was written")
+    return 130
+
+
+def _stderr_line(text: str) -> None:
+    print(text.replace("\n", " ")[:2000], file=sys.stderr)
 
 
 if __name__ == "__main__":  # pragma: no cover

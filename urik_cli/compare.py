@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from .outputs import write_files
+from .outputs import COMPARE_FILES, OutputSet
 from .pipeline import SolveRequest, solve_path
 from .report import report_json_text
 from .solver import STRATEGIES
@@ -50,7 +50,8 @@ def _row(run) -> dict[str, Any]:
 def compare_path(path: str | Path, req: SolveRequest, out_dir: Path, *, plot: bool = False
                  ) -> dict[str, Any]:
     """Solve ``path`` with switch, fixed and nearest (same robot, tolerances and start) and
-    write ``compare.json`` (and ``compare.png`` with ``plot``) into ``out_dir``."""
+    write ``compare.json`` (and ``compare.png`` with ``plot``) into ``out_dir`` as one set
+    (an older compare.png goes when ``plot`` is off)."""
     path = Path(path)
     runs = {s: solve_path(path, replace(req, strategy=s)) for s in STRATEGIES}
     first = runs["switch"]
@@ -64,12 +65,13 @@ def compare_path(path: str | Path, req: SolveRequest, out_dir: Path, *, plot: bo
         "start_indices": first.report["start_indices"],
         "strategies": [_row(runs[s]) for s in STRATEGIES],
     }
-    files: dict[Path, str | bytes] = {out_dir / "compare.json": report_json_text(result)}
-    write_files(files)
-    if plot:
-        from .plots import plot_compare
+    with OutputSet(out_dir, replaces=COMPARE_FILES, inputs=first.inputs) as out:
+        out.write("compare.json", report_json_text(result))
+        if plot:
+            from .plots import plot_compare
 
-        info = plot_compare({s: (r.t, r.traj.q) for s, r in runs.items()},
-                            out_dir / "compare.png", first.robot.name, f"{path.name}")
-        result["figure"] = str(info.path)
+            plot_compare({s: (r.t, r.traj.q) for s, r in runs.items()},
+                         out.file("compare.png"), first.robot.name, f"{path.name}")
+            result["figure"] = str(out_dir / "compare.png")
+        out.commit()
     return result

@@ -1,5 +1,5 @@
 """`urik solve` as a library call: read a path, pick robot, tolerances and start posture,
-solve, analyse, and write ``joints.csv`` + ``report.json`` (atomically)."""
+solve, analyse, and write ``joints.csv`` + ``report.json`` (one output set, `outputs.OutputSet`)."""
 
 from __future__ import annotations
 
@@ -12,14 +12,14 @@ import numpy as np
 
 from .errors import InputError, OptionError
 from .kinematics import tool_matrix
-from .outputs import ensure_dir, write_files
+from .outputs import OutputSet
 from .report import Analysis, analyse, build_report, joints_csv_chunks, report_json_text
 from .robots import Robot, get_robot, load_robot_file
 from .solver import SolveOptions, Trajectory, solve
 from .tolerances import Tolerances, epsilon
 
 __all__ = ["SolveRequest", "SolveRun", "resolve_robot", "solve_path", "write_run",
-           "default_out_dir"]
+           "default_out_dir", "stage_run"]
 
 
 @dataclass(frozen=True)
@@ -57,6 +57,12 @@ class SolveRun:
     analysis: Analysis
     report: dict[str, Any]
     notes: tuple[str, ...] = field(default=())
+
+    @property
+    def inputs(self) -> tuple[Path, ...]:
+        """The files this run read (an output must not overwrite them)."""
+        src = self.robot.source
+        return (self.source,) + ((Path(src),) if src and Path(src).is_file() else ())
 
     @property
     def exit_code(self) -> int:
@@ -134,15 +140,19 @@ def default_out_dir(path: Path) -> Path:
     return Path("urik-out") / path.stem
 
 
+def stage_run(run: SolveRun, out: OutputSet) -> None:
+    """Write ``joints.csv`` and ``report.json`` of ``run`` into the open set ``out``."""
+    out.write("joints.csv", joints_csv_chunks(run.t, run.traj, run.analysis.row_events))
+    out.write("report.json", report_json_text(run.report))
+
+
 def write_run(run: SolveRun, out_dir: Path, extra: dict[Path, str | bytes] | None = None
               ) -> list[Path]:
-    """Write ``joints.csv`` and ``report.json`` (and ``extra`` files) into ``out_dir`` as one
-    atomic set."""
-    ensure_dir(out_dir)
-    files: dict[Path, Any] = {
-        out_dir / "joints.csv": joints_csv_chunks(run.t, run.traj, run.analysis.row_events),
-        out_dir / "report.json": report_json_text(run.report),
-    }
-    if extra:
-        files.update(extra)
-    return write_files(files)
+    """Write ``joints.csv`` and ``report.json`` (and ``extra`` files, by name) into ``out_dir``
+    as one output set: every other urik-owned file of the folder is removed (it belonged to an
+    older run)."""
+    with OutputSet(out_dir, inputs=run.inputs) as out:
+        stage_run(run, out)
+        for p, data in (extra or {}).items():
+            out.write(Path(p).name, data)
+        return out.commit()
