@@ -10,7 +10,7 @@ from typing import Annotated
 import typer
 
 from . import __version__
-from .errors import EXIT_BAD_INPUT, OptionError, UrikError
+from .errors import EXIT_BAD_INPUT, OptionError, PathFileError, UrikError
 
 #: Exit code of a failure urik did not foresee (a bug): neither "solved" (0, 1) nor a refused
 #: input (2).
@@ -45,12 +45,16 @@ def _root(
 
 # ---------------------------------------------------------------- option parsing helpers
 def _floats(text: str | None, name: str, n: int | tuple[int, ...] | None = None,
-            example: str = "") -> tuple[float, ...] | None:
+            example: str = "", bound: float = 1e6) -> tuple[float, ...] | None:
+    """Comma-separated numbers (`cells.number`: ASCII decimals), finite, each within
+    ``bound`` in magnitude."""
+    from .cells import number
+
     if text is None:
         return None
     parts = [p for p in text.replace(";", ",").replace(" ", ",").split(",") if p != ""]
     try:
-        vals = tuple(float(p) for p in parts)
+        vals = tuple(number(p) for p in parts)
     except ValueError:
         raise OptionError(f"{name} must be comma-separated numbers, got '{text}'",
                           fix=f"e.g. {name} {example}" if example else None) from None
@@ -61,6 +65,10 @@ def _floats(text: str | None, name: str, n: int | tuple[int, ...] | None = None,
                           fix=f"e.g. {name} {example}" if example else None)
     if not all(math.isfinite(v) for v in vals):
         raise OptionError(f"{name} values must be finite numbers, got '{text}'")
+    big = [v for v in vals if abs(v) > bound]
+    if big:
+        raise OptionError(f"{name} value {big[0]:g} is out of range (|value| <= {bound:g})",
+                          fix=f"e.g. {name} {example}" if example else None)
     return vals
 
 
@@ -75,7 +83,12 @@ def _indices(text: str | None) -> tuple[int, int, int] | None:
 
 
 def _tool(text: str | None) -> tuple[float, ...] | None:
-    return _floats(text, "--tool", (3, 6), "0,0,0.051")
+    """x,y,z [m] (|v| <= 10 m) and optionally rx,ry,rz [rad] (|v| <= 1000)."""
+    v = _floats(text, "--tool", (3, 6), "0,0,0.051", bound=1000.0)
+    if v is not None and max(abs(x) for x in v[:3]) > 10.0:
+        raise OptionError(f"--tool offset {max(abs(x) for x in v[:3]):g} m is no tool: x,y,z are "
+                          "metres", fix="e.g. --tool 0,0,0.051")
+    return v
 
 
 def _robot(name: str | None, robot_file: Path | None):
@@ -134,7 +147,8 @@ def fk(
     from .kinematics import fk as fk_
 
     r = _robot(robot, robot_file)
-    qv = np.array(_floats(q, "--q", 6, "0,-1.5708,1.5708,-1.5708,-1.5708,0"))
+    qv = np.array(_floats(q, "--q", 6, "0,-1.5708,1.5708,-1.5708,-1.5708,0",
+                          bound=36000.0 if deg else 1000.0))
     if deg:
         qv = np.radians(qv)
     Tt = tool_matrix(_tool(tool))
@@ -162,7 +176,7 @@ def ik(
     from .tolerances import epsilon
 
     r = _robot(robot, robot_file)
-    p = _floats(pose, "--pose", 6, "0.3,-0.2,0.4,3.1416,0,0")
+    p = _floats(pose, "--pose", 6, "0.3,-0.2,0.4,3.1416,0,0", bound=1000.0)
     T = np.eye(4)
     T[:3, :3] = rotvec_to_matrix(np.array(p[3:]))
     T[:3, 3] = p[:3]
@@ -189,7 +203,7 @@ def epsilon(
     from .tolerances import factor_gradient_bounds
 
     r = _robot(robot, robot_file)
-    tol = eps_(r, fc, _floats(qdot_max, "--qdot-max", (1, 6), "3.1416"))
+    tol = eps_(r, fc, _floats(qdot_max, "--qdot-max", (1, 6), "3.1416", bound=math.inf))
     render.epsilon_result(r, tol, factor_gradient_bounds(r), as_json)
 
 
@@ -233,7 +247,7 @@ def solve(
         raise OptionError(f"--angles must be rad or deg, got '{angles}'")
     req = SolveRequest(
         strategy=strategy, select=select, robot=robot, robot_file=robot_file, fc=fc,
-        qdot_max=_floats(qdot_max, "--qdot-max", (1, 6), "3.1416"),
+        qdot_max=_floats(qdot_max, "--qdot-max", (1, 6), "3.1416", bound=math.inf),
         eps=_floats(eps, "--eps", 3, "6.283e-3,6.283e-3,2.23e-2"),  # type: ignore[arg-type]
         eps_wrist=eps_wrist, start_indices=_indices(start_indices),
         start_q=_floats(start_q, "--start-q", 6, "0,-1.57,1.57,-1.57,-1.57,0"),
@@ -434,14 +448,48 @@ def stream(
     eps_wrist: Annotated[float | None, typer.Option("--eps-wrist", help="eps' (default 1e-9).")] = None,
 ) -> None:
     """Online Algorithm 1: poses on stdin (CSV, header first) -> joint rows on stdout."""
+    from .pipeline import check_start
     from .stream import run_stream
 
-    run_stream(sys.stdin, sys.stdout, robot=_robot(robot, robot_file), fc=fc,
-               start_indices=_indices(start_indices),
-               start_q=_floats(start_q, "--start-q", 6), tool=_tool(tool),
+    r = _robot(robot, robot_file)
+    si, sq = _indices(start_indices), _floats(start_q, "--start-q", 6)
+    check_start(r, si, sq)
+    run_stream(_StdinLines(sys.stdin), sys.stdout, robot=r, fc=fc,
+               start_indices=si, start_q=sq, tool=_tool(tool),
                units=units, angles=angles, select=select, history=history,
-               qdot_max=_floats(qdot_max, "--qdot-max", (1, 6), "3.1416"),
+               qdot_max=_floats(qdot_max, "--qdot-max", (1, 6), "3.1416", bound=math.inf),
                eps=_floats(eps, "--eps", 3, "6.283e-3,6.283e-3,2.23e-2"), eps_wrist=eps_wrist)
+
+
+class _StdinLines:
+    """``readline()`` of stdin with the limits of a file reader: bytes decoded as UTF-8 line
+    by line, a NUL byte or a line over 64 KiB refused, naming ``<stdin>:LINE``."""
+
+    MAX = 1 << 16
+
+    def __init__(self, stream) -> None:
+        self._raw = getattr(stream, "buffer", None)
+        self._text = stream
+        self.line = 0
+
+    def readline(self) -> str:
+        self.line += 1
+        if self._raw is None:  # a text stream without bytes (tests): take it as it is
+            raw = self._text.readline(self.MAX).encode("utf-8", "surrogateescape")
+        else:
+            raw = self._raw.readline(self.MAX)
+        where = f"<stdin>:{self.line}"
+        if len(raw) >= self.MAX and not raw.endswith(b"\n"):
+            raise PathFileError(f"line longer than {self.MAX:,} bytes", where=where,
+                                fix="one pose per line: t,x,y,z,rx,ry,rz")
+        if b"\0" in raw:
+            raise PathFileError("binary data (NUL byte)", where=where,
+                                fix="send CSV text: a header, then one pose per line")
+        try:
+            return raw.decode("utf-8")
+        except UnicodeDecodeError as e:
+            raise PathFileError(f"not UTF-8 text (byte {e.start} of the line)", where=where,
+                                fix="send UTF-8 text") from None
 
 
 # ---------------------------------------------------------------- entry point

@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from .cells import is_number
 from .errors import InputError
 
 __all__ = ["HEADER", "EVENT_KINDS", "JointFile", "read_joint_file", "read_report"]
@@ -126,14 +127,17 @@ def read_joint_file(path: str | Path) -> JointFile:
     parts: list[tuple[np.ndarray, ...]] = []
     events: list[str] = []
     with f:
-        head = _ascii(p, [_strip_eol(f.readline())], 1)[0]
+        first = f.readline(_MAX_LINE)
+        if b"\0" in first:
+            raise InputError("binary data (NUL byte in line 1), not a joints.csv", where=str(p),
+                             fix="give the joints.csv written by `urik solve`")
+        head = _ascii(p, [_strip_eol(first)], 1)[0]
         if head != HEADER:
             raise InputError(f"header is {head[:80]!r}", where=f"{p}:1",
                              fix=f"the first line must be exactly {HEADER}")
         n = 0
         t_prev = None
-        while block := f.readlines(_BLOCK_BYTES):
-            lines = [_strip_eol(ln) for ln in block]
+        for lines in _line_blocks(f, p):
             num, ev = _parse_block(p, lines, n + 2)
             _check_rows(p, num, ev, n, t_prev)
             parts.append((num[:, 1].copy(), num[:, 2:8].copy(), num[:, 8:11].astype(np.int64),
@@ -148,7 +152,34 @@ def read_joint_file(path: str | Path) -> JointFile:
     return JointFile(q=q, t=t, indices=ind, events=events, report=report, path=p, steps=steps)
 
 
-_BLOCK_BYTES = 4 << 20  # lines per block of `read_joint_file`: ~20,000 joints.csv rows
+_BLOCK_BYTES = 4 << 20  # bytes per block of `read_joint_file`: ~20,000 joints.csv rows
+_MAX_LINE = 1 << 12  # a joints.csv row is ~200 bytes
+
+
+def _line_blocks(f: Any, p: Path):
+    """Blocks of lines (line ends stripped) of the rest of ``f``, read ``_BLOCK_BYTES`` at a
+    time: memory stays bounded whatever the file holds (a line longer than ``_MAX_LINE`` is
+    an error naming it)."""
+    carry = b""
+    line = 2
+    while True:
+        buf = f.read(_BLOCK_BYTES)
+        if not buf:
+            if carry:
+                yield [_strip_eol(carry)]
+            return
+        buf = carry + buf
+        cut = buf.rfind(b"\n")
+        if cut < 0:
+            carry = buf
+        else:
+            lines = [ln[:-1] if ln.endswith(b"\r") else ln for ln in buf[:cut].split(b"\n")]
+            carry = buf[cut + 1:]
+            line += len(lines)
+            yield lines
+        if len(carry) > _MAX_LINE:
+            raise InputError(f"line longer than {_MAX_LINE:,} bytes", where=f"{p}:{line}",
+                             fix="give the joints.csv written by `urik solve`")
 
 
 def _strip_eol(line: bytes) -> bytes:
@@ -194,11 +225,11 @@ def _scan_for_error(p: Path, lines: list[str], first_line: int) -> None:
                              where=f"{p}:{ln_no}", fix=f"columns are {HEADER}")
         pairs = zip(COLUMNS[:_N_NUM], cells[:_N_NUM], strict=True)
         for c, (name, cell) in enumerate(pairs, start=1):
-            try:
-                float(cell)
-            except ValueError:
+            if not is_number(cell):
                 raise InputError(f"{name} = {cell[:40]!r} is not a number",
-                                 where=f"{p}:{ln_no}, column {c} ({name})") from None
+                                 where=f"{p}:{ln_no}, column {c} ({name})",
+                                 fix="joints.csv holds plain ASCII decimal numbers: re-run "
+                                     "`urik solve`")
 
 
 def _check_rows(p: Path, num: np.ndarray, events: list[str], first: int = 0,

@@ -22,6 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import trajgen
+from .cells import is_number
 from .errors import OptionError, PathFileError
 from .rotations import (
     matrix_to_rotvec,
@@ -52,6 +53,11 @@ F = NDArray[np.float64]
 MAX_SAMPLES = 10_000_000
 #: Largest rotation-vector norm accepted [rad] (~160 turns): beyond it a value is not an angle.
 MAX_ROTVEC = 1000.0
+#: Largest |coordinate| of a position accepted [m]: beyond it a value is not a pose a 1-2 m arm
+#: can be asked for (and squares of it overflow).
+MAX_POSITION = 1000.0
+#: Longest CSV line read [bytes] (a pose row is ~100).
+MAX_LINE = 1 << 16
 
 #: CSV orientation forms and their columns (exactly one form per file).
 ORIENTATION_COLUMNS: dict[str, tuple[str, ...]] = {
@@ -145,9 +151,18 @@ def load_path(path: str | Path, *, units: str = "m", angles: str = "rad",
     )
 
 
+def _refuse_binary(head: bytes, where: str) -> None:
+    nul = head.find(b"\0")
+    if nul >= 0:
+        raise PathFileError(f"binary data (NUL byte at offset {nul}), not a text path file",
+                            where=where, fix="give a UTF-8 CSV pose table or a YAML path spec")
+
+
 def _read_text(path: str | Path) -> str:
     p = Path(path)
     try:
+        with open(p, "rb") as fb:
+            _refuse_binary(fb.read(_HEAD_BYTES), str(path))
         with open(p, encoding="utf-8-sig", newline=None) as fh:
             return fh.read()
     except FileNotFoundError:
@@ -229,13 +244,19 @@ def _csv_from_bytes(path: Path, source: str, units: str, angles: str, fc: float
     try:
         with path.open("rb") as f:
             head = f.read(_HEAD_BYTES)
+            _refuse_binary(head, source)
             try:
                 header, line_no, pos = _find_header(
                     head, 3 if head.startswith(b"\xef\xbb\xbf") else 0)
-            except UnicodeDecodeError:
-                return None
-            if header is None or pos > len(head):  # no complete header line in the head
-                return None
+            except UnicodeDecodeError as e:
+                raise PathFileError(f"not UTF-8 text (byte {e.start} of its line)",
+                                    where=source, fix="save the file as UTF-8 text") from None
+            if (header is None or pos > len(head)) and b"\n" in head:
+                return None  # the header lies past the head (long comments): text path
+            if header is None or pos > len(head):  # a first line longer than the head
+                raise PathFileError(f"no header line in the first {_HEAD_BYTES:,} bytes",
+                                    where=source, fix="first line: the column names, e.g. "
+                                    f"t,x,y,z,rx,ry,rz ({_accepted()})")
             delim, names, idx, form = _parse_header(header, f"{source}:{line_no}")
             f.seek(pos)
             with warnings.catch_warnings():
@@ -244,10 +265,11 @@ def _csv_from_bytes(path: Path, source: str, units: str, angles: str, fc: float
                     data = np.loadtxt(f, delimiter=delim, comments="#", dtype=float, ndmin=2,
                                       quotechar='"', encoding="utf-8")
                 except (ValueError, UnicodeDecodeError):
-                    return None
+                    data = None
     except OSError as e:
         raise PathFileError(f"cannot read: {e.strerror}", where=source) from None
-    if data.shape[0] == 0 or data.shape[1] != len(names):
+    if data is None or data.shape[0] == 0 or data.shape[1] != len(names):
+        _scan_file(path, pos, line_no + 1, names, delim, source)  # raises at the bad line
         return None
     head = head[:pos]
 
@@ -307,7 +329,9 @@ def _columns(names: list[str], where: str) -> tuple[dict[str, int], str]:
     if unknown:
         raise PathFileError(
             f"unknown column{'s' if len(unknown) > 1 else ''} "
-            + ", ".join(f"'{n}'" for n in unknown), where=where, fix=f"accepted: {_accepted()}")
+            + ", ".join(f"{n[:40]!r}" for n in unknown[:4])
+            + (f" (+{len(unknown) - 4} more)" if len(unknown) > 4 else ""),
+            where=where, fix=f"accepted: {_accepted()}")
     missing_pos = [n for n in _POSITION if n not in idx]
     present = [f for f, cols in ORIENTATION_COLUMNS.items() if any(c in idx for c in cols)]
     if len(present) > 1:
@@ -374,7 +398,6 @@ def _slow_scan(text: str, body_start: int, first_line: int, names: list[str], de
     """Scan a CSV body that `np.loadtxt` refused, line by line: raise naming the first bad
     line/column, else return the cleaned data lines and their file line numbers (lines that
     loadtxt trips on but that hold no data, e.g. whitespace only, are dropped)."""
-    ncol = len(names)
     body = text[body_start:]
     kept: list[str] = []
     numbers: list[int] = []
@@ -383,27 +406,57 @@ def _slow_scan(text: str, body_start: int, first_line: int, names: list[str], de
         if not line:
             continue
         ln = first_line + off
-        cells = [c.strip() for c in line.split(delim)]
-        if len(cells) != ncol:
-            raise PathFileError(
-                f"{len(cells)} cells but the header has {ncol} columns", where=f"{source}:{ln}",
-                fix=f"give one value per column ({delim.join(names)}), separated by '{delim}'")
-        for c, cell in enumerate(cells):
-            try:
-                float(cell.strip('"'))
-            except ValueError:
-                hint = "write a number with '.' as the decimal separator"
-                if cell == "":
-                    what = "empty cell"
-                elif delim == ";" and re.fullmatch(r"[-+]?\d+,\d*([eE][-+]?\d+)?", cell):
-                    what = f"'{cell}' uses a decimal comma"
-                else:
-                    what = f"'{cell}' is not a number"
-                raise PathFileError(what, where=f"{source}:{ln}, column {names[c]}",
-                                    fix=hint) from None
+        _check_cells(line, ln, names, delim, source)
         kept.append(line)
         numbers.append(ln)
     return kept, numbers
+
+
+def _check_cells(line: str, ln: int, names: list[str], delim: str, source: str) -> None:
+    """Raise naming line ``ln`` and the column when ``line`` is not one number per column
+    (`cells.is_number`: ASCII decimal numbers only, as numpy's parser reads them)."""
+    ncol = len(names)
+    cells = [c.strip() for c in line.split(delim)]
+    if len(cells) != ncol:
+        raise PathFileError(
+            f"{len(cells)} cells but the header has {ncol} columns", where=f"{source}:{ln}",
+            fix=f"give one value per column ({delim.join(names)}), separated by '{delim}'")
+    for c, cell in enumerate(cells):
+        if not is_number(cell.strip('"')):
+            hint = "write a number with '.' as the decimal separator"
+            if cell == "":
+                what = "empty cell"
+            elif delim == ";" and re.fullmatch(r"[-+]?\d+,\d*([eE][-+]?\d+)?", cell):
+                what = f"'{cell}' uses a decimal comma"
+            else:
+                what = f"{cell[:40]!r} is not a number"
+                if "_" in cell or not cell.isascii():
+                    hint = "write plain ASCII digits, without '_' or other digit characters"
+            raise PathFileError(what, where=f"{source}:{ln}, column {names[c]}", fix=hint)
+
+
+def _scan_file(path: Path, pos: int, first_line: int, names: list[str], delim: str,
+               source: str) -> None:
+    """The slow scan of a large CSV, straight from the file (bounded memory): raise at the
+    first bad line (too long, binary, not UTF-8, bad cells), else return."""
+    with path.open("rb") as f:
+        f.seek(pos)
+        ln = first_line - 1
+        while raw := f.readline(MAX_LINE):
+            ln += 1
+            if len(raw) >= MAX_LINE and not raw.endswith(b"\n"):
+                raise PathFileError(f"line longer than {MAX_LINE:,} bytes",
+                                    where=f"{source}:{ln}", fix="one pose per line")
+            _refuse_binary(raw, f"{source}:{ln}")
+            try:
+                text = raw.decode("utf-8")
+            except UnicodeDecodeError as e:
+                raise PathFileError(f"not UTF-8 text (byte {e.start} of the line)",
+                                    where=f"{source}:{ln}",
+                                    fix="save the file as UTF-8 text") from None
+            line = _strip_comment(text.replace("\r", "").rstrip("\n"))
+            if line:
+                _check_cells(line, ln, names, delim, source)
 
 
 def parse_csv_text(text: str, source: str, *, units: str = "m", angles: str = "rad",
@@ -471,7 +524,7 @@ def _build_path(data: F, names: list[str], idx: dict[str, int], form: str, lines
     ang = math.pi / 180.0 if angles == "deg" else 1.0
     blocks = [(a, min(a + _POSE_BLOCK, N)) for a in range(0, N, _POSE_BLOCK)]
     R = None  # rotvec, rpy: converted block by block below (bounded memory on long files)
-    if form == "rotvec":
+    if form in ("rotvec", "rpy"):
         for a, b in blocks:
             with np.errstate(over="ignore", invalid="ignore"):
                 norm = np.sqrt(np.sum((data[a:b, ocols] * ang) ** 2, axis=1))
@@ -479,7 +532,8 @@ def _build_path(data: F, names: list[str], idx: dict[str, int], form: str, lines
             if big.any():
                 r = int(np.argmax(big))
                 c = int(np.argmax(np.abs(data[a + r, ocols])))
-                raise PathFileError(f"rotation vector of norm {float(norm[r]):g} rad is not a "
+                what = "rotation vector" if form == "rotvec" else "roll-pitch-yaw vector"
+                raise PathFileError(f"{what} of norm {float(norm[r]):g} rad is not a "
                                     "rotation angle", where=f"{source}:{lines[a + r]}, column "
                                     f"{ORIENTATION_COLUMNS[form][c]}",
                                     fix="rx, ry, rz are axis * angle in radians (--angles deg "
@@ -508,6 +562,15 @@ def _build_path(data: F, names: list[str], idx: dict[str, int], form: str, lines
         p = data[a:b, pcols]
         return p if scale is None else p * scale
 
+    for a, b in blocks:
+        far = np.abs(positions(a, b)) > MAX_POSITION
+        if far.any():
+            r, c = (int(v) for v in np.argwhere(far)[0])
+            name = _POSITION[c]
+            raise PathFileError(f"{name} = {float(data[a + r, pcols[c]]):g} is not a position "
+                                f"a robot arm reaches (|{name}| > {MAX_POSITION:g} m)",
+                                where=f"{source}:{lines[a + r]}, column {name}",
+                                fix="positions are metres (--units mm for millimetres)")
     nearest = min((float(np.min(np.linalg.norm(positions(a, b), axis=1))) for a, b in blocks),
                   default=0.0)
     _refuse_mm(nearest, source, "--units mm")
@@ -522,8 +585,9 @@ def _build_path(data: F, names: list[str], idx: dict[str, int], form: str, lines
 
 
 def _quat(q: F, lines: _Lines, source: str, notes: list[str]) -> F:
-    norm = np.linalg.norm(q, axis=1)
-    zero = norm < _QUAT_ZERO
+    with np.errstate(over="ignore"):
+        norm = np.linalg.norm(q, axis=1)
+    zero = ~((norm >= _QUAT_ZERO) & np.isfinite(norm))
     if zero.any():
         r = int(np.argmax(zero))
         raise PathFileError(f"quaternion of norm {norm[r]:.3g} defines no rotation",
@@ -601,16 +665,27 @@ def _angle(v: Any, ctx: _Ctx, key: str) -> float:
             raise PathFileError("division by zero", where=ctx.where(key))
         return sign * k * math.pi / d
     x = float(v) * ctx.angle
-    if not math.isfinite(x):
-        raise PathFileError(f"{v} is not a finite number", where=ctx.where(key))
+    if not math.isfinite(x) or abs(x) > MAX_ROTVEC:
+        raise PathFileError(f"{v} is not a finite angle (|angle| <= {MAX_ROTVEC:g} rad)",
+                            where=ctx.where(key), fix="give the angle in radians (or degrees "
+                            "with units: {angles: deg})")
     return x
 
 
-def _vec(v: Any, ctx: _Ctx, key: str, scale: float = 1.0) -> F:
-    a = np.asarray(v, dtype=float) * scale
+def _vec(v: Any, ctx: _Ctx, key: str, scale: float | None = None) -> F:
+    """A vector of finite numbers; ``scale`` (metres per file unit) marks a position, which
+    must also lie within `MAX_POSITION`; any other vector within 1e6."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        a = np.asarray(v, dtype=float) * (1.0 if scale is None else scale)
     if not np.all(np.isfinite(a)):
         raise PathFileError("not a finite number", where=ctx.where(key),
                             fix="use finite numbers (no .nan / .inf)")
+    bound = MAX_POSITION if scale is not None else 1e6
+    if a.size and float(np.max(np.abs(a))) > bound:
+        what = f"a position beyond {MAX_POSITION:g} m" if scale is not None else "too large"
+        raise PathFileError(f"{float(np.max(np.abs(a))):g} is {what}", where=ctx.where(key),
+                            fix="positions are metres (units: {length: mm} for millimetres)"
+                            if scale is not None else "check the value")
     return a
 
 
@@ -689,20 +764,12 @@ def read_yaml_path(path: str | Path, *, fc: float | None = None) -> PosePath:
     angles (`trajgen.matrix_to_zyz` with ``near``). A target not given as ``zyz`` is extracted
     with theta in [0, pi] first.
     """
-    import yaml
-
     from .schemas import validate
+    from .yamlfile import load_yaml, read_text_file
 
     src = str(path)
-    text = _read_text(path)
-    try:
-        doc = yaml.safe_load(text)
-    except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None)
-        loc = f"{src}:{mark.line + 1}" if mark else src
-        prob = getattr(e, "problem", None) or "syntax error"
-        raise PathFileError(f"not valid YAML: {prob}", where=loc,
-                            fix="check indentation, colons and brackets") from None
+    text = read_text_file(path, PathFileError, what="path spec")
+    doc = load_yaml(text, src, PathFileError)
     if doc is None:
         raise PathFileError("empty file", where=src,
                             fix="write a path spec: start_pose and segments (see samples/)")

@@ -18,7 +18,7 @@ from .robots import Robot, get_robot, load_robot_file
 from .solver import SolveOptions, Trajectory, solve
 from .tolerances import Tolerances, epsilon
 
-__all__ = ["SolveRequest", "SolveRun", "resolve_robot", "solve_path", "write_run",
+__all__ = ["check_start", "SolveRequest", "SolveRun", "resolve_robot", "solve_path", "write_run",
            "default_out_dir", "stage_run"]
 
 
@@ -111,9 +111,8 @@ def solve_path(path: str | Path, req: SolveRequest,
     if start_indices is None and start_q is None:
         start_indices, start_q, key = pp.start_posture()
         start_src = f"{path.name}: {key}" if key else ""
-    if start_q is not None and len(start_q) != 6:
-        raise OptionError(f"--start-q needs 6 joint values, got {len(start_q)}",
-                          fix="e.g. --start-q 0,-1.57,1.57,-1.57,-1.57,0")
+    if req.start_indices is not None or req.start_q is not None:
+        check_start(robot, req.start_indices, req.start_q)
     opts = SolveOptions(tol=tol, strategy=req.strategy, select=req.select, history=req.history,
                         start_indices=start_indices, start_q=start_q, start_source=start_src)
     T, t = pp.T, pp.t
@@ -127,6 +126,32 @@ def solve_path(path: str | Path, req: SolveRequest,
     report = build_report(robot, traj, an, tol, source=str(path), t=t, tool=tool,
                           notes=tuple(notes))
     return SolveRun(path, robot, tol, T, t, tool, traj, an, report, tuple(notes))
+
+
+def check_start(robot: Robot, start_indices: tuple[int, ...] | None,
+                start_q: tuple[float, ...] | None) -> None:
+    """Refuse a ``--start-q`` that is not 6 angles within the robot's joint limits, or whose
+    branch (i, j, k) (``kinematics.classify``) contradicts ``--start-indices``."""
+    if start_q is None:
+        return
+    if len(start_q) != 6:
+        raise OptionError(f"--start-q needs 6 joint values, got {len(start_q)}",
+                          fix="e.g. --start-q 0,-1.57,1.57,-1.57,-1.57,0")
+    q = np.asarray(start_q, dtype=float)
+    for h in range(6):
+        if not (robot.lower[h] <= q[h] <= robot.upper[h]):
+            raise OptionError(f"--start-q q{h + 1} = {q[h]:g} rad is outside the joint limits "
+                              f"of {robot.name} [{robot.lower[h]:g}, {robot.upper[h]:g}]",
+                              fix="give the robot's measured joints in radians")
+    if start_indices is None:
+        return
+    from .kinematics import classify
+
+    cls = tuple(int(v) for v in classify(robot, q[None])[0])
+    if any(c != 0 and c != int(s) for c, s in zip(cls, start_indices)):
+        raise OptionError(f"--start-q is on branch (i, j, k) = {cls}, but --start-indices "
+                          f"says {tuple(int(v) for v in start_indices)}",
+                          fix="give one of them (--start-q alone picks its own branch)")
 
 
 def _check_all_unreachable(path: Path, traj: Trajectory, req: SolveRequest) -> None:

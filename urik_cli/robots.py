@@ -60,6 +60,10 @@ class Robot:
             if len(v) != 6:
                 raise RobotError(f"{key} needs 6 values, got {len(v)}",
                                  where=f"{self.name}: limits.{key}")
+        if not all(math.isfinite(v) for v in (*self.q_min, *self.q_max)):
+            raise RobotError("every joint limit must be a finite angle",
+                             where=f"{self.name}: limits.q_min/q_max",
+                             fix="e.g. q_min: -6.2832, q_max: 6.2832 (rad)")
         if any(not (lo < hi) for lo, hi in zip(self.q_min, self.q_max)):
             raise RobotError("every joint needs q_min < q_max", where=f"{self.name}: limits.q_min",
                              fix="give q_min below q_max for each joint")
@@ -220,21 +224,11 @@ def _check_ur_like(where: str, dh: dict[str, Any]) -> None:
 
 def load_robot_file(path: str | Path) -> Robot:
     """A custom UR-like robot from YAML, validated against ``schemas/robot.schema.json``."""
-    import yaml
-
     from .schemas import validate
+    from .yamlfile import load_yaml, read_text_file
 
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8-sig")
-    except OSError as e:
-        raise RobotError(f"cannot read robot file: {e.strerror}", where=str(p)) from None
-    try:
-        doc = yaml.safe_load(text)
-    except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None)
-        loc = f"{p}:{mark.line + 1}" if mark else str(p)
-        raise RobotError("not valid YAML", where=loc) from None
+    doc = load_yaml(read_text_file(p, RobotError, what="robot file"), str(p), RobotError)
     validate(doc, "robot", str(p), error=RobotError)
     dh = doc["dh"]
     _check_ur_like(str(p), dh)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -67,6 +68,10 @@ def _check_fc(fc: float) -> float:
     return fc
 
 
+#: Largest --qdot-max accepted [rad/s]: twice the fastest UR joint (2*pi rad/s, UR3e wrist).
+QDOT_PLAUSIBLE = 4.0 * math.pi
+
+
 def resolve_qdot_max(robot: Robot, qdot_max: ArrayLike | None) -> np.ndarray:
     """Joint speed limits [rad/s] (6,): the robot's own, or a scalar/6-vector override."""
     if qdot_max is None:
@@ -75,6 +80,10 @@ def resolve_qdot_max(robot: Robot, qdot_max: ArrayLike | None) -> np.ndarray:
     if not np.all(np.isfinite(v)) or np.any(v <= 0):
         raise OptionError("--qdot-max must be positive (rad/s), one value or six",
                           fix="e.g. --qdot-max 3.1416")
+    if (v > QDOT_PLAUSIBLE).any():
+        raise OptionError(f"--qdot-max {float(v.max()):g} rad/s: no UR joint is faster than "
+                          f"2*pi rad/s (refused above {QDOT_PLAUSIBLE:g}; degrees typed as "
+                          "radians?)", fix="e.g. --qdot-max 3.1416")
     return v
 
 
