@@ -58,14 +58,19 @@ class Result:
         return json.loads((self.out_dir / "report.json").read_text(encoding="utf-8"))
 
 
-def run_cli(args: list[str] | tuple[str, ...], cwd: Path) -> Result:
-    """Run ``urik ARGS`` through `urik_cli.cli.main` with cwd = ``cwd``, capturing both streams."""
+def run_cli(args: list[str] | tuple[str, ...], cwd: Path, stdin: bytes | None = None) -> Result:
+    """Run ``urik ARGS`` through `urik_cli.cli.main` with cwd = ``cwd``, capturing both streams
+    (``stdin``: the bytes standard input holds, else an empty stream)."""
+    import sys
+
     from urik_cli.cli import main
 
     out, err = io.StringIO(), io.StringIO()
     code: int | None = None
     crash = None
     old = os.getcwd()
+    old_stdin = sys.stdin
+    sys.stdin = io.TextIOWrapper(io.BytesIO(stdin or b""), encoding="utf-8")
     os.chdir(cwd)
     try:
         with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
@@ -77,6 +82,7 @@ def run_cli(args: list[str] | tuple[str, ...], cwd: Path) -> Result:
                 crash = traceback.format_exc()
     finally:
         os.chdir(old)
+        sys.stdin = old_stdin
     return Result(code, _ANSI.sub("", out.getvalue()), _ANSI.sub("", err.getvalue()), crash,
                   Path(cwd))
 
@@ -244,6 +250,7 @@ class Case:
     ``urik``; code: expected exit code; words: substrings the printed message must contain
     (case-sensitive); written: out/joints.csv + out/report.json must exist (else ``out`` must
     not); check: further assertions on the result; bug: the reason of a strict xfail;
+    stdin: bytes on standard input (`urik stream`);
     show: which line the table quotes for a solved run: "stderr" (default), "verdict", or a
     report key ("warnings" / "notes") whose entry containing the first word is quoted.
     """
@@ -259,6 +266,7 @@ class Case:
     bug: str | None = None
     show: str = "stderr"
     prepare: Callable[[Path], None] | None = field(default=None, compare=False)
+    stdin: bytes | None = None
 
 
 _NP_REPR = ("paths.parse_csv_text formats the value with !r, so numpy 2 prints "
@@ -451,6 +459,232 @@ CASES: list[Case] = [
 ]
 
 
+# --------------------------------------------------------------------------- more attacks
+# inputs that ended in a traceback (exit 1) or were taken silently before issue 12
+
+
+def _solved(cwd: Path) -> None:
+    """A good `urik solve` output in ``cwd/sol`` (export-urscript cases read it)."""
+    (cwd / "sol_path.csv").write_text(BASE, encoding="utf-8")
+    r = run_cli(["solve", "sol_path.csv", "--out", "sol", "--quiet"], cwd)
+    assert r.code == 0, r.stderr
+
+
+def _sol_untouched(r: Result) -> None:
+    """The solved folder still holds its two files, as urik wrote them."""
+    sol = r.cwd / "sol"
+    assert sorted(p.name for p in sol.iterdir()) == ["joints.csv", "report.json"]
+    head = (sol / "joints.csv").read_text(encoding="utf-8").splitlines()[0]
+    assert head.startswith("step,t,q1"), head
+    json.loads((sol / "report.json").read_text(encoding="utf-8"))
+
+
+def _joints_with(cwd: Path, line: int, col: int, cell: str) -> None:
+    """sol/joints.csv copied to bad/joints.csv (with report.json) with one cell replaced."""
+    _solved(cwd)
+    (cwd / "bad").mkdir()
+    lines = (cwd / "sol" / "joints.csv").read_text(encoding="utf-8").splitlines()
+    cells = lines[line - 1].split(",")
+    cells[col - 1] = cell
+    lines[line - 1] = ",".join(cells)
+    (cwd / "bad" / "joints.csv").write_text("\n".join(lines) + "\n", encoding="utf-8")
+    (cwd / "bad" / "report.json").write_bytes((cwd / "sol" / "report.json").read_bytes())
+
+
+def _joints_bytes(data: bytes) -> Callable[[Path], None]:
+    def prep(cwd: Path) -> None:
+        _solved(cwd)
+        (cwd / "bad").mkdir()
+        (cwd / "bad" / "joints.csv").write_bytes(data)
+    return prep
+
+
+def _deep_yaml(depth: int) -> str:
+    return "robot: " + "[" * depth + "]" * depth + "\n"
+
+
+_BOMB = "".join(f"{chr(97 + n)}: &{chr(97 + n)} [" + ",".join(
+    [f"*{chr(96 + n)}"] * 9 if n else ['"x"'] * 9) + "]\n" for n in range(9))
+_HEADER_LINE = next(ln for ln in BASE.splitlines() if ln.startswith("t,"))
+_ROW = BASE.splitlines()[BASE.splitlines().index(_HEADER_LINE) + 1]
+
+
+def _stream_in(*rows: str) -> bytes:
+    return ("\n".join((_HEADER_LINE, *rows)) + "\n").encode("utf-8")
+
+
+def _stream(*extra: str) -> tuple[str, ...]:
+    return ("stream", "--robot", "ur5e", *extra)
+
+
+def _export(joints: str, *extra: str) -> tuple[str, ...]:
+    return ("export-urscript", joints, *extra)
+
+
+CASES += [
+    # ---- number syntax, magnitudes, binary content (solve)
+    Case("underscore-digits", "cell `-0_4919` (Python's float() reads -4919)",
+         {"p.csv": _with_cell(3, "x", "-0_4919")}, _solve("p.csv"), 2,
+         ("p.csv:5", "column x", "'-0_4919' is not a number", "ASCII digits")),
+    Case("fullwidth-digits", "cell `０.５` (full-width digits)",
+         {"p.csv": _with_cell(3, "y", "\uff10.\uff15")}, _solve("p.csv"), 2,
+         ("p.csv:5", "column y", "is not a number", "ASCII digits")),
+    Case("position-1e200", "one pose at x = 1e200 m",
+         {"p.csv": _with_cell(7, "x", "1e200")}, _solve("p.csv"), 2,
+         ("p.csv:9", "column x", "1000 m", "--units mm")),
+    Case("rpy-huge", "roll = 1e200 rad",
+         {"p.csv": "t,x,y,z,roll,pitch,yaw\n0,0.4,0.1,0.4,1e200,0,0\n"}, _solve("p.csv"), 2,
+         ("p.csv:2", "column roll", "not a rotation angle")),
+    Case("nul-file", "8 MB of NUL bytes as a CSV", {"p.csv": b"\0" * (8 << 20)},
+         _solve("p.csv"), 2, ("p.csv", "binary data", "NUL byte at offset 0")),
+    Case("nul-small", "a small CSV with a NUL byte in a row",
+         {"p.csv": BASE.replace("0.0,", "0.0\0,", 1)}, _solve("p.csv"), 2,
+         ("p.csv", "binary data", "NUL")),
+    Case("one-long-line", "8 MB without a line end", {"p.csv": b"t" * (8 << 20)},
+         _solve("p.csv"), 2, ("p.csv", "no header line in the first 65,536 bytes")),
+    Case("big-not-utf8", "8 MB of 0xFF bytes", {"p.csv": b"\xff" * (8 << 20)},
+         _solve("p.csv"), 2, ("p.csv", "not UTF-8")),
+    Case("big-bad-row", "8 MB CSV whose row 5000 has a letter",
+         {"p.csv": ("t,x,y,z,rx,ry,rz\n" + "".join(
+             f"{k * 0.002!r},0.3,{'0.1' if k != 4999 else '0.1q'},0.4,3.1,0,0\n"
+             for k in range(260000))).encode()}, _solve("p.csv"), 2,
+         ("p.csv:5001", "column y", "'0.1q' is not a number")),
+    # ---- YAML structure (path spec and robot file)
+    Case("yaml-deep", "path spec nested 5000 levels deep", {"p.yaml": _deep_yaml(5000)},
+         _solve("p.yaml"), 2, ("p.yaml:1", "nested more than 64 levels")),
+    Case("yaml-deep-indent", "path spec nested 3000 levels by indentation",
+         {"p.yaml": "".join(" " * i + "a:\n" for i in range(3000))}, _solve("p.yaml"), 2,
+         ("p.yaml:", "nested more than 64 levels")),
+    Case("yaml-duplicate-key", "path spec with `fc:` twice",
+         {"p.yaml": YAML.replace("fc: 500\n", "fc: 500\nfc: 250\n")}, _solve("p.yaml"), 2,
+         ("p.yaml:3", "key 'fc' given twice", "lines 2 and 3", "keep one")),
+    Case("yaml-duplicate-nested", "path spec with `duration:` twice in a segment",
+         {"p.yaml": YAML.replace("      duration: 0.1\n", "      duration: 0.1\n"
+                                 "      duration: 9\n")}, _solve("p.yaml"), 2,
+         ("p.yaml:17", "key 'duration' given twice")),
+    Case("yaml-alias-bomb", "path spec of nested aliases (9^9 values)",
+         {"p.yaml": _BOMB + "segments: *i\n"},
+         _solve("p.yaml"), 2, ("p.yaml", "more than 200,000 values", "aliases")),
+    Case("yaml-nul", "path spec of 8 MB of NUL bytes", {"p.yaml": b"\0" * (8 << 20)},
+         _solve("p.yaml"), 2, ("p.yaml", "binary data")),
+    Case("yaml-position-huge", "path spec start position 1.0e+200",
+         {"p.yaml": YAML.replace("position: [-0.4919,", "position: [1.0e+200,")},
+         _solve("p.yaml"), 2, ("p.yaml: start_pose.position", "beyond 1000 m")),
+    Case("yaml-angle-huge", "path spec arc angle 1.0e+300",
+         {"p.yaml": YAML.replace("angle: -pi/24", "angle: 1.0e+300")}, _solve("p.yaml"), 2,
+         ("p.yaml: segments[0].arc.angle", "not a finite angle")),
+    Case("robot-deep", "robot file nested 5000 levels deep",
+         {"p.csv": BASE, "arm.yaml": "name: " + "[" * 5000 + "]" * 5000 + "\n"},
+         _solve("p.csv", "--robot-file", "arm.yaml"), 2, ("arm.yaml:1", "nested")),
+    Case("robot-duplicate-key", "robot file with `dh:` twice",
+         {"p.csv": BASE, "arm.yaml": ROBOT_OK + "dh: {d1: 1, a2: 1, a3: 1, d4: 1, d5: 1, d6: 1}\n"},
+         _solve("p.csv", "--robot-file", "arm.yaml"), 2,
+         ("arm.yaml:3", "key 'dh' given twice")),
+    Case("robot-qmax-inf", "robot file with `q_max: .inf`",
+         {"p.csv": BASE, "arm.yaml": ROBOT_OK + "limits: {q_max: [.inf, .inf, .inf, .inf, .inf"
+          ", .inf]}\n"}, _solve("p.csv", "--robot-file", "arm.yaml"), 2,
+         ("arm.yaml: limits", "finite")),
+    Case("robot-qdot-inf", "robot file with `qdot_max: .inf`",
+         {"p.csv": BASE, "arm.yaml": ROBOT_OK + "limits: {qdot_max: .inf}\n"},
+         _solve("p.csv", "--robot-file", "arm.yaml"), 2, ("arm.yaml: limits.qdot_max",)),
+    Case("robot-nul", "robot file of NUL bytes", {"p.csv": BASE, "arm.yaml": b"\0" * 4096},
+         _solve("p.csv", "--robot-file", "arm.yaml"), 2, ("arm.yaml", "binary data")),
+    # ---- options out of their domain
+    Case("qdot-1e308", "`--qdot-max 1e308`", {"p.csv": BASE},
+         _solve("p.csv", "--qdot-max", "1e308"), 2, ("--qdot-max", "degrees typed as radians")),
+    Case("qdot-degrees", "`--qdot-max 180` (degrees meant)", {"p.csv": BASE},
+         _solve("p.csv", "--qdot-max", "180"), 2, ("--qdot-max 180", "2*pi rad/s")),
+    Case("eps-1e308", "`--eps 1e308,1e308,1e308`", {"p.csv": BASE},
+         _solve("p.csv", "--eps", "1e308,1e308,1e308"), 2, ("--eps", "out of range")),
+    Case("start-q-contradicts", "`--start-q` on another branch than `--start-indices`",
+         {"p.csv": BASE}, _solve("p.csv", "--start-indices=1,1,1", "--start-q",
+                                 "0,-1.57,-1.57,-1.57,-1.57,0"), 2,
+         ("--start-q is on branch (i, j, k) = (-1, -1, -1)", "--start-indices says (1, 1, 1)")),
+    Case("start-q-beyond-limits", "`--start-q` outside the joint limits", {"p.csv": BASE},
+         _solve("p.csv", "--start-q", "0,-1.57,4,-1.57,-1.57,0"), 2,
+         ("--start-q q3 = 4", "joint limits")),
+    Case("start-q-underscore", "`--start-q 1_0,...` (underscore digits)", {"p.csv": BASE},
+         _solve("p.csv", "--start-q", "1_0,0,0,0,0,0"), 2, ("--start-q", "numbers")),
+    Case("tool-huge", "`--tool 0,0,0,1e200,0,0`", {"p.csv": BASE},
+         _solve("p.csv", "--tool", "0,0,0,1e200,0,0"), 2, ("--tool", "out of range")),
+    Case("tool-metres", "`--tool 0,0,51` (millimetres meant)", {"p.csv": BASE},
+         _solve("p.csv", "--tool", "0,0,51"), 2, ("--tool", "metres")),
+    Case("out-is-input", "`--out` folder holding the input named joints.csv",
+         {"in/joints.csv": BASE}, ("solve", "in/joints.csv", "--out", "in", "--quiet"), 2,
+         ("--out would overwrite the input", "choose another --out")),
+    # ---- export-urscript
+    Case("export-o-is-input", "`export-urscript sol/joints.csv -o sol/joints.csv`", {},
+         _export("sol/joints.csv", "-o", "sol/joints.csv"), 2,
+         ("-o would overwrite the input sol/joints.csv",), prepare=_solved, check=_sol_untouched),
+    Case("export-o-is-report", "`export-urscript ... -o sol/report.json`", {},
+         _export("sol/joints.csv", "-o", "sol/report.json"), 2,
+         ("-o would overwrite the input sol/report.json",), prepare=_solved,
+         check=_sol_untouched),
+    Case("export-o-folder", "`export-urscript ... -o sol` (a folder)", {},
+         _export("sol/joints.csv", "-o", "sol"), 2, ("-o names a folder",), prepare=_solved,
+         check=_sol_untouched),
+    Case("export-underscore", "joints.csv cell `-0_5` (q2, line 6)", {},
+         _export("bad/joints.csv"), 2,
+         ("bad/joints.csv:6, column 4 (q2)", "'-0_5' is not a number"),
+         prepare=lambda d: _joints_with(d, 6, 4, "-0_5"), check=_sol_untouched),
+    Case("export-fullwidth", "joints.csv cell with a full-width digit", {},
+         _export("bad/joints.csv"), 2, ("bad/joints.csv:9", "non-ASCII"),
+         prepare=lambda d: _joints_with(d, 9, 5, "\uff11"), check=_sol_untouched),
+    Case("export-nan", "joints.csv joint `nan`", {}, _export("bad/joints.csv"), 2,
+         ("bad/joints.csv:12, column 3 (q1)", "not a finite angle"),
+         prepare=lambda d: _joints_with(d, 12, 3, "nan"), check=_sol_untouched),
+    Case("export-nul", "joints.csv of 8 MB of NUL bytes", {}, _export("bad/joints.csv"), 2,
+         ("bad/joints.csv", "binary data"), prepare=_joints_bytes(b"\0" * (8 << 20)),
+         check=_sol_untouched),
+    Case("export-long-line", "joints.csv whose row 1 is 8 MB long", {},
+         _export("bad/joints.csv"), 2, ("bad/joints.csv:2", "line longer than"),
+         prepare=_joints_bytes(b"step,t,q1,q2,q3,q4,q5,q6,i,j,k,P1,P2,P3,event\n"
+                               + b"0" * (8 << 20)), check=_sol_untouched),
+    Case("export-header", "joints.csv with another header", {}, _export("bad/joints.csv"), 2,
+         ("bad/joints.csv:1", "header is", "step,t,q1"),
+         prepare=_joints_bytes(b"t,x,y,z,rx,ry,rz\n0,0.4,0.1,0.4,3.1,0,0\n"),
+         check=_sol_untouched),
+    Case("export-missing", "joints.csv that does not exist", {}, _export("nope/joints.csv"), 2,
+         ("nope/joints.csv", "No such file")),
+    Case("export-lookahead", "`--lookahead 1e308`", {},
+         _export("sol/joints.csv", "--lookahead", "1e308"), 2, ("--lookahead", "0.03, 0.2"),
+         prepare=_solved, check=_sol_untouched),
+    Case("export-layout", "`--layout foo`", {}, _export("sol/joints.csv", "--layout", "foo"),
+         2, ("--layout", "embedded, rtde"), prepare=_solved, check=_sol_untouched),
+    Case("export-gain-text", "`--gain high`", {}, _export("sol/joints.csv", "--gain", "high"),
+         2, ("--gain",), prepare=_solved, check=_sol_untouched),
+    # ---- stream (bad lines on stdin; the rows before them stay written)
+    Case("stream-underscore", "stream row with `-0_4919`", {}, _stream(), 2,
+         ("<stdin>:2, column x", "'-0_4919' is not a number"),
+         stdin=_stream_in(_ROW.replace("-0.4919", "-0_4919", 1))),
+    Case("stream-fullwidth", "stream row with a full-width digit", {}, _stream(), 2,
+         ("<stdin>:2, column x", "is not a number"),
+         stdin=_stream_in(_ROW.replace("-0.4919", "-\uff10.4919", 1))),
+    Case("stream-nan", "stream row with `nan`", {}, _stream(), 2,
+         ("<stdin>:3, column x", "nan is not a finite number"),
+         stdin=_stream_in(_ROW, _ROW.replace("-0.4919", "nan", 1))),
+    Case("stream-ragged", "stream row with 8 cells", {}, _stream(), 2,
+         ("<stdin>:2", "8 cells but the header has 7 columns"), stdin=_stream_in(_ROW + ",1")),
+    Case("stream-nul", "stream line of NUL bytes", {}, _stream(), 2,
+         ("<stdin>:2", "binary data"), stdin=_stream_in("\0" * 100)),
+    Case("stream-not-utf8", "stream line with byte 0xFF", {}, _stream(), 2,
+         ("<stdin>:2", "not UTF-8"), stdin=_stream_in() + b"\xff\n"),
+    Case("stream-long-line", "stream line of 1 MB", {}, _stream(), 2,
+         ("<stdin>:2", "line longer than 65,536 bytes"), stdin=_stream_in("1" * (1 << 20))),
+    Case("stream-header", "stream header with an unknown column", {}, _stream(), 2,
+         ("<stdin>:1", "unknown column 'speed'"), stdin=b"t,x,y,z,speed\n0,1,2,3,4\n"),
+    Case("stream-empty", "stream with nothing on stdin", {}, _stream(), 2,
+         ("<stdin>", "empty input")),
+    Case("stream-time-back", "stream time going backwards", {}, _stream(), 2,
+         ("<stdin>:3, column t", "strictly increasing"), stdin=_stream_in(_ROW, _ROW)),
+    Case("stream-start-contradicts", "stream `--start-q` against `--start-indices`", {},
+         _stream("--start-indices=1,1,1", "--start-q", "0,-1.57,-1.57,-1.57,-1.57,0"), 2,
+         ("--start-q is on branch",), stdin=_stream_in(_ROW)),
+    Case("stream-qdot", "stream `--qdot-max 1e308`", {}, _stream("--qdot-max", "1e308"), 2,
+         ("--qdot-max",), stdin=_stream_in(_ROW)),
+]
+
+
 def error_lines(r: Result) -> list[str]:
     """The error lines of stderr (``error: ...`` from urik, ``Error: ...`` from the option
     parser), without Python warnings (whose file paths are not stable); all non-blank lines
@@ -497,5 +731,5 @@ def prepare(case: Case, cwd: Path) -> None:
 def run_case(case: Case, cwd: Path) -> Result:
     """Write the case's files into the (empty) folder ``cwd`` and run it there."""
     prepare(case, cwd)
-    return run_cli(case.args, cwd)
+    return run_cli(case.args, cwd, case.stdin)
 

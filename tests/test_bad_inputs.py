@@ -45,6 +45,10 @@ def test_case(case: Case, tmp_path: Path) -> None:
             assert w in text, f"{w!r} not in the message: {text}"
         assert "np.float64" not in text
         assert not (tmp_path / OUT).exists(), "a failed run created the output folder"
+        hidden = [p.name for p in tmp_path.rglob(".*")]
+        assert not hidden, f"temporary files left: {hidden}"
+        if case.check is not None:
+            case.check(r)
         return
     assert case.written
     files = r.out_files()

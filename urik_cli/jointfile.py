@@ -240,16 +240,16 @@ def _check_rows(p: Path, num: np.ndarray, events: list[str], first: int = 0,
     if bad.any():
         r, c = (int(v) for v in np.argwhere(bad)[0])
         name = COLUMNS[c]
-        what = f"{name} is {num[r, c]!r}"
+        what = f"{name} is {float(num[r, c])!r}"
         if 2 <= c < 8:
-            what = f"joint {name} is {num[r, c]!r} (not a finite angle)"
+            what = f"joint {name} is {float(num[r, c])!r} (not a finite angle)"
         raise InputError(what, where=f"{p}:{first + r + 2}, column {c + 1} ({name})",
                          fix="joints.csv must hold finite values only: re-run `urik solve`")
     steps = num[:, 0]
     wrong = np.flatnonzero(steps != np.arange(first, first + n))
     if wrong.size:
         r = int(wrong[0])
-        raise InputError(f"step is {steps[r]!r}, expected {first + r}",
+        raise InputError(f"step is {float(steps[r])!r}, expected {first + r}",
                          where=f"{p}:{first + r + 2}, column 1 (step)",
                          fix="steps must count 0, 1, 2, ... without gaps")
     t = num[:, 1] if t_prev is None else np.concatenate([[t_prev], num[:, 1]])
@@ -257,13 +257,13 @@ def _check_rows(p: Path, num: np.ndarray, events: list[str], first: int = 0,
     if back.size:
         r = int(back[0]) + (1 if t_prev is None else 0)  # row in this block
         before = num[r - 1, 1] if r > 0 else t_prev
-        raise InputError(f"t = {num[r, 1]!r} does not increase from {before!r}",
+        raise InputError(f"t = {float(num[r, 1])!r} does not increase from {float(before)!r}",
                          where=f"{p}:{first + r + 2}, column 2 (t)")
     ijk = num[:, 8:11]
     off = np.argwhere(np.abs(ijk) != 1)
     if off.size:
         r, c = (int(v) for v in off[0])
-        raise InputError(f"{COLUMNS[8 + c]} = {ijk[r, c]!r}, expected -1 or 1",
+        raise InputError(f"{COLUMNS[8 + c]} = {float(ijk[r, c])!r}, expected -1 or 1",
                          where=f"{p}:{first + r + 2}, column {9 + c} ({COLUMNS[8 + c]})")
     for r in (i for i, e in enumerate(events) if e):
         for kind in events[r].split("|"):

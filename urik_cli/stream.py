@@ -35,6 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 from orjson import dumps as _dumps
 
+from .cells import number
 from .errors import PathFileError
 from .kinematics import REASON_OK, ik_branch, tool_matrix, wrap_angle
 from .paths import FAR_LIMIT, ORIENTATION_COLUMNS, ORTHO_FIX, ORTHO_REFUSE, _columns, _sniff
@@ -340,6 +341,8 @@ class Streamer:
                 fix=f"give one value per column ({self.delim.join(self.header)}), "
                     f"separated by '{self.delim}'")
         try:
+            if "_" in s or not s.isascii():  # float() takes 1_0 and other digits: cells.number
+                raise ValueError(s)
             vals = list(map(float, cells))
         except ValueError:
             vals = self._slow_cells(cells)
@@ -360,7 +363,7 @@ class Streamer:
         for c, raw in enumerate(cells):
             cell = raw.strip()
             try:
-                out.append(float(cell.strip('"')))
+                out.append(number(cell.strip('"')))
             except ValueError:
                 import re
 

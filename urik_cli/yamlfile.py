@@ -68,6 +68,37 @@ def _size(f: Any) -> int:
         return 0
 
 
+def _expanded_size(root: Any, source: str, error: type[UrikError]) -> int:
+    """Number of values ``root`` stands for once every alias is expanded (each anchored node
+    counted where it is used); more than `MAX_NODES`, or an alias inside its own anchor, is
+    refused (readers of the document would walk every copy)."""
+    size: dict[int, int] = {}
+    busy: set[int] = set()
+
+    def walk(node: Any) -> int:
+        key = id(node)
+        if key in size:
+            return size[key]
+        if key in busy:
+            raise error("an alias refers to the node that contains it",
+                        where=f"{source}:{node.start_mark.line + 1}",
+                        fix="write the values out; no recursive aliases")
+        busy.add(key)
+        n = 1
+        if isinstance(node.value, list):
+            for item in node.value:
+                n += sum(walk(x) for x in item) if isinstance(item, tuple) else walk(item)
+                if n > MAX_NODES:
+                    raise error(f"the document expands to more than {MAX_NODES:,} values "
+                                "(aliases)", where=f"{source}:{node.start_mark.line + 1}",
+                                fix="write the values out; do not nest aliases")
+        busy.discard(key)
+        size[key] = n
+        return n
+
+    return walk(root)
+
+
 def load_yaml(text: str, source: str, error: type[UrikError] = InputError) -> Any:
     """``yaml.safe_load`` of ``text`` with the limits of the module docstring; ``error`` is
     raised naming ``source:LINE`` (and the key, for a duplicate)."""
@@ -75,7 +106,6 @@ def load_yaml(text: str, source: str, error: type[UrikError] = InputError) -> An
 
     class Loader(yaml.SafeLoader):
         depth = 0
-        nodes = 0
 
         def compose_node(self, parent, index):  # type: ignore[no-untyped-def]
             Loader.depth += 1
@@ -89,13 +119,11 @@ def load_yaml(text: str, source: str, error: type[UrikError] = InputError) -> An
             finally:
                 Loader.depth -= 1
 
-        def construct_object(self, node, deep=False):  # type: ignore[no-untyped-def]
-            Loader.nodes += 1
-            if Loader.nodes > MAX_NODES:
-                raise error(f"the document expands to more than {MAX_NODES:,} values "
-                            "(aliases)", where=f"{source}:{node.start_mark.line + 1}",
-                            fix="write the values out; do not nest aliases")
-            return super().construct_object(node, deep)
+        def get_single_node(self):  # type: ignore[no-untyped-def]
+            node = super().get_single_node()
+            if node is not None:
+                _expanded_size(node, source, error)
+            return node
 
         def construct_mapping(self, node, deep=False):  # type: ignore[no-untyped-def]
             seen: dict[Any, int] = {}
