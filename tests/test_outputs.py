@@ -337,3 +337,24 @@ def test_two_concurrent_solves_leave_one_whole_set(tmp_path: Path) -> None:
         assert got.keys() == ref.keys()
         assert got["joints.csv"] == ref["joints.csv"]
         assert got["program.script"] == ref["program.script"]
+
+
+def test_pid_lock_file_fallback(tmp_path: Path) -> None:
+    """Where flock is missing the lock is an O_EXCL file naming its pid: a live owner makes
+    the second writer wait its turn (refused), a dead owner's file is taken over, and the file
+    goes with the release."""
+    a = outputs._Lock(tmp_path)
+    a._acquire_file()
+    lock = tmp_path / outputs._LOCK_FILE
+    assert lock.read_text() == str(os.getpid())
+    with pytest.raises(OutputError, match=f"pid {os.getpid()}"):
+        outputs._Lock(tmp_path)._acquire_file()
+    a.release()
+    assert not lock.exists()
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True).stdout.strip()
+    lock.write_text(dead)  # left by a killed process
+    b = outputs._Lock(tmp_path)
+    b._acquire_file()
+    assert lock.read_text() == str(os.getpid())
+    b.release()

@@ -143,7 +143,7 @@ class _Lock:
                            where=str(self.folder),
                            fix="wait for it to finish, or choose another output folder")
 
-    def _acquire_file(self) -> None:  # pragma: no cover - exercised where fcntl is missing
+    def _acquire_file(self) -> None:
         p = self.folder / _LOCK_FILE
         for _ in range(2):
             try:
@@ -171,7 +171,7 @@ class _Lock:
             self.file = None
 
 
-def _pid_alive(pid: int) -> bool:  # pragma: no cover - fallback lock only
+def _pid_alive(pid: int) -> bool:
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
