@@ -358,3 +358,16 @@ def test_pid_lock_file_fallback(tmp_path: Path) -> None:
     b._acquire_file()
     assert lock.read_text() == str(os.getpid())
     b.release()
+
+
+def test_export_elsewhere_reads_a_locked_and_recovered_folder(tmp_path: Path) -> None:
+    """export-urscript -o into another folder takes the lock of the folder it reads: refused
+    while a run writes there."""
+    _good_set(tmp_path)
+    with outputs.OutputSet(tmp_path / "out", replaces=["x.txt"]):
+        r = run_cli(["export-urscript", "out/joints.csv", "-o", "else/prog.script"], tmp_path)
+        assert r.code == 2 and "another urik run" in r.stderr, r.stderr
+    assert not (tmp_path / "else").exists()
+    r = run_cli(["export-urscript", "out/joints.csv", "-o", "else/prog.script"], tmp_path)
+    assert r.code == 0, r.stderr
+    assert _names(tmp_path / "else") == ["prog.script"]

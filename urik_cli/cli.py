@@ -360,7 +360,7 @@ def export_urscript(
 ) -> None:
     """Write a URScript servoj program from joints.csv, refusing anything unsafe."""
     from .jointfile import read_joint_file
-    from .outputs import OutputSet
+    from .outputs import OutputSet, reading
     from .urscript import ExportOptions, export_program, write_program
 
     r = _robot(robot, robot_file) if (robot or robot_file) else None
@@ -371,7 +371,11 @@ def export_urscript(
     names = {target.name, "program_stream.py"}
     inputs = (joints, joints.parent / "report.json", robot_file)
     with OutputSet(target.parent, replaces=names, inputs=inputs, option="-o") as out:
-        jf = read_joint_file(joints)
+        if _same_folder(joints.parent, target.parent):
+            jf = read_joint_file(joints)
+        else:
+            with reading(joints.parent):
+                jf = read_joint_file(joints)
         opts = ExportOptions(robot=r, fc=fc, lookahead=lookahead, gain=gain,
                              approach_speed=approach_speed, approach_accel=approach_accel,
                              layout=layout, decimate=decimate)
@@ -383,6 +387,15 @@ def export_urscript(
         written = out.commit()
     for p in written:
         console.print(f"wrote {p}")
+
+
+def _same_folder(a: Path, b: Path) -> bool:
+    import os
+
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return os.path.abspath(a) == os.path.abspath(b)
 
 
 # ---------------------------------------------------------------- plot / compare / stream

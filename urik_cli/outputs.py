@@ -43,7 +43,7 @@ from typing import BinaryIO
 
 from .errors import OptionError, OutputError
 
-__all__ = ["ensure_dir", "write_files", "OutputSet", "recover", "OWNED", "FIGURES",
+__all__ = ["ensure_dir", "write_files", "OutputSet", "recover", "reading", "OWNED", "FIGURES",
            "SOLVE_FILES", "COMPARE_FILES"]
 
 FIGURES = ("joints.png", "factors.png", "speeds.png", "tcp_path.png")
@@ -236,6 +236,29 @@ def recover(folder: Path) -> None:
         elif _LEGACY_TMP.match(e.name) and e.is_file(follow_symlinks=False):
             with contextlib.suppress(OSError):
                 os.unlink(folder / e.name)
+
+
+@contextlib.contextmanager
+def reading(folder: str | Path) -> Iterator[None]:
+    """Hold ``folder``'s lock while its set is read, so that no run commits into it meanwhile,
+    and finish a commit a killed run left there first. A folder urik cannot lock or repair
+    (read-only, missing) is read as it is."""
+    folder = Path(folder)
+    lock = _Lock(folder)
+    try:
+        lock.acquire()
+    except FileNotFoundError:
+        yield
+        return
+    except PermissionError:  # pragma: no cover - unreadable folder: reading fails anyway
+        yield
+        return
+    try:
+        with contextlib.suppress(OSError):
+            recover(folder)
+        yield
+    finally:
+        lock.release()
 
 
 # --------------------------------------------------------------------------- the set
