@@ -254,6 +254,7 @@ def solve(
         tool=_tool(tool),
         units=units, angles=angles, history=history,
     )
+    _distinct_targets(paths, out)
     console = _console()
     worst = 0
     summary = []
@@ -265,6 +266,22 @@ def solve(
     if len(paths) > 1:
         render.batch_summary(console, summary)
     raise typer.Exit(worst)
+
+
+def _distinct_targets(paths: list[Path], out: Path | None) -> None:
+    """Refuse two inputs that would write the same folder (same stem): the second would
+    replace the first's set."""
+    from .pipeline import default_out_dir
+
+    seen: dict[str, Path] = {}
+    for p in paths:
+        target = (out / p.stem if len(paths) > 1 else out) if out else default_out_dir(p)
+        key = str(target.resolve()) if target.exists() else str(target.absolute())
+        if key in seen:
+            raise OptionError(f"{seen[key]} and {p} would both write {target}",
+                              fix="solve them one at a time with separate --out folders, or "
+                                  "rename one")
+        seen[key] = p
 
 
 def _solve_one(p: Path, paths: list[Path], out: Path | None, req, urscript: bool, plot: bool,
@@ -364,6 +381,8 @@ def export_urscript(
     from .urscript import ExportOptions, export_program, write_program
 
     r = _robot(robot, robot_file) if (robot or robot_file) else None
+    if abs(decimate) > 10**6:
+        raise OptionError(f"--decimate {decimate} is out of range", fix="e.g. --decimate 2")
     target = output or joints.parent / "program.script"
     if target.is_dir():
         raise OptionError(f"-o names a folder: {target}",

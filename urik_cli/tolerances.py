@@ -60,10 +60,19 @@ class Tolerances:
         }
 
 
+#: Control rates accepted [Hz]: UR controllers run at 125 (CB3) or 500 (e-Series); beyond
+#: these bounds eq. (17) gives tolerances that are not numbers a solver can use (0 or inf).
+FC_RANGE = (1.0, 1e5)
+
+
 def _check_fc(fc: float) -> float:
     fc = float(fc)
     if not np.isfinite(fc) or fc <= 0:
         raise OptionError(f"--fc must be a positive control rate in Hz, got {fc:g}",
+                          fix="e.g. --fc 500 for e-Series, --fc 125 for CB3")
+    if not (FC_RANGE[0] <= fc <= FC_RANGE[1]):
+        raise OptionError(f"--fc {fc:g} Hz is no control rate (accepted: {FC_RANGE[0]:g} to "
+                          f"{FC_RANGE[1]:g} Hz)",
                           fix="e.g. --fc 500 for e-Series, --fc 125 for CB3")
     return fc
 

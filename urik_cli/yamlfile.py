@@ -18,6 +18,8 @@ MAX_BYTES = 16 << 20
 #: Most nodes a document may expand to through aliases ("billion laughs").
 MAX_NODES = 200_000
 _SNIFF = 1 << 16
+#: Largest |integer| taken from YAML (beyond it float() overflows or the value is no quantity).
+MAX_INT = 10 ** 15
 
 
 def read_text_file(path: str | Path, error: type[UrikError] = InputError,
@@ -141,6 +143,18 @@ def load_yaml(text: str, source: str, error: type[UrikError] = InputError) -> An
                 seen[key] = line
             return super().construct_mapping(node, deep)
 
+    def construct_int(loader, node):  # type: ignore[no-untyped-def]
+        line = f"{source}:{node.start_mark.line + 1}"
+        try:
+            v = yaml.SafeLoader.construct_yaml_int(loader, node)
+        except ValueError:  # more digits than Python converts
+            v = None
+        if v is None or abs(v) > MAX_INT:
+            raise error(f"integer {str(node.value)[:20]}... is too large", where=line,
+                        fix="write a number of sensible size")
+        return v
+
+    Loader.add_constructor("tag:yaml.org,2002:int", construct_int)
     try:
         return yaml.load(text, Loader=Loader)  # noqa: S506 - a SafeLoader subclass
     except yaml.YAMLError as e:
