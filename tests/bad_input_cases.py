@@ -670,6 +670,13 @@ CASES += [
          2, ("--layout", "embedded, rtde"), prepare=_solved, check=_sol_untouched),
     Case("export-gain-text", "`--gain high`", {}, _export("sol/joints.csv", "--gain", "high"),
          2, ("--gain",), prepare=_solved, check=_sol_untouched),
+    # ---- plot (a solved folder with a damaged joints.csv)
+    Case("plot-inf", "`urik plot` of a folder whose joints.csv holds `1e400` (inf)", {},
+         ("plot", "bad"), 2, ("bad/joints.csv:13, column 8 (q6)", "not a finite angle"),
+         prepare=lambda d: _joints_with(d, 13, 8, "1e400"), check=_sol_untouched),
+    Case("plot-nul", "`urik plot` of a folder whose joints.csv is 8 MB of NUL bytes", {},
+         ("plot", "bad"), 2, ("bad/joints.csv", "binary data"),
+         prepare=_joints_bytes(b"\0" * (8 << 20))),
     # ---- stream (bad lines on stdin; the rows before them stay written)
     Case("stream-underscore", "stream row with `-0_4919`", {}, _stream(), 2,
          ("<stdin>:2, column x", "'-0_4919' is not a number"),

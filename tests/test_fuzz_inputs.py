@@ -1,4 +1,5 @@
-"""Fuzz the readers `test_fuzz.py` does not reach: joints.csv through `urik export-urscript`,
+"""Fuzz the readers `test_fuzz.py` does not reach: joints.csv through `urik export-urscript`
+and `urik plot`,
 pose lines on `urik stream`'s stdin, and option values of solve / export-urscript / stream.
 Every run (seeded, so the same cases each time) must end with exit 0, 1 or 2, no traceback, a
 message for exit 2, and no temporary file or half-written program in the folder."""
@@ -62,6 +63,8 @@ def test_fuzz_joints_csv(tmp_path: Path, solved: Path) -> None:
             ["joints.csv", "report.json"]
         if names != want:
             failures.append(f"joints case {c}: folder holds {names} after exit {r.code}")
+        r = run_cli(["plot", "d"], cwd)
+        _check(r, f"plot case {c} ({fn.__name__})", failures)
     assert not failures, "\n".join(failures)
 
 

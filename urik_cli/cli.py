@@ -429,6 +429,10 @@ def plot(out_dir: Annotated[Path, typer.Argument(help="A folder written by urik 
         raise OptionError("not a folder", where=str(out_dir),
                           fix="give the folder urik solve wrote (joints.csv, report.json)")
     with OutputSet(out_dir, replaces=FIGURES) as out:
+        if (out_dir / "joints.csv").is_file():  # the strict reader first: bounded memory,
+            from .jointfile import read_joint_file  # finite values, one message per defect
+
+            read_joint_file(out_dir / "joints.csv")
         plot_outputs(out.stage, data=load_plot_data(out_dir))
         written = out.commit()
     for p in written:

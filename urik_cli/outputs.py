@@ -400,7 +400,7 @@ class OutputSet:
             raise _out_error(e, self.folder) from None
         with _signals_held():
             self._apply(stage, jtmp, names, remove)
-        self.committed = True
+            self.committed = True
         return [self.folder / n for n in names]
 
     def _apply(self, stage: Path, jtmp: Path, names: list[str], remove: list[str]) -> None:
