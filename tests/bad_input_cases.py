@@ -499,6 +499,16 @@ def _joints_bytes(data: bytes) -> Callable[[Path], None]:
     return prep
 
 
+def _report_bytes(data: bytes) -> Callable[[Path], None]:
+    """bad/ = sol/joints.csv beside a report.json of ``data``."""
+    def prep(cwd: Path) -> None:
+        _solved(cwd)
+        (cwd / "bad").mkdir()
+        (cwd / "bad" / "joints.csv").write_bytes((cwd / "sol" / "joints.csv").read_bytes())
+        (cwd / "bad" / "report.json").write_bytes(data)
+    return prep
+
+
 def _deep_yaml(depth: int) -> str:
     return "robot: " + "[" * depth + "]" * depth + "\n"
 
@@ -660,6 +670,16 @@ CASES += [
     Case("export-header", "joints.csv with another header", {}, _export("bad/joints.csv"), 2,
          ("bad/joints.csv:1", "header is", "step,t,q1"),
          prepare=_joints_bytes(b"t,x,y,z,rx,ry,rz\n0,0.4,0.1,0.4,3.1,0,0\n"),
+         check=_sol_untouched),
+    Case("export-report-duplicate", "report.json with `fc` given twice", {},
+         _export("bad/joints.csv"), 2, ("bad/report.json", "key 'fc' given twice"),
+         prepare=_report_bytes(b'{"fc": 500, "robot": "ur5e", "fc": 250}'),
+         check=_sol_untouched),
+    Case("export-report-deep", "report.json nested 100,000 levels", {},
+         _export("bad/joints.csv"), 2, ("bad/report.json", "nested too deeply"),
+         prepare=_report_bytes(b"[" * 100000 + b"]" * 100000), check=_sol_untouched),
+    Case("export-report-nul", "report.json of NUL bytes", {}, _export("bad/joints.csv"), 2,
+         ("bad/report.json", "binary data"), prepare=_report_bytes(b"\0" * 4096),
          check=_sol_untouched),
     Case("export-missing", "joints.csv that does not exist", {}, _export("nope/joints.csv"), 2,
          ("nope/joints.csv", "No such file")),

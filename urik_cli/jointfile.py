@@ -65,20 +65,42 @@ class JointFile:
         return int(self.steps[row]) + 2
 
 
+_MAX_REPORT = 1 << 29  # bytes: a report lists events, ~100 bytes each
+
+
+class _DuplicateKey(Exception):
+    pass
+
+
+def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in pairs:
+        if k in out:
+            raise _DuplicateKey(k)
+        out[k] = v
+    return out
+
+
 def read_report(path: str | Path) -> dict[str, Any] | None:
     """``report.json`` as a dict, or None when the file does not exist."""
+    from .yamlfile import read_text_file
+
     p = Path(path)
     if not p.exists():
         return None
+    text = read_text_file(p, InputError, max_bytes=_MAX_REPORT, what="report.json")
     try:
-        text = p.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as e:
-        raise InputError(f"cannot read report: {e}", where=str(p)) from None
-    try:
-        doc = json.loads(text)
+        doc = json.loads(text, object_pairs_hook=_unique_keys)
     except json.JSONDecodeError as e:
         raise InputError(f"not valid JSON: {e.msg}", where=f"{p}:{e.lineno}:{e.colno}",
                          fix="re-run `urik solve` to rewrite the report") from None
+    except RecursionError:
+        raise InputError("nested too deeply to be a report", where=str(p),
+                         fix="re-run `urik solve` to rewrite the report") from None
+    except _DuplicateKey as e:
+        raise InputError(f"key '{e.args[0]}' given twice", where=str(p),
+                         fix="re-run `urik solve` to rewrite the report (JSON would silently "
+                             "take the last)") from None
     if not isinstance(doc, dict):
         raise InputError("report must be a JSON object", where=str(p))
     _check_report(doc, p)
