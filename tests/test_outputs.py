@@ -371,3 +371,26 @@ def test_export_elsewhere_reads_a_locked_and_recovered_folder(tmp_path: Path) ->
     r = run_cli(["export-urscript", "out/joints.csv", "-o", "else/prog.script"], tmp_path)
     assert r.code == 0, r.stderr
     assert _names(tmp_path / "else") == ["prog.script"]
+
+
+def test_files_urik_did_not_write_are_never_replaced(tmp_path: Path) -> None:
+    """A user's own joints.csv or program.script in the output folder stops the commit (exit
+    2, the file as it was, nothing else written); an empty file or a name given with -o is
+    replaced."""
+    (tmp_path / "p.csv").write_text(BASE, encoding="utf-8")
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "joints.csv").write_text("a,b\n1,2\n", encoding="utf-8")
+    r = run_cli(["solve", "p.csv", "--out", "mine", "--quiet"], tmp_path)
+    assert r.code == 2 and "not written by urik" in r.stderr, r.stderr
+    assert _names(mine) == ["joints.csv"]
+    assert (mine / "joints.csv").read_text(encoding="utf-8") == "a,b\n1,2\n"
+    (mine / "joints.csv").write_bytes(b"")  # an empty file holds nothing to lose
+    (mine / "program.script").write_text("def mine():\nend\n", encoding="utf-8")
+    assert run_cli(["solve", "p.csv", "--out", "mine", "--quiet"], tmp_path).code == 0
+    r = run_cli(["export-urscript", "mine/joints.csv"], tmp_path)
+    assert r.code == 2 and "program.script exists and was not written by urik" in r.stderr
+    assert (mine / "program.script").read_text(encoding="utf-8") == "def mine():\nend\n"
+    r = run_cli(["export-urscript", "mine/joints.csv", "-o", "mine/program.script"], tmp_path)
+    assert r.code == 0, r.stderr  # named explicitly: replaced
+    assert _names(mine) == ["joints.csv", "program.script", "report.json"]

@@ -389,7 +389,8 @@ def export_urscript(
                           fix=f"give a file name, e.g. -o {target / 'program.script'}")
     names = {target.name, "program_stream.py"}
     inputs = (joints, joints.parent / "report.json", robot_file)
-    with OutputSet(target.parent, replaces=names, inputs=inputs, option="-o") as out:
+    with OutputSet(target.parent, replaces=names, inputs=inputs, option="-o",
+                   overwrite={target.name} if output else ()) as out:
         if _same_folder(joints.parent, target.parent):
             jf = read_joint_file(joints)
         else:

@@ -292,14 +292,18 @@ class OutputSet:
     those it does not write are removed when urik owns them. None (`urik solve`): every
     urik-owned file of the folder. ``inputs``: files the run reads; an output that would
     overwrite or remove one of them is refused (``option`` names the flag in the message).
+    A file of the set is not written over a non-empty file urik did not write unless its name
+    is in ``overwrite`` (the user named it, e.g. ``-o``): the commit is refused instead.
 
     Use as a context manager; `write` files (or write into `stage` directly), then `commit`.
     Leaving the block without a commit (error, SIGINT, SIGTERM) discards what was staged.
     """
 
     def __init__(self, folder: str | Path, *, replaces: Collection[str] | None = None,
-                 inputs: Iterable[str | Path | None] = (), option: str = "--out") -> None:
+                 inputs: Iterable[str | Path | None] = (), option: str = "--out",
+                 overwrite: Collection[str] = ()) -> None:
         self.folder = Path(folder)
+        self.overwrite = set(overwrite)
         self.replaces = None if replaces is None else set(replaces)
         self.inputs = [Path(p) for p in inputs if p is not None]
         self.option = option
@@ -391,6 +395,8 @@ class OutputSet:
                 _fsync_file(stage / n)
             _fsync_dir(stage)
             old = _owned_files(self.folder)
+            for n in names:
+                self._refuse_foreign(n, old)
             scope = old if self.replaces is None else old & self.replaces
             remove = sorted(scope - set(names))
             journal = {"stage": stage.name, "install": names, "remove": remove}
@@ -402,6 +408,18 @@ class OutputSet:
             self._apply(stage, jtmp, names, remove)
             self.committed = True
         return [self.folder / n for n in names]
+
+    def _refuse_foreign(self, name: str, owned: set[str]) -> None:
+        """A file of the new set may replace an urik file, an empty file, or one the user
+        named explicitly (``overwrite``); anything else is the user's and is kept."""
+        target = self.folder / name
+        if name in owned or name in self.overwrite or not os.path.lexists(target):
+            return
+        if target.is_file() and not target.is_symlink() and target.stat().st_size == 0:
+            return
+        raise OptionError(f"{name} exists and was not written by urik: not replaced",
+                          where=str(target),
+                          fix=f"move it away or choose another {self.option}")
 
     def _apply(self, stage: Path, jtmp: Path, names: list[str], remove: list[str]) -> None:
         folder = self.folder
@@ -490,7 +508,7 @@ def write_files(files: dict[Path, str | bytes | Iterable[str]]) -> list[Path]:
                     raise _out_error(e, p) from None
                 out.append(p)
             continue
-        with OutputSet(folder, replaces=named) as s:
+        with OutputSet(folder, replaces=named, overwrite=named) as s:
             for name, data in named.items():
                 s.write(name, data)
             out += s.commit()
