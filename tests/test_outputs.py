@@ -394,3 +394,34 @@ def test_files_urik_did_not_write_are_never_replaced(tmp_path: Path) -> None:
     r = run_cli(["export-urscript", "mine/joints.csv", "-o", "mine/program.script"], tmp_path)
     assert r.code == 0, r.stderr  # named explicitly: replaced
     assert _names(mine) == ["joints.csv", "program.script", "report.json"]
+
+
+def test_stream_into_a_closed_pipe_stops_quietly(tmp_path: Path) -> None:
+    """`urik stream ... | head -1`: the reader goes away; urik stops with 141 (128 + SIGPIPE)
+    and no traceback, not 1 (which means "solved, with violations")."""
+    lines = BASE.splitlines()
+    h = next(i for i, ln in enumerate(lines) if ln.startswith("t,"))
+    rows = [ln.split(",", 1)[1] for ln in lines[h + 1:]]
+    text = lines[h] + "\n" + "".join(f"{k * 0.002!r},{rows[k % len(rows)]}\n"
+                                     for k in range(3000))
+    p = subprocess.Popen([sys.executable, "-m", "urik_cli", "stream", "--robot", "ur5e"],
+                         cwd=tmp_path, env=_env(), stdin=subprocess.PIPE,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    assert p.stdout is not None and p.stdin is not None
+    import threading
+
+    def feed() -> None:
+        try:
+            p.stdin.write(text.encode())  # type: ignore[union-attr]
+            p.stdin.close()  # type: ignore[union-attr]
+        except BrokenPipeError:
+            pass
+
+    th = threading.Thread(target=feed, daemon=True)
+    th.start()
+    assert p.stdout.readline().startswith(b"step,t,q1")
+    p.stdout.close()  # the reader leaves after the header
+    th.join(timeout=60)
+    err = p.stderr.read().decode() if p.stderr else ""
+    assert p.wait(timeout=60) == 141, err
+    assert "Traceback" not in err

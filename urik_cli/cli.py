@@ -486,11 +486,25 @@ def stream(
 ) -> None:
     """Online Algorithm 1: poses on stdin (CSV, header first) -> joint rows on stdout."""
     from .pipeline import check_start
-    from .stream import run_stream
 
     r = _robot(robot, robot_file)
     si, sq = _indices(start_indices), _floats(start_q, "--start-q", 6)
     check_start(r, si, sq)
+    try:
+        _stream_rows(r, si, sq, fc, tool, units, angles, select, history, qdot_max, eps,
+                     eps_wrist)
+    except BrokenPipeError:  # the reader went away (`urik stream | head`): stop quietly
+        import os
+
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        raise typer.Exit(141) from None
+
+
+def _stream_rows(r, si, sq, fc, tool, units, angles, select, history, qdot_max, eps,
+                 eps_wrist) -> None:
+    from .stream import run_stream
+
     run_stream(_StdinLines(sys.stdin), sys.stdout, robot=r, fc=fc,
                start_indices=si, start_q=sq, tool=_tool(tool),
                units=units, angles=angles, select=select, history=history,
