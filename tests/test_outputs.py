@@ -268,6 +268,7 @@ def test_full_file_system_keeps_the_old_set(tmp_path: Path, monkeypatch) -> None
         r = run_cli(["solve", "long.yaml", "--out", "out", "--urscript", "--quiet"], disk)
         assert r.crash is None and r.code == 2, r.stderr
         assert "No space left on device" in r.stderr
+        assert ".urik-stage" not in r.stderr, "the message names the staging directory"
         assert _snapshot(disk / "out") == snap
         assert _names(disk / "out") == sorted(snap)
     finally:

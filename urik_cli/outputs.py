@@ -58,7 +58,7 @@ _LEGACY_TMP = re.compile(r"^\.(joints|report|program|program_stream|factors|spee
                          r"compare)[.].*(\.tmp|\.tmp\.png|\.bak)$")
 _PNG = b"\x89PNG\r\n\x1a\n"
 _JOINTS_HEAD = b"step,t,q1,q2,q3,q4,q5,q6,"
-_ACTIVE: set[str] = set()  # staging directories of the open sets of this process
+_ACTIVE: dict[str, Path] = {}  # staging directory -> folder, of this process's open sets
 
 
 def ensure_dir(path: Path) -> Path:
@@ -325,7 +325,7 @@ class OutputSet:
                 self._stage = Path(tempfile.mkdtemp(prefix=STAGE_PREFIX, dir=self.folder))
             except OSError as e:
                 raise _out_error(e, self.folder) from None
-            _ACTIVE.add(str(self._stage))
+            _ACTIVE[str(self._stage)] = self.folder
         except BaseException:
             self._lock.release()
             self._drop_created()
@@ -335,7 +335,7 @@ class OutputSet:
     def __exit__(self, *exc: object) -> None:
         try:
             if self._stage is not None:
-                _ACTIVE.discard(str(self._stage))
+                _ACTIVE.pop(str(self._stage), None)
                 shutil.rmtree(self._stage, ignore_errors=True)
                 self._stage = None
         finally:
@@ -465,8 +465,7 @@ class OutputSet:
 
 
 def _out_error(e: OSError, where: Path) -> OutputError:
-    return OutputError(f"cannot write output: {e.strerror or e}",
-                       where=str(getattr(e, "filename", None) or where),
+    return OutputError(f"cannot write output: {e.strerror or e}", where=str(where),
                        fix="check the folder's permissions and free space")
 
 
@@ -504,8 +503,8 @@ def write_files(files: dict[Path, str | bytes | Iterable[str]]) -> list[Path]:
                 try:
                     p.unlink(missing_ok=True)
                     _write_one(p, data)
-                except OSError as e:
-                    raise _out_error(e, p) from None
+                except OSError as e:  # named by its final place, not the staging directory
+                    raise _out_error(e, _ACTIVE[str(folder)] / name) from None
                 out.append(p)
             continue
         with OutputSet(folder, replaces=named, overwrite=named) as s:
