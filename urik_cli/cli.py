@@ -11,7 +11,11 @@ from typing import Annotated
 import typer
 
 from . import __version__
-from .errors import EXIT_BAD_INPUT, OptionError, UrikError
+from .errors import EXIT_BAD_INPUT, OptionError, PathFileError, UrikError
+
+#: Exit code of a failure urik did not foresee (a bug): neither "solved" (0, 1) nor a refused
+#: input (2).
+EXIT_INTERNAL = 3
 
 app = typer.Typer(
     name="urik",
@@ -25,7 +29,7 @@ app = typer.Typer(
     context_settings={"help_option_names": ["-h", "--help"]},
 )
 
-_STATE = {"debug": False}
+_STATE: dict[str, bool] = {"debug": False}
 
 
 def _version(value: bool) -> None:
@@ -71,14 +75,18 @@ def _scaled_joints(vals: tuple[float, ...] | None, angles: str) -> tuple[float, 
 
 
 def _floats(text: str | None, name: str, n: int | tuple[int, ...] | None = None,
-            example: str = "") -> tuple[float, ...] | None:
+            example: str = "", bound: float = 1e6) -> tuple[float, ...] | None:
+    """Comma-separated numbers (`cells.number`: ASCII decimals), finite, each within
+    ``bound`` in magnitude."""
+    from .cells import number
+
     if text is None:
         return None
     lit = _LITERAL.match(text)  # p[x, y, z, rx, ry, rz] or [q1, ..., q6], as UR prints them
     inner = lit.group(1) if lit else text
     parts = [p for p in inner.replace(";", ",").replace(" ", ",").split(",") if p != ""]
     try:
-        vals = tuple(float(p) for p in parts)
+        vals = tuple(number(p) for p in parts)
     except ValueError:
         raise OptionError(f"{name} must be comma-separated numbers, got '{text}'",
                           fix=f"e.g. {name} {example}" if example else None) from None
@@ -89,6 +97,10 @@ def _floats(text: str | None, name: str, n: int | tuple[int, ...] | None = None,
                           fix=f"e.g. {name} {example}" if example else None)
     if not all(math.isfinite(v) for v in vals):
         raise OptionError(f"{name} values must be finite numbers, got '{text}'")
+    big = [v for v in vals if abs(v) > bound]
+    if big:
+        raise OptionError(f"{name} value {big[0]:g} is out of range (|value| <= {bound:g})",
+                          fix=f"e.g. {name} {example}" if example else None)
     return vals
 
 
@@ -103,7 +115,12 @@ def _indices(text: str | None) -> tuple[int, int, int] | None:
 
 
 def _tool(text: str | None) -> tuple[float, ...] | None:
-    return _floats(text, "--tool", (3, 6), "0,0,0.051")
+    """x,y,z [m] (|v| <= 10 m) and optionally rx,ry,rz [rad] (|v| <= 1000)."""
+    v = _floats(text, "--tool", (3, 6), "0,0,0.051", bound=1000.0)
+    if v is not None and max(abs(x) for x in v[:3]) > 10.0:
+        raise OptionError(f"--tool offset {max(abs(x) for x in v[:3]):g} m is no tool: x,y,z are "
+                          "metres", fix="e.g. --tool 0,0,0.051")
+    return v
 
 
 def _robot(name: str | None, robot_file: Path | None):
@@ -180,8 +197,8 @@ def fk(
     _check_units(units, angles)
     angles = "deg" if deg else angles
     r = _robot(robot, robot_file)
-    qv = np.array(_scaled_joints(_floats(q, "--q", 6, "0,-1.5708,1.5708,-1.5708,-1.5708,0"),
-                                 angles))
+    qv = np.array(_scaled_joints(_floats(q, "--q", 6, "0,-1.5708,1.5708,-1.5708,-1.5708,0",
+                                         bound=36000.0 if angles == "deg" else 1000.0), angles))
     Tt = tool_matrix(_scaled_pose(_tool(tool), units, angles))
     cal = _calibration(calibration, r)
     if cal is not None:
@@ -221,7 +238,9 @@ def ik(
 
     _check_units(units, angles)
     r = _robot(robot, robot_file)
-    p = _scaled_pose(_floats(pose, "--pose", 6, "0.3,-0.2,0.4,3.1416,0,0"), units, angles)
+    p = _scaled_pose(_floats(pose, "--pose", 6, "0.3,-0.2,0.4,3.1416,0,0",
+                             bound=1e6 if units == "mm" or angles == "deg" else 1000.0),
+                     units, angles)
     T = np.eye(4)
     T[:3, :3] = rotvec_to_matrix(np.array(p[3:]))
     T[:3, 3] = p[:3]
@@ -261,7 +280,7 @@ def epsilon(
     from .tolerances import factor_gradient_bounds
 
     r = _robot(robot, robot_file)
-    tol = eps_(r, fc, _floats(qdot_max, "--qdot-max", (1, 6), "3.1416"))
+    tol = eps_(r, fc, _floats(qdot_max, "--qdot-max", (1, 6), "3.1416", bound=math.inf))
     render.epsilon_result(r, tol, factor_gradient_bounds(r), as_json)
 
 
@@ -308,8 +327,8 @@ def solve(
     _check_units(units, angles)
     req = SolveRequest(
         strategy=strategy, select=select, robot=robot, robot_file=robot_file, fc=fc,
-        qdot_max=_floats(qdot_max, "--qdot-max", (1, 6), "3.1416"),
-        qddot_max=_floats(qddot_max, "--qddot-max", (1, 6), "3.1416"),
+        qdot_max=_floats(qdot_max, "--qdot-max", (1, 6), "3.1416", bound=math.inf),
+        qddot_max=_floats(qddot_max, "--qddot-max", (1, 6), "3.1416", bound=math.inf),
         eps=_floats(eps, "--eps", 3, "6.283e-3,6.283e-3,2.23e-2"),  # type: ignore[arg-type]
         eps_wrist=eps_wrist, start_indices=_indices(start_indices),
         start_q=_scaled_joints(_floats(start_q, "--start-q", 6, "0,-1.57,1.57,-1.57,-1.57,0"),
@@ -319,6 +338,7 @@ def solve(
         units=units, angles=angles, history=history, strict=strict, calibration=calibration,
         retime=retime, max_deviation=max_deviation,
     )
+    _distinct_targets(paths, out)
     console = _console()
     worst = 0
     summary = []
@@ -332,31 +352,40 @@ def solve(
     raise typer.Exit(worst)
 
 
+def _distinct_targets(paths: list[Path], out: Path | None) -> None:
+    """Refuse two inputs that would write the same folder (same stem): the second would
+    replace the first's set."""
+    from .pipeline import default_out_dir
+
+    seen: dict[str, Path] = {}
+    for p in paths:
+        target = (out / p.stem if len(paths) > 1 else out) if out else default_out_dir(p)
+        key = str(target.resolve()) if target.exists() else str(target.absolute())
+        if key in seen:
+            raise OptionError(f"{seen[key]} and {p} would both write {target}",
+                              fix="solve them one at a time with separate --out folders, or "
+                                  "rename one")
+        seen[key] = p
+
+
 def _solve_one(p: Path, paths: list[Path], out: Path | None, req, urscript: bool, plot: bool,
                quiet: bool, console, step, summary: list) -> int:
     """Solve one input of `urik solve` and render it; returns its exit code. With several
     inputs a bad one is reported and the batch goes on."""
     from . import render
-    from .pipeline import default_out_dir, solve_path, write_run
+    from .pipeline import default_out_dir, solve_path
 
     target = (out / p.stem if len(paths) > 1 else out) if out else default_out_dir(p)
     try:
         run = solve_path(p, req, stage=lambda s: step(f"{p.name} {s}"))
         for w in run.warnings:
             _console(stderr=True).print(f"warning: {w}", markup=False)
-        write_run(run, target)
-        step(f"{p.name} written")
-        if urscript:
-            _urscript_for(target / "joints.csv", target / "program.script", run, console)
-            step(f"{p.name} program")
-        if plot:
-            from .plots import PlotData, plot_outputs
-
-            plot_outputs(target, data=PlotData.from_run(run))
-            step(f"{p.name} figures")
+        refused = _write_solve_set(run, target, urscript, plot, console, step)
         if not quiet:
             render.solve_summary(console, run, target)
         render.verdict(console, run, target)
+        if refused is not None:
+            raise refused
         summary.append((str(p), run.exit_code, run.report["steps"], target,
                         run.analysis.violations))
         return run.exit_code
@@ -366,6 +395,43 @@ def _solve_one(p: Path, paths: list[Path], out: Path | None, req, urscript: bool
         _error_line(e)
         summary.append((str(p), e.exit_code, 0, target, [e.render()]))
         return e.exit_code
+
+
+def _write_solve_set(run, target: Path, urscript: bool, plot: bool, console, step
+                     ) -> UrikError | None:
+    """Write the run's whole set (joints.csv, report.json, program.script, figures) into
+    ``target`` as one commit: every older urik file there goes. A program the exporter refuses
+    is left out of the set (the refusal is returned, to be raised after the summary)."""
+    from .outputs import OutputSet
+    from .pipeline import stage_run
+
+    refused = None
+    name = run.source.name
+    with OutputSet(target, inputs=run.inputs) as out:
+        stage_run(run, out)
+        step(f"{name} written")
+        if urscript:
+            try:
+                _urscript_for(out.file("joints.csv"), out.file("program.script"), run, console)
+            except UrikError as e:
+                refused = _renamed(e, out.stage, target)
+            step(f"{name} program")
+        if plot:
+            from .plots import PlotData, plot_outputs
+
+            plot_outputs(out.stage, data=PlotData.from_run(run))
+            step(f"{name} figures")
+        out.commit()
+    return refused
+
+
+def _renamed(e: UrikError, stage: Path, target: Path) -> UrikError:
+    """``e`` naming the final folder instead of the staging directory."""
+    for attr in ("where", "what", "fix"):
+        v = getattr(e, attr)
+        if v:
+            setattr(e, attr, v.replace(str(stage), str(target)))
+    return e
 
 
 def _urscript_for(joints: Path, out: Path, run, console) -> list[Path]:
@@ -397,19 +463,35 @@ def export_urscript(
 ) -> None:
     """Write a URScript servoj program from joints.csv, refusing anything unsafe."""
     from .jointfile import read_joint_file
+    from .outputs import OutputSet, reading
     from .urscript import ExportOptions, export_program, write_program
 
     r = _robot(robot, robot_file) if (robot or robot_file) else None
-    jf = read_joint_file(joints)
-    opts = ExportOptions(robot=r, fc=fc, lookahead=lookahead, gain=gain,
-                         approach_speed=approach_speed, approach_accel=approach_accel,
-                         layout=layout, decimate=decimate)
-    res = export_program(jf, opts)
-    console = _console()
-    for w in res.warnings:
-        console.print(f"[yellow]warning:[/] {w}")
+    if abs(decimate) > 10**6:
+        raise OptionError(f"--decimate {decimate} is out of range", fix="e.g. --decimate 2")
     target = output or joints.parent / "program.script"
-    for p in write_program(res, target):
+    if target.is_dir():
+        raise OptionError(f"-o names a folder: {target}",
+                          fix=f"give a file name, e.g. -o {target / 'program.script'}")
+    names = {target.name, "program_stream.py"}
+    inputs = (joints, joints.parent / "report.json", robot_file)
+    with OutputSet(target.parent, replaces=names, inputs=inputs, option="-o",
+                   overwrite={target.name} if output else ()) as out:
+        if _same_folder(joints.parent, target.parent):
+            jf = read_joint_file(joints)
+        else:
+            with reading(joints.parent):
+                jf = read_joint_file(joints)
+        opts = ExportOptions(robot=r, fc=fc, lookahead=lookahead, gain=gain,
+                             approach_speed=approach_speed, approach_accel=approach_accel,
+                             layout=layout, decimate=decimate)
+        res = export_program(jf, opts)
+        console = _console()
+        for w in res.warnings:
+            console.print(f"[yellow]warning:[/] {w}")
+        write_program(res, out.file(target.name))
+        written = out.commit()
+    for p in written:
         console.print(f"wrote {p}")
 
 
@@ -423,31 +505,66 @@ def export_ros2(
     decimate: Annotated[int, typer.Option(help="Keep every N-th sample (the controller splines between points).")] = 1,
 ) -> None:
     """Write a ROS 2 trajectory_msgs/msg/JointTrajectory (UR joint names, positions, velocities,
-    time_from_start) from joints.csv, refusing what export-urscript refuses."""
+    time_from_start) from joints.csv, refusing what export-urscript refuses.
+
+    Example: urik export-ros2 urik-out/peg_in_hole/joints.csv --decimate 10"""
     from .jointfile import read_joint_file
-    from .outputs import write_files
+    from .outputs import OutputSet, reading
     from .ros2 import export_ros2 as build
 
     r = _robot(robot, robot_file) if (robot or robot_file) else None
-    jf = read_joint_file(joints)
-    traj, text, warnings = build(jf, r, fc, decimate)
-    console = _console(stderr=True)
-    for w in warnings:
-        console.print(f"[yellow]warning:[/] {w}")
+    if abs(decimate) > 10**6:
+        raise OptionError(f"--decimate {decimate} is out of range", fix="e.g. --decimate 10")
     target = output or joints.parent / "trajectory.yaml"
-    for p in write_files({target: text}):
+    if target.is_dir():
+        raise OptionError(f"-o names a folder: {target}",
+                          fix=f"give a file name, e.g. -o {target / 'trajectory.yaml'}")
+    inputs = (joints, joints.parent / "report.json", robot_file)
+    with OutputSet(target.parent, replaces={target.name}, inputs=inputs, option="-o",
+                   overwrite={target.name} if output else ()) as out:
+        if _same_folder(joints.parent, target.parent):
+            jf = read_joint_file(joints)
+        else:
+            with reading(joints.parent):
+                jf = read_joint_file(joints)
+        traj, text, warnings = build(jf, r, fc, decimate)
+        for w in warnings:
+            _console(stderr=True).print(f"warning: {w}", markup=False)
+        out.write(target.name, text)
+        written = out.commit()
+    for p in written:
         _console().print(f"wrote {p} ({traj.n_points} points, {traj.duration:g} s)")
+
+
+def _same_folder(a: Path, b: Path) -> bool:
+    import os
+
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return os.path.abspath(a) == os.path.abspath(b)
 
 
 # ---------------------------------------------------------------- plot / compare / stream
 @app.command()
 def plot(out_dir: Annotated[Path, typer.Argument(help="A folder written by urik solve.")]) -> None:
     """PNG figures of a solved trajectory (joints, factors, speeds, TCP path)."""
-    from .plots import plot_outputs
+    from .outputs import FIGURES, OutputSet
+    from .plots import load_plot_data, plot_outputs
 
     console = _console()
-    for info in plot_outputs(out_dir).values():
-        console.print(f"wrote {info.path}")
+    if not out_dir.is_dir():
+        raise OptionError("not a folder", where=str(out_dir),
+                          fix="give the folder urik solve wrote (joints.csv, report.json)")
+    with OutputSet(out_dir, replaces=FIGURES) as out:
+        if (out_dir / "joints.csv").is_file():  # the strict reader first: bounded memory,
+            from .jointfile import read_joint_file  # finite values, one message per defect
+
+            read_joint_file(out_dir / "joints.csv")
+        plot_outputs(out.stage, data=load_plot_data(out_dir))
+        written = out.commit()
+    for p in written:
+        console.print(f"wrote {p}")
 
 
 @app.command()
@@ -495,14 +612,62 @@ def stream(
     eps_wrist: Annotated[float | None, typer.Option("--eps-wrist", help="eps' (default 1e-9).")] = None,
 ) -> None:
     """Online Algorithm 1: poses on stdin (CSV, header first) -> joint rows on stdout."""
+    from .pipeline import check_start
+
+    r = _robot(robot, robot_file)
+    si, sq = _indices(start_indices), _floats(start_q, "--start-q", 6)
+    check_start(r, si, sq)
+    try:
+        _stream_rows(r, si, sq, fc, tool, units, angles, select, history, qdot_max, eps,
+                     eps_wrist)
+    except BrokenPipeError:  # the reader went away (`urik stream | head`): stop quietly
+        import os
+
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        raise typer.Exit(141) from None
+
+
+def _stream_rows(r, si, sq, fc, tool, units, angles, select, history, qdot_max, eps,
+                 eps_wrist) -> None:
     from .stream import run_stream
 
-    run_stream(sys.stdin, sys.stdout, robot=_robot(robot, robot_file), fc=fc,
-               start_indices=_indices(start_indices),
-               start_q=_floats(start_q, "--start-q", 6), tool=_tool(tool),
+    run_stream(_StdinLines(sys.stdin), sys.stdout, robot=r, fc=fc,
+               start_indices=si, start_q=sq, tool=_tool(tool),
                units=units, angles=angles, select=select, history=history,
-               qdot_max=_floats(qdot_max, "--qdot-max", (1, 6), "3.1416"),
+               qdot_max=_floats(qdot_max, "--qdot-max", (1, 6), "3.1416", bound=math.inf),
                eps=_floats(eps, "--eps", 3, "6.283e-3,6.283e-3,2.23e-2"), eps_wrist=eps_wrist)
+
+
+class _StdinLines:
+    """``readline()`` of stdin with the limits of a file reader: bytes decoded as UTF-8 line
+    by line, a NUL byte or a line over 64 KiB refused, naming ``<stdin>:LINE``."""
+
+    MAX = 1 << 16
+
+    def __init__(self, stream) -> None:
+        self._raw = getattr(stream, "buffer", None)
+        self._text = stream
+        self.line = 0
+
+    def readline(self) -> str:
+        self.line += 1
+        if self._raw is None:  # a text stream without bytes (tests): take it as it is
+            raw = self._text.readline(self.MAX).encode("utf-8", "surrogateescape")
+        else:
+            raw = self._raw.readline(self.MAX)
+        where = f"<stdin>:{self.line}"
+        if len(raw) >= self.MAX and not raw.endswith(b"\n"):
+            raise PathFileError(f"line longer than {self.MAX:,} bytes", where=where,
+                                fix="one pose per line: t,x,y,z,rx,ry,rz")
+        if b"\0" in raw:
+            raise PathFileError("binary data (NUL byte)", where=where,
+                                fix="send CSV text: a header, then one pose per line")
+        try:
+            return raw.decode("utf-8")
+        except UnicodeDecodeError as e:
+            raise PathFileError(f"not UTF-8 text (byte {e.start} of the line)", where=where,
+                                fix="send UTF-8 text") from None
 
 
 # ---------------------------------------------------------------- entry point
@@ -537,32 +702,98 @@ def _bare_retime(argv: list[str]) -> list[str]:
     return out
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread so that it unwinds like Ctrl-C: every open output
+    set discards its staging directory on the way out."""
+
+
+def _on_sigterm(signum, frame) -> None:
+    _STATE["sigterm"] = True
+    raise Terminated()
+
+
+def _install_sigterm():
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    try:
+        return signal.signal(signal.SIGTERM, _on_sigterm)
+    except (ValueError, OSError):  # pragma: no cover - no SIGTERM here
+        return None
+
+
 def main(argv: list[str] | None = None) -> None:
-    """Console entry point: user errors -> one line on stderr and exit code 2 (or 1)."""
-    debug = "--debug" in (argv if argv is not None else sys.argv[1:])
-    argv = _bare_retime(list(argv if argv is not None else sys.argv[1:]))
+    """Console entry point: user errors -> one line on stderr and exit code 2 (or 1); SIGINT
+    exits 130, SIGTERM 143, after the output sets are cleaned up. Input that drives Python
+    past its limits (recursion, memory) is a bad input too: exit 2, one line."""
+    import signal
+
+    args = argv if argv is not None else sys.argv[1:]
+    debug = "--debug" in args
+    argv = _bare_retime(list(args))
+    previous = _install_sigterm()
+    try:
+        rc = _run(argv, debug)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+    sys.exit(rc)
+
+
+def _run(argv: list[str] | None, debug: bool) -> int:
+    _STATE.pop("sigterm", None)
     try:
         rc = app(args=argv, prog_name="urik", standalone_mode=False)
     except UrikError as e:
         if debug:
             raise
-        from rich.markup import escape
-
-        _console(stderr=True).print(f"[bold red]error:[/] {escape(e.render())}")
-        sys.exit(e.exit_code)
+        _error_line(e)
+        return e.exit_code
     except typer.Exit as e:
-        sys.exit(e.exit_code)
-    except KeyboardInterrupt:
-        sys.exit(130)
-    except Exception as e:  # usage errors of the option parser
+        if isinstance(e.__cause__, KeyboardInterrupt):  # typer turns it into Exit(130)
+            return _interrupted(e.__cause__)
+        return e.exit_code
+    except KeyboardInterrupt as e:
+        return _interrupted(e)
+    except RecursionError:
+        if debug:
+            raise
+        _stderr_line("error: input nested too deeply to read (fix the input file)")
+        return EXIT_BAD_INPUT
+    except MemoryError:
+        if debug:
+            raise
+        _stderr_line("error: out of memory reading the input (is it the right file?)")
+        return EXIT_BAD_INPUT
+    except Exception as e:  # usage errors of the option parser, else a bug
         ClickException, Abort = _parser_exceptions()
         if isinstance(e, ClickException):
             e.show()
-            sys.exit(EXIT_BAD_INPUT)
-        if isinstance(e, Abort):
-            sys.exit(130)
-        raise
-    sys.exit(rc if isinstance(rc, int) else 0)
+            return EXIT_BAD_INPUT
+        if isinstance(e, Abort):  # the parser turns KeyboardInterrupt into Abort
+            return _interrupted(e.__cause__ or e.__context__)
+        if debug:
+            raise
+        _stderr_line(f"error: internal error {type(e).__name__}: {e} (nothing was written; "
+                     "please report it with the output of `urik --debug ...`)")
+        return EXIT_INTERNAL
+    if rc == 130:  # typer returns Exit(130) for a KeyboardInterrupt (ours: Terminated too)
+        return _interrupted(Terminated() if _STATE.pop("sigterm", False) else None)
+    return rc if isinstance(rc, int) else 0
+
+
+def _interrupted(e: BaseException | None) -> int:
+    if isinstance(e, Terminated):
+        _stderr_line("error: terminated (SIGTERM); no partial output was written")
+        return 143
+    _stderr_line("error: interrupted (SIGINT); no partial output was written")
+    return 130
+
+
+def _stderr_line(text: str) -> None:
+    print(text.replace("\n", " ")[:2000], file=sys.stderr)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from .cells import is_number
 from .errors import InputError
 
 __all__ = ["HEADER", "EVENT_KINDS", "JointFile", "read_joint_file", "read_report",
@@ -69,20 +70,42 @@ class JointFile:
         return int(self.steps[row]) + 2
 
 
+_MAX_REPORT = 1 << 29  # bytes: a report lists events, ~100 bytes each
+
+
+class _DuplicateKey(Exception):
+    pass
+
+
+def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in pairs:
+        if k in out:
+            raise _DuplicateKey(k)
+        out[k] = v
+    return out
+
+
 def read_report(path: str | Path) -> dict[str, Any] | None:
     """``report.json`` as a dict, or None when the file does not exist."""
+    from .yamlfile import read_text_file
+
     p = Path(path)
     if not p.exists():
         return None
+    text = read_text_file(p, InputError, max_bytes=_MAX_REPORT, what="report.json")
     try:
-        text = p.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as e:
-        raise InputError(f"cannot read report: {e}", where=str(p)) from None
-    try:
-        doc = json.loads(text)
+        doc = json.loads(text, object_pairs_hook=_unique_keys)
     except json.JSONDecodeError as e:
         raise InputError(f"not valid JSON: {e.msg}", where=f"{p}:{e.lineno}:{e.colno}",
                          fix="re-run `urik solve` to rewrite the report") from None
+    except RecursionError:
+        raise InputError("nested too deeply to be a report", where=str(p),
+                         fix="re-run `urik solve` to rewrite the report") from None
+    except _DuplicateKey as e:
+        raise InputError(f"key '{e.args[0]}' given twice", where=str(p),
+                         fix="re-run `urik solve` to rewrite the report (JSON would silently "
+                             "take the last)") from None
     if not isinstance(doc, dict):
         raise InputError("report must be a JSON object", where=str(p))
     _check_report(doc, p)
@@ -134,8 +157,11 @@ def read_joint_file(path: str | Path) -> JointFile:
     events: list[str] = []
     digest = hashlib.sha256()
     with f:
-        first = f.readline()
+        first = f.readline(_MAX_LINE)
         digest.update(first)
+        if b"\0" in first:
+            raise InputError("binary data (NUL byte in line 1), not a joints.csv", where=str(p),
+                             fix="give the joints.csv written by `urik solve`")
         head = _ascii(p, [_strip_eol(first)], 1)[0]
         if head not in (HEADER, HEADER_S):
             raise InputError(f"header is {head[:80]!r}", where=f"{p}:1",
@@ -143,9 +169,7 @@ def read_joint_file(path: str | Path) -> JointFile:
         with_s = head == HEADER_S
         n = 0
         t_prev = None
-        while block := f.readlines(_BLOCK_BYTES):
-            digest.update(b"".join(block))
-            lines = [_strip_eol(ln) for ln in block]
+        for lines in _line_blocks(f, p, digest):
             if with_s:  # the s column is for tracing rows to the input; not read here
                 lines = [_drop_third(ln) for ln in lines]
             num, ev = _parse_block(p, lines, n + 2)
@@ -163,7 +187,36 @@ def read_joint_file(path: str | Path) -> JointFile:
                      sha256=digest.hexdigest())
 
 
-_BLOCK_BYTES = 4 << 20  # lines per block of `read_joint_file`: ~20,000 joints.csv rows
+_BLOCK_BYTES = 4 << 20  # bytes per block of `read_joint_file`: ~20,000 joints.csv rows
+_MAX_LINE = 1 << 12  # a joints.csv row is ~200 bytes
+
+
+def _line_blocks(f: Any, p: Path, digest: Any = None):
+    """Blocks of lines (line ends stripped) of the rest of ``f``, read ``_BLOCK_BYTES`` at a
+    time: memory stays bounded whatever the file holds (a line longer than ``_MAX_LINE`` is
+    an error naming it). ``digest.update`` sees every byte read."""
+    carry = b""
+    line = 2
+    while True:
+        buf = f.read(_BLOCK_BYTES)
+        if digest is not None:
+            digest.update(buf)
+        if not buf:
+            if carry:
+                yield [_strip_eol(carry)]
+            return
+        buf = carry + buf
+        cut = buf.rfind(b"\n")
+        if cut < 0:
+            carry = buf
+        else:
+            lines = [ln[:-1] if ln.endswith(b"\r") else ln for ln in buf[:cut].split(b"\n")]
+            carry = buf[cut + 1:]
+            line += len(lines)
+            yield lines
+        if len(carry) > _MAX_LINE:
+            raise InputError(f"line longer than {_MAX_LINE:,} bytes", where=f"{p}:{line}",
+                             fix="give the joints.csv written by `urik solve`")
 
 
 def _drop_third(line: bytes) -> bytes:
@@ -216,11 +269,11 @@ def _scan_for_error(p: Path, lines: list[str], first_line: int) -> None:
                              where=f"{p}:{ln_no}", fix=f"columns are {HEADER}")
         pairs = zip(COLUMNS[:_N_NUM], cells[:_N_NUM], strict=True)
         for c, (name, cell) in enumerate(pairs, start=1):
-            try:
-                float(cell)
-            except ValueError:
+            if not is_number(cell):
                 raise InputError(f"{name} = {cell[:40]!r} is not a number",
-                                 where=f"{p}:{ln_no}, column {c} ({name})") from None
+                                 where=f"{p}:{ln_no}, column {c} ({name})",
+                                 fix="joints.csv holds plain ASCII decimal numbers: re-run "
+                                     "`urik solve`")
 
 
 def _check_rows(p: Path, num: np.ndarray, events: list[str], first: int = 0,
@@ -247,8 +300,8 @@ def _check_rows(p: Path, num: np.ndarray, events: list[str], first: int = 0,
     back = np.flatnonzero(np.diff(t) <= 0)
     if back.size:
         r = int(back[0]) + (1 if t_prev is None else 0)  # row in this block
-        before = float(num[r - 1, 1]) if r > 0 else t_prev
-        raise InputError(f"t = {float(num[r, 1])!r} does not increase from {before!r}",
+        before = num[r - 1, 1] if r > 0 else t_prev
+        raise InputError(f"t = {float(num[r, 1])!r} does not increase from {float(before)!r}",
                          where=f"{p}:{first + r + 2}, column 2 (t)")
     ijk = num[:, 8:11]
     off = np.argwhere(np.abs(ijk) != 1)

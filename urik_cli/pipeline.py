@@ -1,5 +1,5 @@
 """`urik solve` as a library call: read a path, pick robot, tolerances and start posture,
-solve, analyse, and write ``joints.csv`` + ``report.json`` (atomically)."""
+solve, analyse, and write ``joints.csv`` + ``report.json`` (one output set, `outputs.OutputSet`)."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import numpy as np
 
 from .errors import InputError, OptionError
 from .kinematics import tool_matrix
-from .outputs import ensure_dir, write_files
+from .outputs import OutputSet
 from .report import (
     Analysis,
     analyse,
@@ -25,8 +25,8 @@ from .robots import Robot, get_robot, load_robot_file
 from .solver import SolveOptions, Trajectory, solve
 from .tolerances import Tolerances, epsilon
 
-__all__ = ["SolveRequest", "SolveRun", "resolve_robot", "solve_path", "write_run",
-           "default_out_dir"]
+__all__ = ["check_start", "SolveRequest", "SolveRun", "resolve_robot", "solve_path", "write_run",
+           "default_out_dir", "stage_run"]
 
 
 @dataclass(frozen=True)
@@ -78,6 +78,12 @@ class SolveRun:
     #: path position per output row (input-row units), with --retime only
     s: np.ndarray | None = None
     warnings: tuple[str, ...] = field(default=())  # about the input: shown even with --quiet
+
+    @property
+    def inputs(self) -> tuple[Path, ...]:
+        """The files this run read (an output must not overwrite them)."""
+        src = self.robot.source
+        return (self.source,) + ((Path(src),) if src and Path(src).is_file() else ())
 
     @property
     def exit_code(self) -> int:
@@ -144,9 +150,8 @@ def solve_path(path: str | Path, req: SolveRequest,
     if start_indices is None and start_q is None:
         start_indices, start_q, key = pp.start_posture()
         start_src = f"{path.name}: {key}" if key else ""
-    if start_q is not None and len(start_q) != 6:
-        raise OptionError(f"--start-q needs 6 joint values, got {len(start_q)}",
-                          fix="e.g. --start-q 0,-1.57,1.57,-1.57,-1.57,0")
+    if req.start_indices is not None or req.start_q is not None:
+        check_start(robot, req.start_indices, req.start_q)
     opts = SolveOptions(tol=tol, strategy=req.strategy, select=req.select, history=req.history,
                         start_indices=start_indices, start_q=start_q, start_source=start_src)
     T, t = pp.T, pp.t
@@ -266,6 +271,32 @@ def _with_events(an: Analysis, t: np.ndarray, extra: list[dict[str, Any]]) -> An
     return replace(an, events=events, row_events=row_events)
 
 
+def check_start(robot: Robot, start_indices: tuple[int, ...] | None,
+                start_q: tuple[float, ...] | None) -> None:
+    """Refuse a ``--start-q`` that is not 6 angles within the robot's joint limits, or whose
+    branch (i, j, k) (``kinematics.classify``) contradicts ``--start-indices``."""
+    if start_q is None:
+        return
+    if len(start_q) != 6:
+        raise OptionError(f"--start-q needs 6 joint values, got {len(start_q)}",
+                          fix="e.g. --start-q 0,-1.57,1.57,-1.57,-1.57,0")
+    q = np.asarray(start_q, dtype=float)
+    for h in range(6):
+        if not (robot.lower[h] <= q[h] <= robot.upper[h]):
+            raise OptionError(f"--start-q q{h + 1} = {q[h]:g} rad is outside the joint limits "
+                              f"of {robot.name} [{robot.lower[h]:g}, {robot.upper[h]:g}]",
+                              fix="give the robot's measured joints in radians")
+    if start_indices is None:
+        return
+    from .kinematics import classify
+
+    cls = tuple(int(v) for v in classify(robot, q[None])[0])
+    if any(c != 0 and c != int(s) for c, s in zip(cls, start_indices)):
+        raise OptionError(f"--start-q is on branch (i, j, k) = {cls}, but --start-indices "
+                          f"says {tuple(int(v) for v in start_indices)}",
+                          fix="give one of them (--start-q alone picks its own branch)")
+
+
 def _check_all_unreachable(path: Path, traj: Trajectory, req: SolveRequest) -> None:
     if traj.reason.size and np.all(traj.reason != 0):
         raise InputError("no pose of the path is within the robot's reach", where=str(path),
@@ -277,18 +308,22 @@ def default_out_dir(path: Path) -> Path:
     return Path("urik-out") / path.stem
 
 
+def stage_run(run: SolveRun, out: OutputSet) -> None:
+    """Write ``joints.csv`` and ``report.json`` of ``run`` into the open set ``out``."""
+    out.write("joints.csv", _joints_chunks(run.t, run.traj, run.analysis, run.s))
+    out.write("report.json", report_json_text(run.report))
+
+
 def write_run(run: SolveRun, out_dir: Path, extra: dict[Path, str | bytes] | None = None
               ) -> list[Path]:
-    """Write ``joints.csv`` and ``report.json`` (and ``extra`` files) into ``out_dir`` as one
-    atomic set."""
-    ensure_dir(out_dir)
-    files: dict[Path, Any] = {
-        out_dir / "joints.csv": _joints_chunks(run.t, run.traj, run.analysis, run.s),
-        out_dir / "report.json": report_json_text(run.report),
-    }
-    if extra:
-        files.update(extra)
-    return write_files(files)
+    """Write ``joints.csv`` and ``report.json`` (and ``extra`` files, by name) into ``out_dir``
+    as one output set: every other urik-owned file of the folder is removed (it belonged to an
+    older run)."""
+    with OutputSet(out_dir, inputs=run.inputs) as out:
+        stage_run(run, out)
+        for p, data in (extra or {}).items():
+            out.write(Path(p).name, data)
+        return out.commit()
 
 
 def _joints_chunks(t: np.ndarray, traj: Trajectory, an: Analysis, s: np.ndarray | None):
