@@ -114,12 +114,16 @@ def _indices(text: str | None) -> tuple[int, int, int] | None:
     return tuple(int(x) for x in v)  # type: ignore[return-value]
 
 
-def _tool(text: str | None) -> tuple[float, ...] | None:
-    """x,y,z [m] (|v| <= 10 m) and optionally rx,ry,rz [rad] (|v| <= 1000)."""
-    v = _floats(text, "--tool", (3, 6), "0,0,0.051", bound=1000.0)
+def _tool(text: str | None, units: str = "m", angles: str = "rad") -> tuple[float, ...] | None:
+    """x,y,z (|v| <= 10 m) and optionally rx,ry,rz (|v| <= 1000 rad) in ``units``/``angles``,
+    returned in metres and radians."""
+    v = _scaled_pose(_floats(text, "--tool", (3, 6), "0,0,0.051", bound=1e6), units, angles)
     if v is not None and max(abs(x) for x in v[:3]) > 10.0:
         raise OptionError(f"--tool offset {max(abs(x) for x in v[:3]):g} m is no tool: x,y,z are "
-                          "metres", fix="e.g. --tool 0,0,0.051")
+                          "metres (--units mm for millimetres)", fix="e.g. --tool 0,0,0.051")
+    if v is not None and max((abs(x) for x in v[3:]), default=0.0) > 1000.0:
+        raise OptionError("--tool rotation is not an angle (|rx|,|ry|,|rz| <= 1000 rad)",
+                          fix="e.g. --tool 0,0,0.051,0,0,1.5708")
     return v
 
 
@@ -199,7 +203,7 @@ def fk(
     r = _robot(robot, robot_file)
     qv = np.array(_scaled_joints(_floats(q, "--q", 6, "0,-1.5708,1.5708,-1.5708,-1.5708,0",
                                          bound=36000.0 if angles == "deg" else 1000.0), angles))
-    Tt = tool_matrix(_scaled_pose(_tool(tool), units, angles))
+    Tt = tool_matrix(_tool(tool, units, angles))
     cal = _calibration(calibration, r)
     if cal is not None:
         from . import calibrated
@@ -244,7 +248,7 @@ def ik(
     T = np.eye(4)
     T[:3, :3] = rotvec_to_matrix(np.array(p[3:]))
     T[:3, 3] = p[:3]
-    Tt = tool_matrix(_scaled_pose(_tool(tool), units, angles))
+    Tt = tool_matrix(_tool(tool, units, angles))
     tol = epsilon(r, fc)
     cal = _calibration(calibration, r)
     if cal is not None:
@@ -333,7 +337,7 @@ def solve(
         eps_wrist=eps_wrist, start_indices=_indices(start_indices),
         start_q=_scaled_joints(_floats(start_q, "--start-q", 6, "0,-1.57,1.57,-1.57,-1.57,0"),
                                angles),
-        tool=_scaled_pose(_tool(tool), units, angles),
+        tool=_tool(tool, units, angles),
         base=_scaled_pose(_floats(base, "--base", 6, "0,0,0.8,3.1416,0,0"), units, angles),
         units=units, angles=angles, history=history, strict=strict, calibration=calibration,
         retime=retime, max_deviation=max_deviation,
@@ -588,7 +592,7 @@ def compare(
 
     req = SolveRequest(robot=robot, robot_file=robot_file, fc=fc,
                        start_indices=_indices(start_indices),
-                       tool=_tool(tool), units=units,
+                       tool=_tool(tool, units, angles), units=units,
                        angles=angles)
     target = out or default_out_dir(path)
     result = cmp.compare_path(path, req, target, plot=plot)
@@ -633,7 +637,7 @@ def _stream_rows(r, si, sq, fc, tool, units, angles, select, history, qdot_max, 
     from .stream import run_stream
 
     run_stream(_StdinLines(sys.stdin), sys.stdout, robot=r, fc=fc,
-               start_indices=si, start_q=sq, tool=_tool(tool),
+               start_indices=si, start_q=sq, tool=_tool(tool, units, angles),
                units=units, angles=angles, select=select, history=history,
                qdot_max=_floats(qdot_max, "--qdot-max", (1, 6), "3.1416", bound=math.inf),
                eps=_floats(eps, "--eps", 3, "6.283e-3,6.283e-3,2.23e-2"), eps_wrist=eps_wrist)

@@ -90,7 +90,7 @@ def resolve_qdot_max(robot: Robot, qdot_max: ArrayLike | None) -> np.ndarray:
                           fix="e.g. --qdot-max 3.1416")
     why = implausible("qdot_max", v)
     if why:
-        raise OptionError(f"--qdot-max: {why}", where="--qdot-max", fix="e.g. --qdot-max 3.1416")
+        raise OptionError(f"--qdot-max {float(v.max()):g}: {why}", fix="e.g. --qdot-max 3.1416")
     return v
 
 
@@ -105,8 +105,7 @@ def resolve_qddot_max(robot: Robot, qddot_max: ArrayLike | None) -> np.ndarray:
                           fix="e.g. --qddot-max 3.1416")
     why = implausible("qddot_max", v)
     if why:
-        raise OptionError(f"--qddot-max: {why}", where="--qddot-max",
-                          fix="e.g. --qddot-max 3.1416")
+        raise OptionError(f"--qddot-max {float(v.max()):g}: {why}", fix="e.g. --qddot-max 3.1416")
     return v
 
 
