@@ -253,6 +253,21 @@ def _ur3_wrist_path() -> tuple[Robot, np.ndarray, dict, object]:
     return robot, calibrated.fk(cal, q), kw, cal
 
 
+def _ur3_regular_path() -> tuple[Robot, np.ndarray, dict, object]:
+    """The UR3 of samples/calibration on a smooth joint path clear of every singular set
+    (20,001 poses, 40 s at 500 Hz): the cost of the per-row refinement alone."""
+    from urik_cli import calibrated
+    from urik_cli.calibration import read_calibration
+
+    robot = get_robot("ur3")
+    cal = read_calibration(SAMPLES / "calibration" / "ur3_2017332424.conf", robot)
+    s = np.linspace(0.0, 1.0, 20001)
+    q = np.stack([0.4 + 0.6 * s, -1.3 + 0.3 * s, 1.4 - 0.4 * s, -1.2 + 0.5 * s,
+                  1.0 + 0.4 * np.sin(3.0 * s), 0.2 + 1.2 * s], axis=1)
+    kw = {"tol": epsilon(robot, 500.0), "start_q": tuple(q[0])}
+    return robot, calibrated.fk(cal, q), kw, cal
+
+
 def bench_calibrated(repeat: int) -> None:
     """`switch` with --calibration (nominal Algorithm 1 + every row refined on the calibrated
     FK, `calibrated_path.refine_trajectory`) against nominal `switch`, same poses, same run.
@@ -270,6 +285,8 @@ def bench_calibrated(repeat: int) -> None:
         cases.append((y.name, robot, pp.T, kw, pp.tool, cal))
     robot, T, kw, cal = _ur3_wrist_path()
     cases.append(("UR3 calibrated wrist crossing (admissible)", robot, T, kw, None, cal))
+    robot, T, kw, cal = _ur3_regular_path()
+    cases.append(("UR3 regular path, no singular set", robot, T, kw, None, cal))
     for name, robot, T, kw, tool, cal in cases:
         opts = SolveOptions(strategy="switch", **kw)
         n = T.shape[0]

@@ -91,6 +91,29 @@ def _max_at(x: FloatArray, mask: NDArray[np.bool_]) -> tuple[float, int | None]:
     return float(v[n]), n
 
 
+def _drop_reproduced(cal: Calibration, T06: FloatArray, q: FloatArray, ok: NDArray[np.bool_],
+                     rows: NDArray[np.intp]) -> NDArray[np.intp]:
+    """Trouble rows (of `_repair_once`) without those a continuation would leave as they are:
+    row r, refined from ``2 q[r-1] - q[r-2]`` (the continuation's seed), and row r + 1 from
+    ``2 q[r] - q[r-1]``, both land within 1e-9 rad of the row-wise solution, which is within
+    tolerance there (a step over the bound that the calibrated arm itself needs: the
+    continuation would rejoin at r + 1 with nothing changed; `report.analyse` reports the
+    step). One vectorised refinement for all of them instead of one per row."""
+    N = q.shape[0]
+    cand = rows[(rows >= 2) & (rows < N - 1)]
+    if cand.size == 0:
+        return rows
+    cand = cand[ok[cand - 1] & ok[cand - 2] & ok[cand] & ok[cand + 1]]
+    if cand.size == 0:
+        return rows
+    at = np.concatenate([cand, cand + 1])
+    seed = 2.0 * q[at - 1] - q[at - 2]
+    qr, rm, rr, _ = C.refine(cal, T06[at], seed, max_it=_MAX_IT)
+    same = (rm <= C.IK_TOL_M) & (rr <= C.IK_TOL_RAD) & (np.abs(qr - q[at]).max(axis=1) < 1e-9)
+    drop = same[:cand.size] & same[cand.size:]
+    return np.setdiff1d(rows, cand[drop], assume_unique=True)
+
+
 def _repair_once(cal: Calibration, T06: FloatArray, q: FloatArray, res_m: FloatArray,
                  res_r: FloatArray, its: NDArray[np.int8], tol: Tolerances, start: int
                  ) -> tuple[int, bool] | None:
@@ -115,7 +138,7 @@ def _repair_once(cal: Calibration, T06: FloatArray, q: FloatArray, res_m: FloatA
     else:
         bad[1:] = np.any(np.abs(q[1:] - q[:-1]) > bound, axis=1)
     bad |= ~ok[a:]
-    rows = np.flatnonzero(bad) + a
+    rows = _drop_reproduced(cal, T06, q, ok, np.flatnonzero(bad) + a)
     while rows.size:
         n = int(rows[0])
         # the two rows before ``a`` are settled (a continuation's last ones): usable
