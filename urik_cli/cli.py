@@ -341,16 +341,22 @@ def export_urscript(
     decimate: Annotated[int, typer.Option(help="Keep every N-th sample.")] = 1,
     approach_speed: Annotated[float, typer.Option(help="movej speed to the first configuration [rad/s].")] = 0.5,
     approach_accel: Annotated[float, typer.Option(help="movej acceleration [rad/s^2].")] = 0.5,
+    calibration: CalibrationOpt = None,
 ) -> None:
     """Write a URScript servoj program from joints.csv, refusing anything unsafe."""
-    from .jointfile import read_joint_file
+    from .jointfile import read_joint_file, robot_from_report
     from .urscript import ExportOptions, export_program, write_program
 
     r = _robot(robot, robot_file) if (robot or robot_file) else None
     jf = read_joint_file(joints)
+    cal = None
+    if calibration is not None:
+        rc = r if r is not None or jf.report is None else robot_from_report(
+            jf.report, str(joints.parent / "report.json"))
+        cal = _calibration(calibration, rc or _robot(None, None))
     opts = ExportOptions(robot=r, fc=fc, lookahead=lookahead, gain=gain,
                          approach_speed=approach_speed, approach_accel=approach_accel,
-                         layout=layout, decimate=decimate)
+                         layout=layout, decimate=decimate, calibration=cal)
     res = export_program(jf, opts)
     console = _console()
     for w in res.warnings:

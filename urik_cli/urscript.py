@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
+from .calibration import Calibration
 from .errors import OptionError, OutputError, SafetyError
 from .jointfile import JointFile, check_binding, robot_from_report
 from .outputs import write_files
@@ -70,6 +71,8 @@ class ExportOptions:
     be far from where the arm stands, and nothing is gained by approaching it faster).
     approach_accel: movej a [rad/s^2], 0 < a <= 1.4 (movej's default acceleration).
     layout: "embedded" or "rtde". decimate: keep every N-th row and the last; servoj t = N/fc.
+    calibration: the arm's calibration (``--calibration``); must be the one the report was
+    solved for (`check_calibration`), and absent exactly when the report names none.
     program_name: the URScript ``def`` name (an identifier).
     """
 
@@ -82,6 +85,7 @@ class ExportOptions:
     layout: str = "embedded"
     decimate: int = 1
     program_name: str = "urik_path"
+    calibration: Calibration | None = None
 
     def __post_init__(self) -> None:
         def need(ok: bool, opt: str, value: object, rng: str, why: str = "") -> None:
@@ -151,6 +155,49 @@ def decimate(jf: JointFile, n: int) -> JointFile:
 
 def _where(jf: JointFile, row: int) -> str:
     return f"{jf.path.name}:{jf.line_of(row)} (step {int(jf.steps[row])})"
+
+
+def check_calibration(jf: JointFile, cal: Calibration | None) -> None:
+    """Refuse (``SafetyError``) joints solved for another arm than the one given: a report
+    whose ``calibration`` names another model (SHA-256, deltas) than ``cal``, a calibrated
+    report without ``cal``, ``cal`` with a nominal report or with no report at all (nothing
+    then says the joints were solved for it). The joints of one arm put the other's TCP
+    millimetres off (issue 17)."""
+    where = str(jf.path.parent / "report.json")
+    rep = jf.report
+    if rep is None:
+        if cal is not None:
+            raise SafetyError(f"--calibration given but there is no report.json beside "
+                              f"{jf.path.name}: nothing says these joints were solved for it",
+                              where=where, fix="export the folder written by urik solve "
+                              "--calibration, report.json included")
+        return
+    rc = rep.get("calibration")
+    if rc is None:
+        if cal is not None:
+            raise SafetyError(f"the report was solved for the nominal arm, not for the "
+                              f"calibration {cal.sha256[:16]}... given ({cal.source})",
+                              where=f"{where}: calibration",
+                              fix=f"re-solve with urik solve --calibration {cal.source}, or "
+                              "export without --calibration")
+        return
+    if not isinstance(rc, dict) or not isinstance(rc.get("sha256"), str):
+        raise SafetyError("the report's calibration has no sha256 (edited report)",
+                          where=f"{where}: calibration.sha256",
+                          fix="re-solve the path (urik solve --calibration) and export that")
+    if cal is None:
+        raise SafetyError(f"the report was solved for a calibrated arm ({rc['sha256'][:16]}..."
+                          f", {rc.get('source')!r}) but no --calibration was given",
+                          where=f"{where}: calibration",
+                          fix="pass the same --calibration FILE as to urik solve")
+    deltas = {k: list(v) for k, v in cal.as_dict().items() if k.startswith("delta_")}
+    if rc["sha256"] != cal.sha256 or rc.get("deltas") != deltas:
+        what, key = ("SHA-256", "sha256") if rc["sha256"] != cal.sha256 else ("deltas", "deltas")
+        raise SafetyError(f"the report was solved for calibration {rc['sha256'][:16]}..., not "
+                          f"the {cal.sha256[:16]}... given ({cal.source}): their {what} differ",
+                          where=f"{where}: calibration.{key}",
+                          fix="pass the calibration the path was solved with, or re-solve "
+                          "with this one")
 
 
 def check_safe(jf: JointFile, robot: Robot, fc: float, margin: float) -> None:
@@ -334,6 +381,7 @@ def export_program(jf: JointFile, opts: ExportOptions) -> ExportResult:
     N = opts.decimate
     servo_t = N / fc
     _check_approach(opts, robot)
+    check_calibration(jf, opts.calibration)
     check_safe(jf, robot, fc, margin)
     _check_timing(jf, fc, servo_t)
     dj = decimate(jf, N)
