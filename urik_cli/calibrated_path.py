@@ -36,6 +36,8 @@ _SETTLE = 8
 _LOOKAHEAD = 64
 #: Restarts of Algorithm 1 at most (a path crossing many singular sets).
 _RESTARTS = 32
+#: Rows of a continuation computed at once (`_continue_block`).
+_BLOCK = 16
 
 FloatArray = NDArray[np.float64]
 
@@ -151,28 +153,75 @@ def _repair_once(cal: Calibration, T06: FloatArray, q: FloatArray, res_m: FloatA
         return None
     last = int(rows[0])
     good_run = 0
+    clear = np.maximum(2.0 * eps, _CLEAR)  # clear of the calibrated and nominal windows
     m = n
     while m < N:
-        seed = 2.0 * q[m - 1] - q[m - 2]
-        qm, rm, rr, it = C.refine(cal, T06[m:m + 1], seed[None], max_it=_MAX_IT)
-        rejoin = m > last and ok[m] and np.abs(qm[0] - q[m]).max() < 1e-9
-        q[m] = q[m - 1] + wrap_to_pi(qm[0] - q[m - 1])
-        res_m[m], res_r[m], its[m] = rm[0], rr[0], it[0]
-        ok[m] = (rm[0] <= C.IK_TOL_M) & (rr[0] <= C.IK_TOL_RAD)
-        if rejoin:
-            return m, True
-        clear = np.maximum(2.0 * eps, _CLEAR)  # clear of the calibrated and nominal windows
-        if ok[m] and m > last and np.all(np.abs(nominal_factors(cal.robot, q[m])) >= clear) \
-                and np.all(np.abs(C.factors(cal, q[m])) >= clear):
-            good_run += 1
-        else:
-            good_run = 0
-            if not ok[m]:
-                last = m
-        if good_run >= _SETTLE:
-            return m, False
-        m += 1
+        raw, unw, rm, rr, it = _continue_block(cal, T06, q, m, _BLOCK)
+        K = raw.shape[0]
+        conv = (rm <= C.IK_TOL_M) & (rr <= C.IK_TOL_RAD)
+        calm = np.all(np.abs(nominal_factors(cal.robot, unw)) >= clear, axis=1) \
+            & np.all(np.abs(C.factors(cal, unw)) >= clear, axis=1)
+        for b in range(K):
+            rejoin = m > last and ok[m] and np.abs(raw[b] - q[m]).max() < 1e-9
+            q[m] = unw[b]
+            res_m[m], res_r[m], its[m] = rm[b], rr[b], it[b]
+            ok[m] = conv[b]
+            if rejoin:
+                return m, True
+            if ok[m] and m > last and calm[b]:
+                good_run += 1
+            else:
+                good_run = 0
+                if not ok[m]:
+                    last = m
+            if good_run >= _SETTLE:
+                return m, False
+            m += 1
     return N - 1, False
+
+
+def _continue_block(cal: Calibration, T06: FloatArray, q: FloatArray, m0: int, K: int
+                    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, NDArray[np.int8]]:
+    """Rows m0 .. m0 + K - 1 of the row-by-row continuation of `_repair_once` (row m refined
+    from ``2 q[m-1] - q[m-2]``, then unwrapped to ``q[m-1] + wrap(q_m - q[m-1])``), computed
+    a block at a time: the rows not yet settled are refined at once from seeds built of the
+    current estimates (at first the linear extrapolation of q[m0-2], q[m0-1]); the first of
+    them is then exact, and each next one too as long as the estimates its seed was built of
+    came back within 1e-9 rad (the same seed to 1e-9: the same root). At least one row per
+    pass; a smooth stretch settles in two or three. Returns the refined joints as refined
+    and unwrapped, the residuals and the iterations, (K', ...) with K' = min(K, N - m0)."""
+    N = q.shape[0]
+    K = min(K, N - m0)
+    full = np.empty((K + 2, 6))  # q[m0-2], q[m0-1], then the rows' current estimates
+    full[:2] = q[m0 - 2:m0]
+    full[2:] = q[m0 - 1] + np.arange(1, K + 1)[:, None] * (q[m0 - 1] - q[m0 - 2])
+    raw = np.empty((K, 6))
+    rm = np.empty(K)
+    rr = np.empty(K)
+    it = np.zeros(K, dtype=np.int8)
+    acc = 0
+    p = K  # rows refined in a pass: cut where refined estimates still fail (rows off tolerance)
+    fresh = 0  # rows acc .. fresh - 1 have estimates from a refinement (not extrapolated)
+    while acc < K:
+        e = min(acc + p, K)
+        seed = 2.0 * full[acc + 1:e + 1] - full[acc:e]
+        qr, a, b, c = C.refine(cal, T06[m0 + acc:m0 + e], seed, max_it=_MAX_IT)
+        u = np.empty_like(qr)
+        prev = full[acc + 1]
+        for h in range(qr.shape[0]):
+            prev = u[h] = prev + wrap_to_pi(qr[h] - prev)
+        agree = np.abs(u[:-1] - full[acc + 2:e + 1]).max(axis=1) < 1e-9
+        n_new = 1 + int(np.argmin(agree)) if not agree.all() else qr.shape[0]
+        sl = slice(acc, acc + n_new)
+        raw[sl], rm[sl], rr[sl], it[sl] = qr[:n_new], a[:n_new], b[:n_new], c[:n_new]
+        full[acc + 2:e + 2] = u  # settled rows, and better estimates for the others
+        if n_new == qr.shape[0]:
+            p = min(2 * p, K)
+        elif e <= fresh:
+            p = max(2, 2 * n_new)
+        fresh = max(fresh, e)
+        acc += n_new
+    return raw, full[2:], rm, rr, it
 
 
 def _rowwise(cal: Calibration, T06: FloatArray, traj: Trajectory, eps: FloatArray
