@@ -49,6 +49,9 @@ REASON_NOT_REFINED = 4
 REASON_TEXT = dict(nom.REASON_TEXT)
 REASON_TEXT[REASON_NOT_REFINED] = ("calibrated: no solution on this branch within tolerance "
                                    "(a fold of the calibrated arm, det J = 0)")
+#: Rows computed at once by `fk_frames` and `refine` (long stacks by blocks: in cache, 2x
+#: faster than all rows at once).
+_CHUNK = 2048
 #: Damped-Newton iterations at most (converged rows stop after 2-4).
 _MAX_IT = 30
 #: Iterations at most from a clamped seed (a pose out of the nominal arm's reach).
@@ -66,33 +69,71 @@ def fk_frames(cal: Calibration, q: ArrayLike) -> tuple[FloatArray, FloatArray, F
     for joints (N, 6): axes ``Z`` (6, 3, N) and origins ``O`` (6, 3, N) of frames 0..5 (joint t
     turns about Z[t-1] through O[t-1]), and the flange pose ``E`` (3, 4, N) (columns x, y, z, p).
     Columns of the rotations, updated in place of a matrix product:
-    ``X' = c X + s Y, W = -s X + c Y, p' = p + a X' + d Z, Y' = ca W + sa Z, Z' = -sa W + ca Z``.
-    """
+    ``X' = c X + s Y, W = -s X + c Y, p' = p + a X' + d Z, Y' = ca W + sa Z, Z' = -sa W + ca Z``
+    (written into the outputs, few temporaries)."""
     q = np.asarray(q, dtype=float)
-    qt = q.T + cal.theta[:, None]  # (6, N)
     N = q.shape[0]
+    qt = q.T + cal.theta[:, None]  # (6, N)
+    c_all, s_all = np.cos(qt), np.sin(qt)
     a, d, al = cal.a, cal.d, cal.alpha
-    X = np.zeros((3, N))
-    Y = np.zeros((3, N))
-    Z = np.zeros((3, N))
-    X[0], Y[1], Z[2] = 1.0, 1.0, 1.0
-    p = np.zeros((3, N))
     Zs = np.empty((6, 3, N))
     Os = np.empty((6, 3, N))
-    c_all, s_all = np.cos(qt), np.sin(qt)
-    for t in range(6):
-        Zs[t], Os[t] = Z, p
+    E = np.empty((3, 4, N))
+    Zs[0] = 0.0
+    Zs[0, 2] = 1.0
+    Os[0] = 0.0
+    # joint 1 from the base frame (X, Y, Z the unit vectors, p = 0)
+    c, s = c_all[0], s_all[0]
+    ca, sa = math.cos(al[0]), math.sin(al[0])
+    X = np.empty((3, N))
+    Y = np.empty((3, N))
+    X[0], X[1], X[2] = c, s, 0.0
+    Y[0], Y[1], Y[2] = -ca * s, ca * c, sa
+    Z = Zs[1]
+    Z[0], Z[1], Z[2] = sa * s, -sa * c, ca
+    p = Os[1]
+    p[0], p[1], p[2] = a[0] * c, a[0] * s, d[0]
+    tmp = np.empty((3, N))
+    W = np.empty((3, N))
+    Xn = np.empty((3, N))
+    for t in range(1, 6):
         c, s = c_all[t], s_all[t]
         ca, sa = math.cos(al[t]), math.sin(al[t])
-        Xn = c * X + s * Y
-        W = c * Y - s * X
-        p = p + a[t] * Xn + d[t] * Z
-        Yn = ca * W + sa * Z
-        Z = ca * Z - sa * W
-        X, Y = Xn, Yn
-    E = np.empty((3, 4, N))
-    E[:, 0], E[:, 1], E[:, 2], E[:, 3] = X, Y, Z, p
+        np.multiply(X, c, out=Xn)
+        np.multiply(Y, s, out=tmp)
+        Xn += tmp
+        np.multiply(Y, c, out=W)
+        np.multiply(X, s, out=tmp)
+        W -= tmp
+        Zo, po = Zs[t], Os[t]
+        pn = Os[t + 1] if t < 5 else E[:, 3]
+        np.multiply(Xn, a[t], out=pn)
+        pn += po
+        if d[t] != 0.0:
+            np.multiply(Zo, d[t], out=tmp)
+            pn += tmp
+        Zn = Zs[t + 1] if t < 5 else E[:, 2]
+        np.multiply(Zo, ca, out=Zn)
+        np.multiply(W, sa, out=tmp)
+        Zn -= tmp
+        np.multiply(W, ca, out=Y)
+        np.multiply(Zo, sa, out=tmp)
+        Y += tmp
+        X, Xn = Xn, X
+    E[:, 0] = X
+    E[:, 1] = Y
     return Zs, Os, E
+
+
+def _flange(cal: Calibration, q: FloatArray) -> FloatArray:
+    """``fk_frames(cal, q)[2]`` (3, 4, N), by `_CHUNK` rows (in cache: about 2x faster)."""
+    N = q.shape[0]
+    if N <= _CHUNK:
+        return fk_frames(cal, q)[2]
+    E = np.empty((3, 4, N))
+    for i in range(0, N, _CHUNK):
+        E[..., i:i + _CHUNK] = fk_frames(cal, q[i:i + _CHUNK])[2]
+    return E
 
 
 def fk(cal: Calibration, q: ArrayLike, tool: ArrayLike | None = None) -> FloatArray:
@@ -100,7 +141,7 @@ def fk(cal: Calibration, q: ArrayLike, tool: ArrayLike | None = None) -> FloatAr
     tool offset, see `kinematics.tool_matrix`)."""
     q = np.asarray(q, dtype=float)
     lead = q.shape[:-1]
-    _, _, E = fk_frames(cal, q.reshape(-1, 6))
+    E = _flange(cal, q.reshape(-1, 6))
     T = np.zeros((E.shape[-1], 4, 4))
     T[:, :3, :] = np.moveaxis(E, -1, 0)
     T[:, 3, 3] = 1.0
@@ -210,8 +251,16 @@ def refine(cal: Calibration, T06: ArrayLike, q0: ArrayLike, tol_m: float = IK_TO
     row goes on with Levenberg-Marquardt, ``dq = (J^T J + m (0.5 |e|^2 + bias) I)^-1 J^T e``
     (Sugihara's damping, bounded where J loses rank), m raised tenfold at each refused step and
     lowered again after good ones. Rows stop once within tolerance (or m > 1e12: stuck).
-    The residuals returned are measured at the returned joints, never claimed."""
+    The residuals returned are measured at the returned joints, never claimed. Rows are
+    independent: long stacks go by `_CHUNK` rows."""
     T06 = np.asarray(T06, dtype=float)
+    M = T06.reshape(-1, 4, 4).shape[0]
+    if M > _CHUNK:
+        q0 = np.asarray(q0, dtype=float).reshape(-1, 6)
+        T06 = T06.reshape(-1, 4, 4)
+        parts = [refine(cal, T06[i:i + _CHUNK], q0[i:i + _CHUNK], tol_m, tol_rad, max_it)
+                 for i in range(0, M, _CHUNK)]
+        return tuple(np.concatenate([p[k] for p in parts]) for k in range(4))
     Tg_all = np.ascontiguousarray(np.moveaxis(T06.reshape(-1, 4, 4)[:, :3, :], 0, -1))
     q = np.array(q0, dtype=float, copy=True).reshape(-1, 6)
     M = q.shape[0]
@@ -409,7 +458,7 @@ def epsilon(cal: Calibration, fc: float = 500.0, qdot_max: ArrayLike | None = No
 def fk_components(cal: Calibration, q: ArrayLike, tool: ArrayLike | None = None) -> FloatArray:
     """`fk` as the entries (3, 4, N) of the top rows of T06 (or ``T06 @ tool``), the layout of
     `kinematics.fk_components`, for joints (N, 6)."""
-    _, _, E = fk_frames(cal, np.asarray(q, dtype=float).reshape(-1, 6))
+    E = _flange(cal, np.asarray(q, dtype=float).reshape(-1, 6))
     Tt = nom.tool_matrix(tool)
     if Tt is None:
         return E
