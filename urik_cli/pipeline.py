@@ -4,7 +4,7 @@ solve, analyse, and write ``joints.csv`` + ``report.json`` (atomically)."""
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -32,7 +32,10 @@ __all__ = ["SolveRequest", "SolveRun", "resolve_robot", "solve_path", "write_run
 @dataclass(frozen=True)
 class SolveRequest:
     """Everything `urik solve` takes besides the path file. ``None`` means: from the file, else
-    the default."""
+    the default. ``tool`` and ``start_q`` are in metres and radians; ``units``/``angles`` are
+    the CSV columns' units (a YAML file states its own); ``base``: the robot base's pose
+    ``x,y,z,rx,ry,rz`` [m, rad] in the path's frame (None: the path is in the base frame);
+    ``strict``: refuse unknown CSV columns instead of ignoring them."""
 
     strategy: str = "switch"
     select: str = "predicted"
@@ -50,6 +53,12 @@ class SolveRequest:
     angles: str = "rad"
     history: int = 2
     calibration: Path | None = None
+    #: None: the requested timing; "requested" / "optimal": `urik_cli.retime` (--retime)
+    retime: str | None = None
+    #: --max-deviation [m] (`urik_cli.deviation`); None: never deviate
+    max_deviation: float | None = None
+    strict: bool = False
+    base: tuple[float, ...] | None = None
 
 
 @dataclass(frozen=True)
@@ -66,6 +75,9 @@ class SolveRun:
     analysis: Analysis
     report: dict[str, Any]
     notes: tuple[str, ...] = field(default=())
+    #: path position per output row (input-row units), with --retime only
+    s: np.ndarray | None = None
+    warnings: tuple[str, ...] = field(default=())  # about the input: shown even with --quiet
 
     @property
     def exit_code(self) -> int:
@@ -88,9 +100,14 @@ def _load(path: Path, req: SolveRequest):
 
     suffix = path.suffix.lower()
     if suffix in (".yaml", ".yml"):
+        if req.units != "m" or req.angles != "rad":
+            raise OptionError(
+                f"units {req.units}/{req.angles} do not apply to a YAML path: it states its own "
+                "(units: {length: mm, angles: deg} in the file)", where=str(path),
+                fix="drop --units/--angles and give --tool/--start-q in m and rad")
         return paths.read_yaml_path(path, fc=req.fc)
     return paths.load_path(path, units=req.units, angles=req.angles,
-                           fc=req.fc if req.fc is not None else 500.0)
+                           fc=req.fc if req.fc is not None else 500.0, strict=req.strict)
 
 
 def solve_path(path: str | Path, req: SolveRequest,
@@ -101,15 +118,28 @@ def solve_path(path: str | Path, req: SolveRequest,
     stage = stage or (lambda label: None)
     pp = _load(path, req)
     stage("read")
-    notes = list(pp.notes)
+    notes = list(pp.notes) + list(pp.warnings)
     robot, how = resolve_robot(req.robot, req.robot_file, pp.robot)
     notes.append(f"robot {robot.name} {how}")
-    fc = req.fc if req.fc is not None else (pp.fc if pp.fc is not None else 500.0)
+    if req.fc is not None:
+        fc = req.fc
+    elif pp.fc is not None:
+        fc = pp.fc
+    else:
+        fc = robot.fc
+        notes.append(f"f_c = {fc:g} Hz: the {robot.name} controller's servo rate "
+                     f"({'CB3' if fc == 125.0 else 'e-Series and later'}; --fc to change)")
+        if not pp.t_given and fc != 500.0:  # the reader spaced the samples at 500 Hz
+            pp = replace(pp, t=np.arange(len(pp), dtype=float) / fc)
     tol = epsilon(robot, fc, req.qdot_max, req.eps, req.eps_wrist, req.qddot_max)
+    tool = pp.tool
     if req.tool is not None:
         tool = tool_matrix(np.asarray(req.tool, dtype=float))
-    else:
-        tool = pp.tool
+        if pp.tool is not None and not np.allclose(tool, pp.tool, rtol=0, atol=1e-12):
+            raise OptionError(
+                "--tool contradicts the tool offset the path file gives "
+                f"({', '.join(f'{v:g}' for v in pp.tool[:3, 3])} m)", where=str(path),
+                fix="drop --tool (the file's offset is used) or edit the file")
     start_indices, start_q, start_src = req.start_indices, req.start_q, ""
     if start_indices is None and start_q is None:
         start_indices, start_q, key = pp.start_posture()
@@ -120,6 +150,11 @@ def solve_path(path: str | Path, req: SolveRequest,
     opts = SolveOptions(tol=tol, strategy=req.strategy, select=req.select, history=req.history,
                         start_indices=start_indices, start_q=start_q, start_source=start_src)
     T, t = pp.T, pp.t
+    if req.base is not None:
+        B = tool_matrix(np.asarray(req.base, dtype=float))
+        T = np.linalg.inv(B) @ T
+        notes.append("poses given in the path's frame, robot base at "
+                     f"p[{', '.join(f'{v:g}' for v in req.base)}] in it (--base)")
     if T.shape[0] == 0:
         raise InputError("the path has no poses", where=str(path))
     cal = None
@@ -127,7 +162,53 @@ def solve_path(path: str | Path, req: SolveRequest,
         from .calibration import read_calibration
 
         cal = read_calibration(req.calibration, robot)
-    traj = solve(robot, T, opts, tool)
+    if req.retime is None and req.max_deviation is None and cal is None:
+        traj = solve(robot, T, opts, tool)
+        stage("solved")
+        _check_all_unreachable(path, traj, req)
+        an = analyse(robot, T, t, traj, tol, tool)
+        stage("analysed")
+        report = build_report(robot, traj, an, tol, source=str(path), t=t, tool=tool,
+                              notes=tuple(notes),
+                              joints=joints_csv_digest(t, traj, an.row_events))
+        return SolveRun(path, robot, tol, T, t, tool, traj, an, report, tuple(notes),
+                        warnings=tuple(pp.warnings))
+    return _solve_adapted(path, req, robot, tol, opts, T, t, tool, notes, stage, cal,
+                          tuple(pp.warnings))
+
+
+def _solve_adapted(path: Path, req: SolveRequest, robot: Robot, tol: Tolerances,
+                   opts: SolveOptions, T: np.ndarray, t: np.ndarray, tool, notes: list[str],
+                   stage: Callable[[str], None], cal=None,
+                   warnings: tuple[str, ...] = ()) -> SolveRun:
+    """`solve_path` with --max-deviation (`urik_cli.deviation`), --retime (`urik_cli.retime`)
+    and/or --calibration (`urik_cli.calibrated_path`: every row refined on the real arm):
+    report gains ``deviation`` / ``retime`` / ``calibration``, joints.csv a column ``s``."""
+    from .deviation import deviate
+    from .retime import retime
+
+    dev = None
+    s_out = None
+    if req.max_deviation is not None:
+        D = req.max_deviation * (1e-3 if req.units == "mm" else 1.0)
+        dev = deviate(robot, T, tool, D)
+        T = dev.T
+
+    def solve_at(Tx: np.ndarray, sx: np.ndarray) -> Trajectory:
+        if dev is None:
+            return solve(robot, Tx, opts, tool)
+        return dev.solve(robot, Tx, sx, opts, tool)
+
+    info = None
+    if req.retime is not None:
+        qdd = np.asarray(tol.qddot_max if tol.qddot_max else robot.qddot_max, dtype=float)
+        res = retime(robot, T, t, opts, tool, fc=tol.fc, qdot_max=np.asarray(tol.qdot_max),
+                     qddot_max=qdd, mode=req.retime, solve_at=solve_at,
+                     cuts=dev.cut_rows() if dev is not None else None,
+                     kinks=(lambda X: dev.cusps(robot, X, tool)) if dev is not None else None)
+        T, t, traj, s_out, info = res.T, res.t, res.traj, res.s, res.info
+    else:
+        traj = solve_at(T, np.arange(T.shape[0], dtype=float))
     stage("solved")
     _check_all_unreachable(path, traj, req)
     kin = cpath = None
@@ -140,8 +221,19 @@ def solve_path(path: str | Path, req: SolveRequest,
         kin = lambda qq, tt: calibrated.fk_components(cal, qq, tt)  # noqa: E731
     an = analyse(robot, T, t, traj, tol, tool, kin)
     stage("analysed")
+    if dev is not None and dev.ranges:
+        rows = None
+        if s_out is not None:
+            rows = np.searchsorted(s_out, np.arange(dev.T.shape[0]), side="right") - 1
+        an = _with_events(an, t, dev.events(rows))
+    if info is not None and not info["limits_ok"]:
+        from dataclasses import replace
+
+        an = replace(an, violations=[*an.violations, "the retimed path still exceeds a joint "
+                                     "speed or acceleration limit (see retime.max_joint_speed / "
+                                     "max_joint_accel)"])
     report = build_report(robot, traj, an, tol, source=str(path), t=t, tool=tool,
-                          notes=tuple(notes), joints=joints_csv_digest(t, traj, an.row_events))
+                          notes=tuple(notes), joints=_digest(_joints_chunks(t, traj, an, s_out)))
     if cpath is not None:
         report["calibration"] = cpath.report(cal)
         if cpath.not_refined.size:
@@ -149,7 +241,29 @@ def solve_path(path: str | Path, req: SolveRequest,
                 f"calibrated arm: {cpath.not_refined.size} row(s) not refined to 1e-12 "
                 f"(max residual {cpath.residual['position']:.2g} m); first at step "
                 f"{int(cpath.not_refined[0])}")
-    return SolveRun(path, robot, tol, T, t, tool, traj, an, report, tuple(notes))
+    if dev is not None:
+        report["counts"]["deviated"] = len(dev.ranges)
+        report["deviation"] = dev.summary()
+    if info is not None:
+        report["retime"] = info
+    return SolveRun(path, robot, tol, T, t, tool, traj, an, report, tuple(notes), s_out,
+                    warnings)
+
+
+def _with_events(an: Analysis, t: np.ndarray, extra: list[dict[str, Any]]) -> Analysis:
+    """The analysis with ``deviated`` events added (events and the rows' event cells)."""
+    from dataclasses import replace
+
+    row_events = list(an.row_events)
+    events = list(an.events)
+    for e in extra:
+        e = {"step": e["step"], "t": float(t[e["step"]]), **{k: v for k, v in e.items()
+                                                             if k != "step"}}
+        events.append(e)
+        for n in range(e["step"], e["end"] + 1):
+            row_events[n] = "|".join(x for x in (row_events[n], "deviated") if x)
+    events.sort(key=lambda e: e["step"])
+    return replace(an, events=events, row_events=row_events)
 
 
 def _check_all_unreachable(path: Path, traj: Trajectory, req: SolveRequest) -> None:
@@ -169,9 +283,48 @@ def write_run(run: SolveRun, out_dir: Path, extra: dict[Path, str | bytes] | Non
     atomic set."""
     ensure_dir(out_dir)
     files: dict[Path, Any] = {
-        out_dir / "joints.csv": joints_csv_chunks(run.t, run.traj, run.analysis.row_events),
+        out_dir / "joints.csv": _joints_chunks(run.t, run.traj, run.analysis, run.s),
         out_dir / "report.json": report_json_text(run.report),
     }
     if extra:
         files.update(extra)
     return write_files(files)
+
+
+def _joints_chunks(t: np.ndarray, traj: Trajectory, an: Analysis, s: np.ndarray | None):
+    """joints.csv as written: with a column ``s`` when the path was retimed."""
+    chunks = joints_csv_chunks(t, traj, an.row_events)
+    return chunks if s is None else _with_s(chunks, s)
+
+
+def _digest(chunks) -> dict[str, Any]:
+    """`joints_csv_digest` of the chunks actually written (rows = lines after the header)."""
+    import hashlib
+
+    h = hashlib.sha256()
+    rows = -1
+    for chunk in chunks:
+        h.update(chunk.encode("ascii"))
+        rows += chunk.count("\n")
+    return {"rows": rows, "sha256": h.hexdigest()}
+
+
+def _with_s(chunks, s: np.ndarray):
+    """joints.csv text chunks with a column ``s`` after ``t`` (--retime): the path position of
+    each row in input-row units."""
+    import orjson
+
+    it = iter(chunks)
+    head = next(it)
+    yield head.replace("step,t,", "step,t,s,", 1)
+    n = 0
+    for chunk in it:
+        lines = chunk.split("\n")[:-1]
+        sv = orjson.dumps(s[n:n + len(lines)], option=orjson.OPT_SERIALIZE_NUMPY
+                          ).decode()[1:-1].split(",")
+        out = []
+        for line, x in zip(lines, sv):
+            a = line.index(",", line.index(",") + 1)
+            out.append(f"{line[:a]},{x}{line[a:]}\n")
+        n += len(lines)
+        yield "".join(out)
