@@ -132,3 +132,52 @@ def test_calibration_without_report_is_refused(solved, tmp_path, capsys):
                        capsys=capsys)
     assert res.exit_code == 1, res.output
     assert "no report.json" in res.output and not out.exists()
+
+
+# ---------------------------------------------------------------- stream and compare
+def test_stream_with_calibration_equals_solve_with_it(solved):
+    """`urik stream --calibration` refines each row as it arrives: the real arm's FK of every
+    row is the pose (1e-9 in the printed digits), as `urik solve --calibration`'s rows are,
+    and both agree row for row (1e-9 rad); without it the rows are the nominal arm's, mm off."""
+    import io
+
+    from urik_cli.jointfile import read_joint_file
+    from urik_cli.paths import load_path
+    from urik_cli.stream import run_stream
+
+    cal = Calibration(get_robot("ur3"), *(tuple(UR3[k]) for k in DELTA_KEYS))
+    text = (solved / "p.csv").read_text()
+    T = load_path(solved / "p.csv").T
+    ref = np.asarray(read_joint_file(solved / "cal" / "joints.csv").q)
+    got = {}
+    for name, c in (("cal", cal), ("nom", None)):
+        out = io.StringIO()
+        run_stream(io.StringIO(text), out, robot=get_robot("ur3"), fc=FC, start_indices=None,
+                   start_q=tuple(ref[0]), tool=None, units="m", angles="rad",
+                   select="predicted", calibration=c)
+        rows = [r.split(",") for r in out.getvalue().splitlines()[1:]]
+        got[name] = np.array([[float(v) for v in r[2:8]] for r in rows])
+        assert all(r[-1] in ("", "singular_enter", "singular_leave") for r in rows)
+    dp, dr = C.pose_residual(cal, got["cal"], T)
+    assert dp.max() < 1e-9 and dr.max() < 1e-9
+    assert np.abs(got["cal"] - ref).max() < 1e-9
+    dpn, _ = C.pose_residual(cal, got["nom"], T)
+    assert dpn.max() > 1e-4
+
+
+def test_compare_with_calibration_names_it_and_refines_every_strategy(solved, tmp_path, capsys):
+    code = 0
+    try:
+        main(["compare", str(solved / "p.csv"), "--robot", "ur3", "--fc", "500",
+              "--calibration", str(UR3_CONF), "--out", str(tmp_path), "--json"])
+    except SystemExit as e:
+        code = e.code or 0
+    out = capsys.readouterr().out
+    assert code == 0, out
+    doc = json.loads(out)
+    cal = Calibration(get_robot("ur3"), *(tuple(UR3[k]) for k in DELTA_KEYS))
+    assert doc["calibration"]["sha256"] == cal.sha256
+    for row in doc["strategies"]:
+        fk_err = row["max_fk_error"]  # measured with the calibrated FK
+        assert row["not_refined"] == 0 and max(fk_err.values()) < 1e-9
+        assert 1e-4 < row["nominal_tcp_error"] < 1e-2

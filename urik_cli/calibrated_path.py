@@ -17,7 +17,7 @@ from .rotations import chordal_angle
 from .solver import SolveOptions, Trajectory, flange_poses, solve
 from .tolerances import Tolerances
 
-__all__ = ["CalibratedPath", "refine_trajectory"]
+__all__ = ["CalibratedPath", "RowRefiner", "refine_trajectory"]
 
 #: Every _STRIDE-th row of a regular run gets the corrected seed and a full refinement; the
 #: rows between take the interpolated correction as seed (one or two Newton steps).
@@ -362,3 +362,43 @@ def refine_trajectory(cal: Calibration, T: FloatArray, traj: Trajectory, tol: To
                   solve_seconds=traj.solve_seconds + dt, notes=notes)
     return CalibratedPath(new, nominal, not_refined, residual, mismatch, int(its.max(initial=0)),
                           dt, restarts)
+
+
+class RowRefiner:
+    """The calibrated step of `urik stream`: each nominal row refined on its branch on the
+    calibrated FK as it arrives, seeded by the nominal row plus the previous row's correction
+    (``q_cal - q_nom`` varies slowly along a path; the first row, or one after a row not
+    refined, by `calibrated.corrected_seed`). Factors and branch indices as in
+    `refine_trajectory`: the calibrated factors near the singular windows, the branch read
+    from their signs (the nominal index where a factor is within eps)."""
+
+    def __init__(self, cal: Calibration, eps) -> None:
+        self.cal = cal
+        self.eps = np.asarray(eps, dtype=float)
+        self._corr: FloatArray | None = None
+        self._sgn_a2 = -1.0 if cal.robot.a2 < 0 else 1.0
+
+    def step(self, T06: FloatArray, q_nom, ind, P) -> tuple[FloatArray, tuple[int, int, int],
+                                                           FloatArray, bool]:
+        """Flange pose (4, 4), the nominal row's joints, indices and factors -> (joints,
+        indices, factors, refined to 1e-12 m / 1e-12 rad)."""
+        cal = self.cal
+        qn = np.asarray(q_nom, dtype=float)
+        T = np.asarray(T06, dtype=float)[None]
+        if self._corr is None:
+            seed, _ = C.corrected_seed(cal, T, qn[None], np.array([ind[0]]),
+                                       np.array([ind[1]]), np.array([ind[2]]))
+        else:
+            seed = (qn + self._corr)[None]
+        qr, rm, rr, _ = C.refine(cal, T, seed, max_it=_MAX_IT)
+        ok = bool(rm[0] <= C.IK_TOL_M and rr[0] <= C.IK_TOL_RAD)
+        q = qn + wrap_to_pi(qr[0] - qn)
+        self._corr = q - qn if ok else None
+        Pc = np.asarray(P, dtype=float)
+        eps = self.eps
+        if np.any(np.abs(Pc) < np.maximum(4.0 * eps, _NEAR)):
+            Pc = C.factors(cal, q)
+        got = [np.sign(Pc[2]) * self._sgn_a2, np.sign(Pc[1]), np.sign(Pc[0])]
+        near = np.abs(Pc[[2, 1, 0]]) < eps[[2, 1, 0]]
+        out = tuple(int(ind[h]) if near[h] or got[h] == 0 else int(got[h]) for h in range(3))
+        return q, out, Pc, ok

@@ -469,6 +469,7 @@ def compare(
     angles: Annotated[str, typer.Option()] = "rad",
     plot: Annotated[bool, typer.Option("--plot")] = False,
     as_json: JsonOpt = False,
+    calibration: CalibrationOpt = None,
 ) -> None:
     """Solve one path with every strategy under the same tolerances and compare them."""
     from . import compare as cmp
@@ -478,7 +479,7 @@ def compare(
     req = SolveRequest(robot=robot, robot_file=robot_file, fc=fc,
                        start_indices=_indices(start_indices),
                        tool=_tool(tool), units=units,
-                       angles=angles)
+                       angles=angles, calibration=calibration)
     target = out or default_out_dir(path)
     result = cmp.compare_path(path, req, target, plot=plot)
     render.compare_table(_console(), result, as_json)
@@ -499,11 +500,13 @@ def stream(
     qdot_max: Annotated[str | None, typer.Option("--qdot-max", help="Max joint speed [rad/s], one or six values.")] = None,
     eps: Annotated[str | None, typer.Option("--eps", help="Override e1,e2,e3.")] = None,
     eps_wrist: Annotated[float | None, typer.Option("--eps-wrist", help="eps' (default 1e-9).")] = None,
+    calibration: CalibrationOpt = None,
 ) -> None:
     """Online Algorithm 1: poses on stdin (CSV, header first) -> joint rows on stdout."""
     from .stream import run_stream
 
-    run_stream(sys.stdin, sys.stdout, robot=_robot(robot, robot_file), fc=fc,
+    r = _robot(robot, robot_file)
+    run_stream(sys.stdin, sys.stdout, robot=r, fc=fc, calibration=_calibration(calibration, r),
                start_indices=_indices(start_indices),
                start_q=_floats(start_q, "--start-q", 6), tool=_tool(tool),
                units=units, angles=angles, select=select, history=history,

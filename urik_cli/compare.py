@@ -50,8 +50,9 @@ def _row(run) -> dict[str, Any]:
 
 def compare_path(path: str | Path, req: SolveRequest, out_dir: Path, *, plot: bool = False
                  ) -> dict[str, Any]:
-    """Solve ``path`` with switch, fixed and nearest (same robot, tolerances and start) and
-    write ``compare.json`` (and ``compare.png`` with ``plot``) into ``out_dir``."""
+    """Solve ``path`` with switch, fixed and nearest (same robot, tolerances and start, and
+    calibration: ``req.calibration``) and write ``compare.json`` (and ``compare.png`` with
+    ``plot``) into ``out_dir``."""
     path = Path(path)
     runs = {s: solve_path(path, replace(req, strategy=s)) for s in STRATEGIES}
     first = runs["switch"]
@@ -65,6 +66,13 @@ def compare_path(path: str | Path, req: SolveRequest, out_dir: Path, *, plot: bo
         "start_indices": first.report["start_indices"],
         "strategies": [_row(runs[s]) for s in STRATEGIES],
     }
+    cal = first.report.get("calibration")
+    if cal is not None:  # --calibration: every strategy's rows refined on the real arm
+        result["calibration"] = {k: cal[k] for k in ("source", "form", "sha256")}
+        for row, s in zip(result["strategies"], STRATEGIES, strict=True):
+            c = runs[s].report["calibration"]
+            row["not_refined"] = c["not_refined"]["count"]
+            row["nominal_tcp_error"] = c["nominal_tcp_error"]["position"]
     files: dict[Path, str | bytes] = {out_dir / "compare.json": report_json_text(result)}
     write_files(files)
     if plot:

@@ -291,7 +291,7 @@ class Streamer:
                  start_q: Iterable[float] | None = None, tool: Any = None, units: str = "m",
                  angles: str = "rad", select: str = "predicted", history: int = 2,
                  qdot_max: Any = None, eps: Any = None, eps_wrist: float | None = None,
-                 source: str = STDIN_NAME) -> None:
+                 source: str = STDIN_NAME, calibration: Any = None) -> None:
         from .paths import _check_options
 
         _check_options(units, angles, fc)
@@ -304,6 +304,11 @@ class Streamer:
         self.opts = SolveOptions(tol=tol, strategy="switch", select=select, history=history,
                                  start_indices=start_indices, start_q=sq)
         self.solver = OnlineSolver(robot, self.opts)
+        self._cal = None  # --calibration: every row refined on the real arm
+        if calibration is not None:
+            from .calibrated_path import RowRefiner
+
+            self._cal = RowRefiner(calibration, tol.eps)
         Tt = tool_matrix(None if tool is None else np.asarray(tool, dtype=float))
         self._tool = None if Tt is None else np.linalg.inv(Tt).tolist()
         self._scale = 1e-3 if units == "mm" else 1.0
@@ -463,6 +468,13 @@ class Streamer:
         else:
             m = _times_inverse_tool(R, px, py, pz, Ti)
         qw, ind, P, reason, fb = self.solver.step(m)
+        if self._cal is not None and reason == REASON_OK:
+            from .calibrated import REASON_NOT_REFINED
+
+            q, ind, Pc, ok = self._cal.step(_matrix(m), qw, ind, P)
+            qw, P = tuple(q.tolist()), tuple(Pc.tolist())
+            if not ok:  # reported as unreachable: the real arm does not reach it on this branch
+                reason = REASON_NOT_REFINED
         self.rows = n + 1
         return self._emit(n, t, qw, ind, P, reason, fb)
 
@@ -585,13 +597,14 @@ def _times_inverse_tool(R: list[float], px: float, py: float, pz: float,
 def run_stream(stdin: TextIO, stdout: TextIO, *, robot: Robot, fc: float,
                start_indices: tuple[int, int, int] | None, start_q: Iterable[float] | None,
                tool: Any, units: str, angles: str, select: str, history: int = 2,
-               qdot_max: Any = None, eps: Any = None, eps_wrist: float | None = None) -> None:
+               qdot_max: Any = None, eps: Any = None, eps_wrist: float | None = None,
+               calibration: Any = None) -> None:
     """`urik stream`: read CSV pose lines from ``stdin``, write the ``joints.csv`` header and one
     row per pose to ``stdout``, flushed per line. Raises `PathFileError` (exit 2) naming
     ``<stdin>:LINE, column NAME`` on a malformed line; rows already written stay written."""
     st = Streamer(robot=robot, fc=fc, start_indices=start_indices, start_q=start_q, tool=tool,
                   units=units, angles=angles, select=select, history=history,
-                  qdot_max=qdot_max, eps=eps, eps_wrist=eps_wrist)
+                  qdot_max=qdot_max, eps=eps, eps_wrist=eps_wrist, calibration=calibration)
     write, flush, readline = stdout.write, stdout.flush, stdin.readline
     feed = st.feed
     while True:
