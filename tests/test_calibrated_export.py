@@ -181,3 +181,23 @@ def test_compare_with_calibration_names_it_and_refines_every_strategy(solved, tm
         fk_err = row["max_fk_error"]  # measured with the calibrated FK
         assert row["not_refined"] == 0 and max(fk_err.values()) < 1e-9
         assert 1e-4 < row["nominal_tcp_error"] < 1e-2
+
+
+@pytest.mark.parametrize("spread", [1e-6, 1e-2, 0.3])
+def test_refine_one_is_refine_on_one_row(spread):
+    """The plain-float refinement (stream, short continuations) is `refine` row for row: the
+    same iterations, the same joints (to 1e-12), the same residuals, from close and far
+    seeds (Newton, and Levenberg-Marquardt after refused steps)."""
+    cal = Calibration(get_robot("ur3"), *(tuple(UR3[k]) for k in DELTA_KEYS))
+    rng = np.random.default_rng(7)
+    q = rng.uniform(-3.0, 3.0, (60, 6))
+    T = C.fk(cal, q)
+    seeds = q + rng.normal(size=q.shape) * spread
+    qa, ra, wa, ia = C.refine(cal, T, seeds)
+    k = C.chain_constants(cal)
+    for n in range(q.shape[0]):
+        qb, rb, wb, ib = C.refine_one(cal, T[n], seeds[n], consts=k)
+        assert ib == ia[n]
+        np.testing.assert_allclose(qb, qa[n], rtol=0, atol=1e-12)
+        assert abs(rb - ra[n]) <= 1e-13 and abs(wb - wa[n]) <= 1e-13
+    assert np.mean((ra <= 1e-12) & (wa <= 1e-12)) > 0.5

@@ -32,6 +32,8 @@ __all__ = [
     "classify",
     "pose_residual",
     "refine",
+    "refine_one",
+    "chain_constants",
     "corrected_seed",
     "ik",
     "factor_gradient_bounds",
@@ -320,6 +322,101 @@ def refine(cal: Calibration, T06: ArrayLike, q0: ArrayLike, tol_m: float = IK_TO
     if big.any():
         res_m[big], res_w[big] = pose_residual(cal, q[big], T06.reshape(-1, 4, 4)[big])
     return q, res_m, res_w, its
+
+
+def chain_constants(cal: Calibration) -> tuple[tuple[float, ...], ...]:
+    """The calibrated DH parameters as plain floats, per joint (theta, a, d, cos alpha,
+    sin alpha): what `refine_one` needs, computed once per arm."""
+    return tuple(zip(cal.theta.tolist(), cal.a.tolist(), cal.d.tolist(),
+                     [math.cos(v) for v in cal.alpha], [math.sin(v) for v in cal.alpha],
+                     strict=True))
+
+
+def _frames_one(k: tuple, q) -> tuple[list, list, list]:
+    """`fk_frames` of one joint vector in plain floats (no array overhead: ~10x faster for a
+    single row), ``k`` from `chain_constants`: axes Z[t], origins O[t] (t = 0..5) and the
+    flange columns (x, y, z, p)."""
+    X, Y, Z, p = [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, 0.0]
+    Zs, Os = [], []
+    for t in range(6):
+        Zs.append(Z)
+        Os.append(p)
+        th, a, d, ca, sa = k[t]
+        c, s = math.cos(q[t] + th), math.sin(q[t] + th)
+        Xn = [c * X[0] + s * Y[0], c * X[1] + s * Y[1], c * X[2] + s * Y[2]]
+        W = [c * Y[0] - s * X[0], c * Y[1] - s * X[1], c * Y[2] - s * X[2]]
+        p = [p[0] + a * Xn[0] + d * Z[0], p[1] + a * Xn[1] + d * Z[1],
+             p[2] + a * Xn[2] + d * Z[2]]
+        Y = [ca * W[0] + sa * Z[0], ca * W[1] + sa * Z[1], ca * W[2] + sa * Z[2]]
+        Z = [ca * Z[0] - sa * W[0], ca * Z[1] - sa * W[1], ca * Z[2] - sa * W[2]]
+        X = Xn
+    return Zs, Os, [X, Y, Z, p]
+
+
+def _cross3(a, b) -> list:
+    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+
+
+def _error_one(E: list, G: list) -> list:
+    """`_errors` of one row: goal columns G (x, y, z, p)."""
+    w = [0.0, 0.0, 0.0]
+    for c in range(3):
+        x = _cross3(E[c], G[c])
+        w[0] += x[0]
+        w[1] += x[1]
+        w[2] += x[2]
+    return [G[3][0] - E[3][0], G[3][1] - E[3][1], G[3][2] - E[3][2],
+            0.5 * w[0], 0.5 * w[1], 0.5 * w[2]]
+
+
+def refine_one(cal: Calibration, T06: ArrayLike, q0: ArrayLike, tol_m: float = IK_TOL_M,
+               tol_rad: float = IK_TOL_RAD, max_it: int = _MAX_IT, consts: tuple | None = None
+               ) -> tuple[FloatArray, float, float, int]:
+    """`refine` of one flange pose (4, 4) from one seed (6,): the same iteration (Newton,
+    Levenberg-Marquardt after a refused step) on plain floats, for `urik stream`'s rows as
+    they arrive (``consts``: `chain_constants` of ``cal``, computed once). Returns (q (6,),
+    position residual, orientation residual, iterations)."""
+    k = chain_constants(cal) if consts is None else consts
+    T = np.asarray(T06, dtype=float)
+    G = [T[:3, 0].tolist(), T[:3, 1].tolist(), T[:3, 2].tolist(), T[:3, 3].tolist()]
+    q = [float(v) for v in np.asarray(q0, dtype=float).reshape(6)]
+    mult, err_prev, q_prev, prev = 1.0, math.inf, q, None
+    its = 0
+    for it in range(max_it + 1):
+        Zs, Os, E = _frames_one(k, q)
+        e = _error_one(E, G)
+        err = sum(v * v for v in e)
+        if err >= err_prev:  # take the step back (its frames kept) and damp more
+            q = q_prev
+            mult *= 10.0
+            Zs, Os, E, e, err = prev
+        em = math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
+        ew = math.sqrt(e[3] * e[3] + e[4] * e[4] + e[5] * e[5])
+        if it == max_it or (em <= tol_m and ew <= tol_rad) or mult > 1e12:
+            break
+        J = np.empty((6, 6))
+        pE = E[3]
+        for t in range(6):
+            Z, o = Zs[t], Os[t]
+            J[:3, t] = _cross3(Z, [pE[0] - o[0], pE[1] - o[1], pE[2] - o[2]])
+            J[3:, t] = Z
+        ev = np.array(e)
+        if mult > 1.0:
+            A = J.T @ J
+            A += ((0.5 * err + _BIAS) * mult) * np.eye(6)
+            dq = np.linalg.solve(A, J.T @ ev)
+        else:
+            dq = np.linalg.solve(J, ev)
+        prev = (Zs, Os, E, e, err)
+        err_prev, q_prev = err, q
+        q = [a + b for a, b in zip(q, dq.tolist(), strict=True)]
+        its += 1
+        mult = max(mult * 0.5, 1.0)
+    qa = np.array(q)
+    if ew > 1e-6:  # e's rotation part is sin(angle) * axis: the angle where it is not small
+        dp, dr = pose_residual(cal, qa, T)
+        em, ew = float(dp), float(dr)
+    return qa, em, ew, its
 
 
 def _inv_rigid(T: FloatArray) -> FloatArray:

@@ -38,6 +38,8 @@ _LOOKAHEAD = 64
 _RESTARTS = 32
 #: Rows of a continuation computed at once (`_continue_block`).
 _BLOCK = 16
+#: Passes of `_continue_block` over at most this many rows run `calibrated.refine_one`.
+_FEW = 3
 
 FloatArray = NDArray[np.float64]
 
@@ -199,13 +201,21 @@ def _continue_block(cal: Calibration, T06: FloatArray, q: FloatArray, m0: int, K
     rm = np.empty(K)
     rr = np.empty(K)
     it = np.zeros(K, dtype=np.int8)
+    k = C.chain_constants(cal)
     acc = 0
     p = K  # rows refined in a pass: cut where refined estimates still fail (rows off tolerance)
     fresh = 0  # rows acc .. fresh - 1 have estimates from a refinement (not extrapolated)
     while acc < K:
         e = min(acc + p, K)
         seed = 2.0 * full[acc + 1:e + 1] - full[acc:e]
-        qr, a, b, c = C.refine(cal, T06[m0 + acc:m0 + e], seed, max_it=_MAX_IT)
+        if e - acc <= _FEW:  # a few rows: plain floats, no array overhead (the same iteration)
+            one = [C.refine_one(cal, T06[m0 + r], seed[r - acc], max_it=_MAX_IT, consts=k)
+                   for r in range(acc, e)]
+            qr = np.array([o[0] for o in one])
+            a, b = np.array([o[1] for o in one]), np.array([o[2] for o in one])
+            c = np.array([o[3] for o in one], dtype=np.int8)
+        else:
+            qr, a, b, c = C.refine(cal, T06[m0 + acc:m0 + e], seed, max_it=_MAX_IT)
         u = np.empty_like(qr)
         prev = full[acc + 1]
         for h in range(qr.shape[0]):
@@ -377,6 +387,7 @@ class RowRefiner:
         self.eps = np.asarray(eps, dtype=float)
         self._corr: FloatArray | None = None
         self._sgn_a2 = -1.0 if cal.robot.a2 < 0 else 1.0
+        self._k = C.chain_constants(cal)
 
     def step(self, T06: FloatArray, q_nom, ind, P) -> tuple[FloatArray, tuple[int, int, int],
                                                            FloatArray, bool]:
@@ -390,9 +401,9 @@ class RowRefiner:
                                        np.array([ind[1]]), np.array([ind[2]]))
         else:
             seed = (qn + self._corr)[None]
-        qr, rm, rr, _ = C.refine(cal, T, seed, max_it=_MAX_IT)
-        ok = bool(rm[0] <= C.IK_TOL_M and rr[0] <= C.IK_TOL_RAD)
-        q = qn + wrap_to_pi(qr[0] - qn)
+        qr, rm, rr, _ = C.refine_one(cal, T[0], seed[0], max_it=_MAX_IT, consts=self._k)
+        ok = bool(rm <= C.IK_TOL_M and rr <= C.IK_TOL_RAD)
+        q = qn + wrap_to_pi(qr - qn)
         self._corr = q - qn if ok else None
         Pc = np.asarray(P, dtype=float)
         eps = self.eps
