@@ -8,19 +8,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from conftest import run_cli
 
-from urik_cli.cli import main
 from urik_cli.jointfile import read_joint_file
 from urik_cli.ros2 import JOINT_NAMES, joint_trajectory, trajectory_yaml_text
 
 SAMPLES = Path(__file__).resolve().parents[1] / "samples"
 
 
-def _run(args, capsys):
-    with pytest.raises(SystemExit) as e:
-        main([str(a) for a in args])
-    out = capsys.readouterr()
-    return e.value.code, out.out, out.err
+_run = run_cli
 
 
 def _through_cdr(doc: dict):
@@ -100,3 +96,15 @@ def test_cli_export_ros2_refuses_what_export_urscript_refuses(tmp_path: Path, ca
     code, out, err = _run(["export-ros2", tmp_path / "joints.csv"], capsys)
     assert code == 1 and "error:" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "trajectory.yaml").exists()
+
+
+def test_cli_export_ros2_refuses_a_joint_file_its_report_does_not_bind(tmp_path, capsys):
+    code, _, _ = _run(["solve", SAMPLES / "wrist_arc.yaml", "--out", tmp_path, "-q"], capsys)
+    assert code == 0
+    jc = tmp_path / "joints.csv"
+    lines = jc.read_text().splitlines()
+    lines = lines[:800]  # cut: the report says 1001 rows and names the file's SHA-256
+    jc.write_text("\n".join(lines) + "\n")
+    code, _, err = _run(["export-ros2", jc, "-o", tmp_path / "t.yaml"], capsys)
+    assert code in (1, 2) and "error:" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "t.yaml").exists()
