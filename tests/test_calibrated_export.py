@@ -201,3 +201,21 @@ def test_refine_one_is_refine_on_one_row(spread):
         np.testing.assert_allclose(qb, qa[n], rtol=0, atol=1e-12)
         assert abs(rb - ra[n]) <= 1e-13 and abs(wb - wa[n]) <= 1e-13
     assert np.mean((ra <= 1e-12) & (wa <= 1e-12)) > 0.5
+
+
+def test_export_ros2_checks_the_calibration_as_export_urscript(solved, capsys):
+    out = solved / "cal" / "trajectory.yaml"
+    for extra, code in (([], 1), (["--calibration", str(solved / "other.conf")], 1),
+                        (["--calibration", str(UR3_CONF)], 0)):
+        if out.exists():
+            out.unlink()
+        try:
+            main(["export-ros2", str(solved / "cal" / "joints.csv"), "-o", str(out), *extra])
+            got = 0
+        except SystemExit as e:
+            got = e.code or 0
+        err = capsys.readouterr().err
+        assert got == code, err
+        assert out.exists() == (code == 0)
+        if code:
+            assert "calibration" in err and len(err.strip().splitlines()) == 1

@@ -137,6 +137,17 @@ def _calibration(path: Path | None, r):
     return read_calibration(path, r)
 
 
+def _export_calibration(path: Path | None, r, jf):
+    """--calibration of an exporter, read for ``--robot`` or else the report's robot."""
+    if path is None:
+        return None
+    from .jointfile import robot_from_report
+
+    if r is None and jf.report is not None:
+        r = robot_from_report(jf.report, str(jf.path.parent / "report.json"))
+    return _calibration(path, r if r is not None else _robot(None, None))
+
+
 # ---------------------------------------------------------------- robots
 @app.command()
 def robots(
@@ -397,16 +408,12 @@ def export_urscript(
     calibration: CalibrationOpt = None,
 ) -> None:
     """Write a URScript servoj program from joints.csv, refusing anything unsafe."""
-    from .jointfile import read_joint_file, robot_from_report
+    from .jointfile import read_joint_file
     from .urscript import ExportOptions, export_program, write_program
 
     r = _robot(robot, robot_file) if (robot or robot_file) else None
     jf = read_joint_file(joints)
-    cal = None
-    if calibration is not None:
-        rc = r if r is not None or jf.report is None else robot_from_report(
-            jf.report, str(joints.parent / "report.json"))
-        cal = _calibration(calibration, rc or _robot(None, None))
+    cal = _export_calibration(calibration, r, jf)
     opts = ExportOptions(robot=r, fc=fc, lookahead=lookahead, gain=gain,
                          approach_speed=approach_speed, approach_accel=approach_accel,
                          layout=layout, decimate=decimate, calibration=cal)
@@ -427,6 +434,7 @@ def export_ros2(
     robot: RobotOpt = None,
     robot_file: RobotFileOpt = None,
     decimate: Annotated[int, typer.Option(help="Keep every N-th sample (the controller splines between points).")] = 1,
+    calibration: CalibrationOpt = None,
 ) -> None:
     """Write a ROS 2 trajectory_msgs/msg/JointTrajectory (UR joint names, positions, velocities,
     time_from_start) from joints.csv, refusing what export-urscript refuses."""
@@ -436,7 +444,7 @@ def export_ros2(
 
     r = _robot(robot, robot_file) if (robot or robot_file) else None
     jf = read_joint_file(joints)
-    traj, text, warnings = build(jf, r, fc, decimate)
+    traj, text, warnings = build(jf, r, fc, decimate, _export_calibration(calibration, r, jf))
     console = _console(stderr=True)
     for w in warnings:
         console.print(f"[yellow]warning:[/] {w}")

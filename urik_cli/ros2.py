@@ -106,14 +106,16 @@ def trajectory_yaml_text(traj: Ros2Trajectory, comment: str = "") -> str:
 
 
 def export_ros2(jf: Any, robot: Any = None, fc: float | None = None,
-                decimate: int = 1) -> tuple[Ros2Trajectory, str, list[str]]:
+                decimate: int = 1, calibration: Any = None
+                ) -> tuple[Ros2Trajectory, str, list[str]]:
     """Check a joint file exactly as the URScript exporter does (`urscript.verify`: binding to
     its report, robot and f_c, steps within q̇max/f_c, accelerations within q̈max from rest to
-    rest, joint limits, nothing unreachable) and build its JointTrajectory.
+    rest, joint limits, nothing unreachable, the calibration the report names) and build its
+    JointTrajectory.
     Returns the message, its YAML text and the warnings. Raises ``SafetyError``/``OptionError``."""
     from .urscript import verify
 
-    r, f, notes = verify(jf, robot, fc)
+    r, f, notes = verify(jf, robot, fc, calibration)
     traj = joint_trajectory(jf.q, f, decimate)
     comment = (f"trajectory_msgs/msg/JointTrajectory written by urik from {jf.path.name}\n"
                f"robot {r.name}, {jf.n} samples at {f:g} Hz, {traj.n_points} points, "

@@ -334,13 +334,14 @@ def _resolve(jf: JointFile, opts: ExportOptions) -> tuple[Robot, float, list[str
     return robot, float(fc), []
 
 
-def verify(jf: JointFile, robot: Robot | None = None, fc: float | None = None
-           ) -> tuple[Robot, float, list[str]]:
+def verify(jf: JointFile, robot: Robot | None = None, fc: float | None = None,
+           calibration: Calibration | None = None) -> tuple[Robot, float, list[str]]:
     """The robot and fc a joint file is exported with, after every check that guards a
-    controller (`_resolve`, then `check_safe` with urik's own step margin, never the
-    report's). Shared by every exporter (URScript, ROS 2). Raises ``SafetyError`` /
-    ``OptionError``."""
+    controller (`_resolve`, `check_calibration`, then `check_safe` with urik's own step
+    margin, never the report's). Shared by every exporter (URScript, ROS 2). Raises
+    ``SafetyError`` / ``OptionError``."""
     r, f, notes = _resolve(jf, ExportOptions(robot=robot, fc=fc))
+    check_calibration(jf, calibration)
     check_safe(jf, r, f, STEP_MARGIN)
     return r, f, notes
 
