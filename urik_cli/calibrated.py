@@ -32,6 +32,8 @@ __all__ = [
     "classify",
     "pose_residual",
     "refine",
+    "refine_one",
+    "chain_constants",
     "corrected_seed",
     "ik",
     "factor_gradient_bounds",
@@ -49,6 +51,9 @@ REASON_NOT_REFINED = 4
 REASON_TEXT = dict(nom.REASON_TEXT)
 REASON_TEXT[REASON_NOT_REFINED] = ("calibrated: no solution on this branch within tolerance "
                                    "(a fold of the calibrated arm, det J = 0)")
+#: Rows computed at once by `fk_frames` and `refine` (long stacks by blocks: in cache, 2x
+#: faster than all rows at once).
+_CHUNK = 2048
 #: Damped-Newton iterations at most (converged rows stop after 2-4).
 _MAX_IT = 30
 #: Iterations at most from a clamped seed (a pose out of the nominal arm's reach).
@@ -66,33 +71,71 @@ def fk_frames(cal: Calibration, q: ArrayLike) -> tuple[FloatArray, FloatArray, F
     for joints (N, 6): axes ``Z`` (6, 3, N) and origins ``O`` (6, 3, N) of frames 0..5 (joint t
     turns about Z[t-1] through O[t-1]), and the flange pose ``E`` (3, 4, N) (columns x, y, z, p).
     Columns of the rotations, updated in place of a matrix product:
-    ``X' = c X + s Y, W = -s X + c Y, p' = p + a X' + d Z, Y' = ca W + sa Z, Z' = -sa W + ca Z``.
-    """
+    ``X' = c X + s Y, W = -s X + c Y, p' = p + a X' + d Z, Y' = ca W + sa Z, Z' = -sa W + ca Z``
+    (written into the outputs, few temporaries)."""
     q = np.asarray(q, dtype=float)
-    qt = q.T + cal.theta[:, None]  # (6, N)
     N = q.shape[0]
+    qt = q.T + cal.theta[:, None]  # (6, N)
+    c_all, s_all = np.cos(qt), np.sin(qt)
     a, d, al = cal.a, cal.d, cal.alpha
-    X = np.zeros((3, N))
-    Y = np.zeros((3, N))
-    Z = np.zeros((3, N))
-    X[0], Y[1], Z[2] = 1.0, 1.0, 1.0
-    p = np.zeros((3, N))
     Zs = np.empty((6, 3, N))
     Os = np.empty((6, 3, N))
-    c_all, s_all = np.cos(qt), np.sin(qt)
-    for t in range(6):
-        Zs[t], Os[t] = Z, p
+    E = np.empty((3, 4, N))
+    Zs[0] = 0.0
+    Zs[0, 2] = 1.0
+    Os[0] = 0.0
+    # joint 1 from the base frame (X, Y, Z the unit vectors, p = 0)
+    c, s = c_all[0], s_all[0]
+    ca, sa = math.cos(al[0]), math.sin(al[0])
+    X = np.empty((3, N))
+    Y = np.empty((3, N))
+    X[0], X[1], X[2] = c, s, 0.0
+    Y[0], Y[1], Y[2] = -ca * s, ca * c, sa
+    Z = Zs[1]
+    Z[0], Z[1], Z[2] = sa * s, -sa * c, ca
+    p = Os[1]
+    p[0], p[1], p[2] = a[0] * c, a[0] * s, d[0]
+    tmp = np.empty((3, N))
+    W = np.empty((3, N))
+    Xn = np.empty((3, N))
+    for t in range(1, 6):
         c, s = c_all[t], s_all[t]
         ca, sa = math.cos(al[t]), math.sin(al[t])
-        Xn = c * X + s * Y
-        W = c * Y - s * X
-        p = p + a[t] * Xn + d[t] * Z
-        Yn = ca * W + sa * Z
-        Z = ca * Z - sa * W
-        X, Y = Xn, Yn
-    E = np.empty((3, 4, N))
-    E[:, 0], E[:, 1], E[:, 2], E[:, 3] = X, Y, Z, p
+        np.multiply(X, c, out=Xn)
+        np.multiply(Y, s, out=tmp)
+        Xn += tmp
+        np.multiply(Y, c, out=W)
+        np.multiply(X, s, out=tmp)
+        W -= tmp
+        Zo, po = Zs[t], Os[t]
+        pn = Os[t + 1] if t < 5 else E[:, 3]
+        np.multiply(Xn, a[t], out=pn)
+        pn += po
+        if d[t] != 0.0:
+            np.multiply(Zo, d[t], out=tmp)
+            pn += tmp
+        Zn = Zs[t + 1] if t < 5 else E[:, 2]
+        np.multiply(Zo, ca, out=Zn)
+        np.multiply(W, sa, out=tmp)
+        Zn -= tmp
+        np.multiply(W, ca, out=Y)
+        np.multiply(Zo, sa, out=tmp)
+        Y += tmp
+        X, Xn = Xn, X
+    E[:, 0] = X
+    E[:, 1] = Y
     return Zs, Os, E
+
+
+def _flange(cal: Calibration, q: FloatArray) -> FloatArray:
+    """``fk_frames(cal, q)[2]`` (3, 4, N), by `_CHUNK` rows (in cache: about 2x faster)."""
+    N = q.shape[0]
+    if N <= _CHUNK:
+        return fk_frames(cal, q)[2]
+    E = np.empty((3, 4, N))
+    for i in range(0, N, _CHUNK):
+        E[..., i:i + _CHUNK] = fk_frames(cal, q[i:i + _CHUNK])[2]
+    return E
 
 
 def fk(cal: Calibration, q: ArrayLike, tool: ArrayLike | None = None) -> FloatArray:
@@ -100,7 +143,7 @@ def fk(cal: Calibration, q: ArrayLike, tool: ArrayLike | None = None) -> FloatAr
     tool offset, see `kinematics.tool_matrix`)."""
     q = np.asarray(q, dtype=float)
     lead = q.shape[:-1]
-    _, _, E = fk_frames(cal, q.reshape(-1, 6))
+    E = _flange(cal, q.reshape(-1, 6))
     T = np.zeros((E.shape[-1], 4, 4))
     T[:, :3, :] = np.moveaxis(E, -1, 0)
     T[:, 3, 3] = 1.0
@@ -210,8 +253,16 @@ def refine(cal: Calibration, T06: ArrayLike, q0: ArrayLike, tol_m: float = IK_TO
     row goes on with Levenberg-Marquardt, ``dq = (J^T J + m (0.5 |e|^2 + bias) I)^-1 J^T e``
     (Sugihara's damping, bounded where J loses rank), m raised tenfold at each refused step and
     lowered again after good ones. Rows stop once within tolerance (or m > 1e12: stuck).
-    The residuals returned are measured at the returned joints, never claimed."""
+    The residuals returned are measured at the returned joints, never claimed. Rows are
+    independent: long stacks go by `_CHUNK` rows."""
     T06 = np.asarray(T06, dtype=float)
+    M = T06.reshape(-1, 4, 4).shape[0]
+    if M > _CHUNK:
+        q0 = np.asarray(q0, dtype=float).reshape(-1, 6)
+        T06 = T06.reshape(-1, 4, 4)
+        parts = [refine(cal, T06[i:i + _CHUNK], q0[i:i + _CHUNK], tol_m, tol_rad, max_it)
+                 for i in range(0, M, _CHUNK)]
+        return tuple(np.concatenate([p[k] for p in parts]) for k in range(4))
     Tg_all = np.ascontiguousarray(np.moveaxis(T06.reshape(-1, 4, 4)[:, :3, :], 0, -1))
     q = np.array(q0, dtype=float, copy=True).reshape(-1, 6)
     M = q.shape[0]
@@ -271,6 +322,101 @@ def refine(cal: Calibration, T06: ArrayLike, q0: ArrayLike, tol_m: float = IK_TO
     if big.any():
         res_m[big], res_w[big] = pose_residual(cal, q[big], T06.reshape(-1, 4, 4)[big])
     return q, res_m, res_w, its
+
+
+def chain_constants(cal: Calibration) -> tuple[tuple[float, ...], ...]:
+    """The calibrated DH parameters as plain floats, per joint (theta, a, d, cos alpha,
+    sin alpha): what `refine_one` needs, computed once per arm."""
+    return tuple(zip(cal.theta.tolist(), cal.a.tolist(), cal.d.tolist(),
+                     [math.cos(v) for v in cal.alpha], [math.sin(v) for v in cal.alpha],
+                     strict=True))
+
+
+def _frames_one(k: tuple, q) -> tuple[list, list, list]:
+    """`fk_frames` of one joint vector in plain floats (no array overhead: ~10x faster for a
+    single row), ``k`` from `chain_constants`: axes Z[t], origins O[t] (t = 0..5) and the
+    flange columns (x, y, z, p)."""
+    X, Y, Z, p = [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, 0.0]
+    Zs, Os = [], []
+    for t in range(6):
+        Zs.append(Z)
+        Os.append(p)
+        th, a, d, ca, sa = k[t]
+        c, s = math.cos(q[t] + th), math.sin(q[t] + th)
+        Xn = [c * X[0] + s * Y[0], c * X[1] + s * Y[1], c * X[2] + s * Y[2]]
+        W = [c * Y[0] - s * X[0], c * Y[1] - s * X[1], c * Y[2] - s * X[2]]
+        p = [p[0] + a * Xn[0] + d * Z[0], p[1] + a * Xn[1] + d * Z[1],
+             p[2] + a * Xn[2] + d * Z[2]]
+        Y = [ca * W[0] + sa * Z[0], ca * W[1] + sa * Z[1], ca * W[2] + sa * Z[2]]
+        Z = [ca * Z[0] - sa * W[0], ca * Z[1] - sa * W[1], ca * Z[2] - sa * W[2]]
+        X = Xn
+    return Zs, Os, [X, Y, Z, p]
+
+
+def _cross3(a, b) -> list:
+    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+
+
+def _error_one(E: list, G: list) -> list:
+    """`_errors` of one row: goal columns G (x, y, z, p)."""
+    w = [0.0, 0.0, 0.0]
+    for c in range(3):
+        x = _cross3(E[c], G[c])
+        w[0] += x[0]
+        w[1] += x[1]
+        w[2] += x[2]
+    return [G[3][0] - E[3][0], G[3][1] - E[3][1], G[3][2] - E[3][2],
+            0.5 * w[0], 0.5 * w[1], 0.5 * w[2]]
+
+
+def refine_one(cal: Calibration, T06: ArrayLike, q0: ArrayLike, tol_m: float = IK_TOL_M,
+               tol_rad: float = IK_TOL_RAD, max_it: int = _MAX_IT, consts: tuple | None = None
+               ) -> tuple[FloatArray, float, float, int]:
+    """`refine` of one flange pose (4, 4) from one seed (6,): the same iteration (Newton,
+    Levenberg-Marquardt after a refused step) on plain floats, for `urik stream`'s rows as
+    they arrive (``consts``: `chain_constants` of ``cal``, computed once). Returns (q (6,),
+    position residual, orientation residual, iterations)."""
+    k = chain_constants(cal) if consts is None else consts
+    T = np.asarray(T06, dtype=float)
+    G = [T[:3, 0].tolist(), T[:3, 1].tolist(), T[:3, 2].tolist(), T[:3, 3].tolist()]
+    q = [float(v) for v in np.asarray(q0, dtype=float).reshape(6)]
+    mult, err_prev, q_prev, prev = 1.0, math.inf, q, None
+    its = 0
+    for it in range(max_it + 1):
+        Zs, Os, E = _frames_one(k, q)
+        e = _error_one(E, G)
+        err = sum(v * v for v in e)
+        if err >= err_prev:  # take the step back (its frames kept) and damp more
+            q = q_prev
+            mult *= 10.0
+            Zs, Os, E, e, err = prev
+        em = math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
+        ew = math.sqrt(e[3] * e[3] + e[4] * e[4] + e[5] * e[5])
+        if it == max_it or (em <= tol_m and ew <= tol_rad) or mult > 1e12:
+            break
+        J = np.empty((6, 6))
+        pE = E[3]
+        for t in range(6):
+            Z, o = Zs[t], Os[t]
+            J[:3, t] = _cross3(Z, [pE[0] - o[0], pE[1] - o[1], pE[2] - o[2]])
+            J[3:, t] = Z
+        ev = np.array(e)
+        if mult > 1.0:
+            A = J.T @ J
+            A += ((0.5 * err + _BIAS) * mult) * np.eye(6)
+            dq = np.linalg.solve(A, J.T @ ev)
+        else:
+            dq = np.linalg.solve(J, ev)
+        prev = (Zs, Os, E, e, err)
+        err_prev, q_prev = err, q
+        q = [a + b for a, b in zip(q, dq.tolist(), strict=True)]
+        its += 1
+        mult = max(mult * 0.5, 1.0)
+    qa = np.array(q)
+    if ew > 1e-6:  # e's rotation part is sin(angle) * axis: the angle where it is not small
+        dp, dr = pose_residual(cal, qa, T)
+        em, ew = float(dp), float(dr)
+    return qa, em, ew, its
 
 
 def _inv_rigid(T: FloatArray) -> FloatArray:
@@ -409,7 +555,7 @@ def epsilon(cal: Calibration, fc: float = 500.0, qdot_max: ArrayLike | None = No
 def fk_components(cal: Calibration, q: ArrayLike, tool: ArrayLike | None = None) -> FloatArray:
     """`fk` as the entries (3, 4, N) of the top rows of T06 (or ``T06 @ tool``), the layout of
     `kinematics.fk_components`, for joints (N, 6)."""
-    _, _, E = fk_frames(cal, np.asarray(q, dtype=float).reshape(-1, 6))
+    E = _flange(cal, np.asarray(q, dtype=float).reshape(-1, 6))
     Tt = nom.tool_matrix(tool)
     if Tt is None:
         return E

@@ -17,7 +17,7 @@ from .rotations import chordal_angle
 from .solver import SolveOptions, Trajectory, flange_poses, solve
 from .tolerances import Tolerances
 
-__all__ = ["CalibratedPath", "refine_trajectory"]
+__all__ = ["CalibratedPath", "RowRefiner", "refine_trajectory"]
 
 #: Every _STRIDE-th row of a regular run gets the corrected seed and a full refinement; the
 #: rows between take the interpolated correction as seed (one or two Newton steps).
@@ -36,6 +36,10 @@ _SETTLE = 8
 _LOOKAHEAD = 64
 #: Restarts of Algorithm 1 at most (a path crossing many singular sets).
 _RESTARTS = 32
+#: Rows of a continuation computed at once (`_continue_block`).
+_BLOCK = 16
+#: Passes of `_continue_block` over at most this many rows run `calibrated.refine_one`.
+_FEW = 3
 
 FloatArray = NDArray[np.float64]
 
@@ -91,6 +95,29 @@ def _max_at(x: FloatArray, mask: NDArray[np.bool_]) -> tuple[float, int | None]:
     return float(v[n]), n
 
 
+def _drop_reproduced(cal: Calibration, T06: FloatArray, q: FloatArray, ok: NDArray[np.bool_],
+                     rows: NDArray[np.intp]) -> NDArray[np.intp]:
+    """Trouble rows (of `_repair_once`) without those a continuation would leave as they are:
+    row r, refined from ``2 q[r-1] - q[r-2]`` (the continuation's seed), and row r + 1 from
+    ``2 q[r] - q[r-1]``, both land within 1e-9 rad of the row-wise solution, which is within
+    tolerance there (a step over the bound that the calibrated arm itself needs: the
+    continuation would rejoin at r + 1 with nothing changed; `report.analyse` reports the
+    step). One vectorised refinement for all of them instead of one per row."""
+    N = q.shape[0]
+    cand = rows[(rows >= 2) & (rows < N - 1)]
+    if cand.size == 0:
+        return rows
+    cand = cand[ok[cand - 1] & ok[cand - 2] & ok[cand] & ok[cand + 1]]
+    if cand.size == 0:
+        return rows
+    at = np.concatenate([cand, cand + 1])
+    seed = 2.0 * q[at - 1] - q[at - 2]
+    qr, rm, rr, _ = C.refine(cal, T06[at], seed, max_it=_MAX_IT)
+    same = (rm <= C.IK_TOL_M) & (rr <= C.IK_TOL_RAD) & (np.abs(qr - q[at]).max(axis=1) < 1e-9)
+    drop = same[:cand.size] & same[cand.size:]
+    return np.setdiff1d(rows, cand[drop], assume_unique=True)
+
+
 def _repair_once(cal: Calibration, T06: FloatArray, q: FloatArray, res_m: FloatArray,
                  res_r: FloatArray, its: NDArray[np.int8], tol: Tolerances, start: int
                  ) -> tuple[int, bool] | None:
@@ -115,7 +142,7 @@ def _repair_once(cal: Calibration, T06: FloatArray, q: FloatArray, res_m: FloatA
     else:
         bad[1:] = np.any(np.abs(q[1:] - q[:-1]) > bound, axis=1)
     bad |= ~ok[a:]
-    rows = np.flatnonzero(bad) + a
+    rows = _drop_reproduced(cal, T06, q, ok, np.flatnonzero(bad) + a)
     while rows.size:
         n = int(rows[0])
         # the two rows before ``a`` are settled (a continuation's last ones): usable
@@ -128,28 +155,83 @@ def _repair_once(cal: Calibration, T06: FloatArray, q: FloatArray, res_m: FloatA
         return None
     last = int(rows[0])
     good_run = 0
+    clear = np.maximum(2.0 * eps, _CLEAR)  # clear of the calibrated and nominal windows
     m = n
     while m < N:
-        seed = 2.0 * q[m - 1] - q[m - 2]
-        qm, rm, rr, it = C.refine(cal, T06[m:m + 1], seed[None], max_it=_MAX_IT)
-        rejoin = m > last and ok[m] and np.abs(qm[0] - q[m]).max() < 1e-9
-        q[m] = q[m - 1] + wrap_to_pi(qm[0] - q[m - 1])
-        res_m[m], res_r[m], its[m] = rm[0], rr[0], it[0]
-        ok[m] = (rm[0] <= C.IK_TOL_M) & (rr[0] <= C.IK_TOL_RAD)
-        if rejoin:
-            return m, True
-        clear = np.maximum(2.0 * eps, _CLEAR)  # clear of the calibrated and nominal windows
-        if ok[m] and m > last and np.all(np.abs(nominal_factors(cal.robot, q[m])) >= clear) \
-                and np.all(np.abs(C.factors(cal, q[m])) >= clear):
-            good_run += 1
-        else:
-            good_run = 0
-            if not ok[m]:
-                last = m
-        if good_run >= _SETTLE:
-            return m, False
-        m += 1
+        raw, unw, rm, rr, it = _continue_block(cal, T06, q, m, _BLOCK)
+        K = raw.shape[0]
+        conv = (rm <= C.IK_TOL_M) & (rr <= C.IK_TOL_RAD)
+        calm = np.all(np.abs(nominal_factors(cal.robot, unw)) >= clear, axis=1) \
+            & np.all(np.abs(C.factors(cal, unw)) >= clear, axis=1)
+        for b in range(K):
+            rejoin = m > last and ok[m] and np.abs(raw[b] - q[m]).max() < 1e-9
+            q[m] = unw[b]
+            res_m[m], res_r[m], its[m] = rm[b], rr[b], it[b]
+            ok[m] = conv[b]
+            if rejoin:
+                return m, True
+            if ok[m] and m > last and calm[b]:
+                good_run += 1
+            else:
+                good_run = 0
+                if not ok[m]:
+                    last = m
+            if good_run >= _SETTLE:
+                return m, False
+            m += 1
     return N - 1, False
+
+
+def _continue_block(cal: Calibration, T06: FloatArray, q: FloatArray, m0: int, K: int
+                    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, NDArray[np.int8]]:
+    """Rows m0 .. m0 + K - 1 of the row-by-row continuation of `_repair_once` (row m refined
+    from ``2 q[m-1] - q[m-2]``, then unwrapped to ``q[m-1] + wrap(q_m - q[m-1])``), computed
+    a block at a time: the rows not yet settled are refined at once from seeds built of the
+    current estimates (at first the linear extrapolation of q[m0-2], q[m0-1]); the first of
+    them is then exact, and each next one too as long as the estimates its seed was built of
+    came back within 1e-9 rad (the same seed to 1e-9: the same root). At least one row per
+    pass; a smooth stretch settles in two or three. Returns the refined joints as refined
+    and unwrapped, the residuals and the iterations, (K', ...) with K' = min(K, N - m0)."""
+    N = q.shape[0]
+    K = min(K, N - m0)
+    full = np.empty((K + 2, 6))  # q[m0-2], q[m0-1], then the rows' current estimates
+    full[:2] = q[m0 - 2:m0]
+    full[2:] = q[m0 - 1] + np.arange(1, K + 1)[:, None] * (q[m0 - 1] - q[m0 - 2])
+    raw = np.empty((K, 6))
+    rm = np.empty(K)
+    rr = np.empty(K)
+    it = np.zeros(K, dtype=np.int8)
+    k = C.chain_constants(cal)
+    acc = 0
+    p = K  # rows refined in a pass: cut where refined estimates still fail (rows off tolerance)
+    fresh = 0  # rows acc .. fresh - 1 have estimates from a refinement (not extrapolated)
+    while acc < K:
+        e = min(acc + p, K)
+        seed = 2.0 * full[acc + 1:e + 1] - full[acc:e]
+        if e - acc <= _FEW:  # a few rows: plain floats, no array overhead (the same iteration)
+            one = [C.refine_one(cal, T06[m0 + r], seed[r - acc], max_it=_MAX_IT, consts=k)
+                   for r in range(acc, e)]
+            qr = np.array([o[0] for o in one])
+            a, b = np.array([o[1] for o in one]), np.array([o[2] for o in one])
+            c = np.array([o[3] for o in one], dtype=np.int8)
+        else:
+            qr, a, b, c = C.refine(cal, T06[m0 + acc:m0 + e], seed, max_it=_MAX_IT)
+        u = np.empty_like(qr)
+        prev = full[acc + 1]
+        for h in range(qr.shape[0]):
+            prev = u[h] = prev + wrap_to_pi(qr[h] - prev)
+        agree = np.abs(u[:-1] - full[acc + 2:e + 1]).max(axis=1) < 1e-9
+        n_new = 1 + int(np.argmin(agree)) if not agree.all() else qr.shape[0]
+        sl = slice(acc, acc + n_new)
+        raw[sl], rm[sl], rr[sl], it[sl] = qr[:n_new], a[:n_new], b[:n_new], c[:n_new]
+        full[acc + 2:e + 2] = u  # settled rows, and better estimates for the others
+        if n_new == qr.shape[0]:
+            p = min(2 * p, K)
+        elif e <= fresh:
+            p = max(2, 2 * n_new)
+        fresh = max(fresh, e)
+        acc += n_new
+    return raw, full[2:], rm, rr, it
 
 
 def _rowwise(cal: Calibration, T06: FloatArray, traj: Trajectory, eps: FloatArray
@@ -290,3 +372,44 @@ def refine_trajectory(cal: Calibration, T: FloatArray, traj: Trajectory, tol: To
                   solve_seconds=traj.solve_seconds + dt, notes=notes)
     return CalibratedPath(new, nominal, not_refined, residual, mismatch, int(its.max(initial=0)),
                           dt, restarts)
+
+
+class RowRefiner:
+    """The calibrated step of `urik stream`: each nominal row refined on its branch on the
+    calibrated FK as it arrives, seeded by the nominal row plus the previous row's correction
+    (``q_cal - q_nom`` varies slowly along a path; the first row, or one after a row not
+    refined, by `calibrated.corrected_seed`). Factors and branch indices as in
+    `refine_trajectory`: the calibrated factors near the singular windows, the branch read
+    from their signs (the nominal index where a factor is within eps)."""
+
+    def __init__(self, cal: Calibration, eps) -> None:
+        self.cal = cal
+        self.eps = np.asarray(eps, dtype=float)
+        self._corr: FloatArray | None = None
+        self._sgn_a2 = -1.0 if cal.robot.a2 < 0 else 1.0
+        self._k = C.chain_constants(cal)
+
+    def step(self, T06: FloatArray, q_nom, ind, P) -> tuple[FloatArray, tuple[int, int, int],
+                                                           FloatArray, bool]:
+        """Flange pose (4, 4), the nominal row's joints, indices and factors -> (joints,
+        indices, factors, refined to 1e-12 m / 1e-12 rad)."""
+        cal = self.cal
+        qn = np.asarray(q_nom, dtype=float)
+        T = np.asarray(T06, dtype=float)[None]
+        if self._corr is None:
+            seed, _ = C.corrected_seed(cal, T, qn[None], np.array([ind[0]]),
+                                       np.array([ind[1]]), np.array([ind[2]]))
+        else:
+            seed = (qn + self._corr)[None]
+        qr, rm, rr, _ = C.refine_one(cal, T[0], seed[0], max_it=_MAX_IT, consts=self._k)
+        ok = bool(rm <= C.IK_TOL_M and rr <= C.IK_TOL_RAD)
+        q = qn + wrap_to_pi(qr - qn)
+        self._corr = q - qn if ok else None
+        Pc = np.asarray(P, dtype=float)
+        eps = self.eps
+        if np.any(np.abs(Pc) < np.maximum(4.0 * eps, _NEAR)):
+            Pc = C.factors(cal, q)
+        got = [np.sign(Pc[2]) * self._sgn_a2, np.sign(Pc[1]), np.sign(Pc[0])]
+        near = np.abs(Pc[[2, 1, 0]]) < eps[[2, 1, 0]]
+        out = tuple(int(ind[h]) if near[h] or got[h] == 0 else int(got[h]) for h in range(3))
+        return q, out, Pc, ok

@@ -158,6 +158,17 @@ def _calibration(path: Path | None, r):
     return read_calibration(path, r)
 
 
+def _export_calibration(path: Path | None, r, jf):
+    """--calibration of an exporter, read for ``--robot`` or else the report's robot."""
+    if path is None:
+        return None
+    from .jointfile import robot_from_report
+
+    if r is None and jf.report is not None:
+        r = robot_from_report(jf.report, str(jf.path.parent / "report.json"))
+    return _calibration(path, r if r is not None else _robot(None, None))
+
+
 # ---------------------------------------------------------------- robots
 @app.command()
 def robots(
@@ -464,6 +475,7 @@ def export_urscript(
     decimate: Annotated[int, typer.Option(help="Keep every N-th sample.")] = 1,
     approach_speed: Annotated[float, typer.Option(help="movej speed to the first configuration [rad/s].")] = 0.5,
     approach_accel: Annotated[float, typer.Option(help="movej acceleration [rad/s^2].")] = 0.5,
+    calibration: CalibrationOpt = None,
 ) -> None:
     """Write a URScript servoj program from joints.csv, refusing anything unsafe."""
     from .jointfile import read_joint_file
@@ -486,9 +498,10 @@ def export_urscript(
         else:
             with reading(joints.parent):
                 jf = read_joint_file(joints)
+        cal = _export_calibration(calibration, r, jf)
         opts = ExportOptions(robot=r, fc=fc, lookahead=lookahead, gain=gain,
                              approach_speed=approach_speed, approach_accel=approach_accel,
-                             layout=layout, decimate=decimate)
+                             layout=layout, decimate=decimate, calibration=cal)
         res = export_program(jf, opts)
         console = _console()
         for w in res.warnings:
@@ -507,6 +520,7 @@ def export_ros2(
     robot: RobotOpt = None,
     robot_file: RobotFileOpt = None,
     decimate: Annotated[int, typer.Option(help="Keep every N-th sample (the controller splines between points).")] = 1,
+    calibration: CalibrationOpt = None,
 ) -> None:
     """Write a ROS 2 trajectory_msgs/msg/JointTrajectory (UR joint names, positions, velocities,
     time_from_start) from joints.csv, refusing what export-urscript refuses.
@@ -531,7 +545,8 @@ def export_ros2(
         else:
             with reading(joints.parent):
                 jf = read_joint_file(joints)
-        traj, text, warnings = build(jf, r, fc, decimate)
+        traj, text, warnings = build(jf, r, fc, decimate,
+                                     _export_calibration(calibration, r, jf))
         for w in warnings:
             _console(stderr=True).print(f"warning: {w}", markup=False)
         out.write(target.name, text)
@@ -584,6 +599,7 @@ def compare(
     angles: Annotated[str, typer.Option()] = "rad",
     plot: Annotated[bool, typer.Option("--plot")] = False,
     as_json: JsonOpt = False,
+    calibration: CalibrationOpt = None,
 ) -> None:
     """Solve one path with every strategy under the same tolerances and compare them."""
     from . import compare as cmp
@@ -593,7 +609,7 @@ def compare(
     req = SolveRequest(robot=robot, robot_file=robot_file, fc=fc,
                        start_indices=_indices(start_indices),
                        tool=_tool(tool, units, angles), units=units,
-                       angles=angles)
+                       angles=angles, calibration=calibration)
     target = out or default_out_dir(path)
     result = cmp.compare_path(path, req, target, plot=plot)
     render.compare_table(_console(), result, as_json)
@@ -614,6 +630,7 @@ def stream(
     qdot_max: Annotated[str | None, typer.Option("--qdot-max", help="Max joint speed [rad/s], one or six values.")] = None,
     eps: Annotated[str | None, typer.Option("--eps", help="Override e1,e2,e3.")] = None,
     eps_wrist: Annotated[float | None, typer.Option("--eps-wrist", help="eps' (default 1e-9).")] = None,
+    calibration: CalibrationOpt = None,
 ) -> None:
     """Online Algorithm 1: poses on stdin (CSV, header first) -> joint rows on stdout."""
     from .pipeline import check_start
@@ -623,7 +640,7 @@ def stream(
     check_start(r, si, sq)
     try:
         _stream_rows(r, si, sq, fc, tool, units, angles, select, history, qdot_max, eps,
-                     eps_wrist)
+                     eps_wrist, _calibration(calibration, r))
     except BrokenPipeError:  # the reader went away (`urik stream | head`): stop quietly
         import os
 
@@ -633,10 +650,10 @@ def stream(
 
 
 def _stream_rows(r, si, sq, fc, tool, units, angles, select, history, qdot_max, eps,
-                 eps_wrist) -> None:
+                 eps_wrist, cal=None) -> None:
     from .stream import run_stream
 
-    run_stream(_StdinLines(sys.stdin), sys.stdout, robot=r, fc=fc,
+    run_stream(_StdinLines(sys.stdin), sys.stdout, robot=r, fc=fc, calibration=cal,
                start_indices=si, start_q=sq, tool=_tool(tool, units, angles),
                units=units, angles=angles, select=select, history=history,
                qdot_max=_floats(qdot_max, "--qdot-max", (1, 6), "3.1416", bound=math.inf),
