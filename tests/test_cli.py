@@ -332,3 +332,32 @@ def test_solve_summary_fits_80_columns_and_warnings_go_to_stderr(capsys, monkeyp
     assert lines[-1].startswith("OK ")  # the verdict: one line, for grep, however long
     assert max(len(line) for line in lines[:-1]) <= 80 and "…" not in out
     assert "warning:" not in out and "warning:" in err  # ignored column, sampling mismatch
+
+
+def test_solve_json_is_one_document_and_quiet_batch_prints_verdicts_only(tmp_path, capsys):
+    a, b = SAMPLES / "wrist_arc.yaml", SAMPLES / "peg_in_hole.csv"
+    code, out, err = run(["solve", a, b, "-o", tmp_path / "j", "--json"], capsys)
+    assert code == 0
+    doc = json.loads(out)  # the whole of stdout
+    assert doc["exit_code"] == 0 and [r["source"] for r in doc["runs"]] == [str(a), str(b)]
+    assert all(r["ok"] and r["exit_code"] == 0 for r in doc["runs"])
+    assert doc["runs"][0]["end_indices"] == [1, -1, 1]
+    code, out, _ = run(["solve", a, b, "-o", tmp_path / "q", "-q"], capsys)
+    assert code == 0 and [ln[:3] for ln in out.splitlines()] == ["OK ", "OK "]
+
+
+def test_plot_without_matplotlib_is_refused_before_anything_is_written(tmp_path, capsys,
+                                                                      monkeypatch):
+    import builtins
+
+    real = builtins.__import__
+
+    def no_mpl(name, *args, **kw):
+        if name == "matplotlib" or name.startswith("matplotlib."):
+            raise ImportError("no matplotlib here")
+        return real(name, *args, **kw)
+
+    monkeypatch.setattr(builtins, "__import__", no_mpl)
+    code, out, err = run(["solve", SAMPLES / "wrist_arc.yaml", "-o", tmp_path / "o", "--plot"],
+                         capsys)
+    assert code == 2 and "urik[plot]" in err and not (tmp_path / "o").exists()

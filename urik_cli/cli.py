@@ -133,9 +133,15 @@ def _robot(name: str | None, robot_file: Path | None):
     return resolve_robot(name, robot_file)[0]
 
 
-def _console(stderr: bool = False):
+def _console(stderr: bool = False, discard: bool = False):
+    """A rich console on stdout (results), on stderr (warnings, progress), or discarding
+    (--json: nothing but the JSON document on stdout)."""
+    import io
+
     from rich.console import Console
 
+    if discard:
+        return Console(file=io.StringIO(), highlight=False, soft_wrap=True)
     return Console(stderr=stderr, highlight=False, soft_wrap=True)
 
 
@@ -329,6 +335,7 @@ def solve(
     urscript: Annotated[bool, typer.Option("--urscript", help="Also write program.script.")] = False,
     plot: Annotated[bool, typer.Option("--plot", help="Also write PNG figures.")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Only the verdict line.")] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="One JSON document on stdout (per input: source, folder, exit code, ok, violations, start/end indices); nothing else on stdout.")] = False,
     calibration: CalibrationOpt = None,
     retime: Annotated[str | None, typer.Option("--retime", help="Retime within the joint speed and acceleration limits: requested (never faster than requested; the default when the flag is given bare) or optimal (fastest).")] = None,
     max_deviation: Annotated[float | None, typer.Option("--max-deviation", help="Replace a pose out of reach by at most D (metres; mm with --units mm) with the nearest reachable one of the same orientation.")] = None,
@@ -354,15 +361,25 @@ def solve(
         retime=retime, max_deviation=max_deviation,
     )
     _distinct_targets(paths, out)
-    console = _console()
+    if plot:  # before anything is solved or written: the figures need matplotlib
+        try:
+            import matplotlib  # noqa: F401
+        except ImportError:
+            raise OptionError("--plot needs matplotlib, which is not installed",
+                              fix="pip install 'urik[plot]', or solve without --plot") from None
+    console = _console(discard=as_json)
     worst = 0
-    summary = []
+    summary: list = []
     stages = 4 + urscript + plot
-    with render.progress(console, stages * len(paths), "urik solve", not quiet) as step:
+    with render.progress(_console(stderr=True), stages * len(paths), "urik solve",
+                         not (quiet or as_json)) as step:
         for p in paths:
-            code = _solve_one(p, paths, out, req, urscript, plot, quiet, console, step, summary)
+            code = _solve_one(p, paths, out, req, urscript, plot, quiet or as_json, console,
+                              step, summary)
             worst = max(worst, code)
-    if len(paths) > 1:
+    if as_json:
+        render.solve_json(summary, worst)
+    elif len(paths) > 1 and not quiet:
         render.batch_summary(console, summary)
     raise typer.Exit(worst)
 
@@ -402,13 +419,13 @@ def _solve_one(p: Path, paths: list[Path], out: Path | None, req, urscript: bool
         if refused is not None:
             raise refused
         summary.append((str(p), run.exit_code, run.report["steps"], target,
-                        run.analysis.violations))
+                        run.analysis.violations, run.report))
         return run.exit_code
     except UrikError as e:
         if len(paths) == 1:
             raise
         _error_line(e)
-        summary.append((str(p), e.exit_code, 0, target, [e.render()]))
+        summary.append((str(p), e.exit_code, 0, target, [e.render()], None))
         return e.exit_code
 
 

@@ -286,11 +286,25 @@ def verdict(console: Console, run, out: Path) -> None:
                       + f" -> {escape(str(out))}")
 
 
+def solve_json(rows: list, worst: int) -> None:
+    """`urik solve --json`: one document, one entry per input."""
+    runs = []
+    for f, code, n, out, probs, rep in rows:
+        entry: dict[str, Any] = {"source": f, "out": str(out), "exit_code": code, "steps": n,
+                                 "ok": bool(rep["ok"]) if rep else False,
+                                 "violations" if rep else "error": probs if rep else probs[0]}
+        if rep:
+            entry.update(start_indices=rep["start_indices"], end_indices=rep["end_indices"],
+                         counts=rep["counts"], warnings=rep["warnings"])
+        runs.append(entry)
+    _json({"exit_code": worst, "runs": runs})
+
+
 def batch_summary(console: Console, rows: list) -> None:
     t = _table("Batch summary")
     for c in ("file", "exit", "poses", "output", "problems"):
         _col(t, c, right=c in ("exit", "poses"))
-    for f, code, n, out, probs in rows:
+    for f, code, n, out, probs, _ in rows:
         t.add_row(escape(f), str(code), str(n), escape(str(out)), escape("; ".join(probs)))
     _show(console, t)
 
