@@ -243,7 +243,11 @@ def test_batch_keeps_going_and_exits_with_the_worst(tmp_path, capsys):
     assert (tmp_path / "b/wrist_arc/joints.csv").is_file()
     assert (tmp_path / "b/pick_and_place/joints.csv").is_file()
     assert not (tmp_path / "b/bad").exists()
-    assert "Batch summary" in out
+    assert "Batch summary" not in out  # -q: the verdict lines only
+    assert sum(ln.startswith(("OK ", "VIOLATIONS ")) for ln in out.splitlines()) == 2
+    code, out, _ = run(["solve", SAMPLES / "wrist_arc.yaml", bad, "--out", tmp_path / "c"],
+                       capsys)
+    assert code == 2 and "Batch summary" in out
     assert load_path(SAMPLES / "wrist_arc.csv").T.shape[0] == 1001
 
 
