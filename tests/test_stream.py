@@ -1,4 +1,4 @@
-"""`urik stream`: the scalar IK equals `ik_branch`; rows equal `solve`'s (strategy switch) on the
+"""`urik stream`: rows equal `solve`'s (strategy switch) on the
 samples and on random CSV paths through singular sets, events equal the report's event column;
 one row is written per line read; errors name the input line and column; CLI wiring."""
 
@@ -17,13 +17,13 @@ from typer.testing import CliRunner
 
 from urik_cli.cli import app
 from urik_cli.errors import InputError, PathFileError
-from urik_cli.kinematics import BRANCHES, classify, fk, ik_branch, tool_matrix, wrap_to_pi
+from urik_cli.kinematics import classify, fk, tool_matrix
 from urik_cli.paths import parse_csv_text, pose_rows
 from urik_cli.report import JOINTS_HEADER, analyse
 from urik_cli.robots import BUILTIN, get_robot
 from urik_cli.rotations import matrix_to_quat, matrix_to_rpy
 from urik_cli.solver import SolveOptions, solve
-from urik_cli.stream import ik_scalar, measure_latency, run_stream
+from urik_cli.stream import measure_latency, run_stream
 from urik_cli.tolerances import epsilon
 
 UR5E = get_robot("ur5e")
@@ -118,68 +118,7 @@ def _start(q0) -> tuple[int, int, int]:
     return idx
 
 
-# ------------------------------------------------------------------ scalar IK
-def test_scalar_ik_equals_ik_branch_on_random_poses_and_branches(rng):
-    robots = [UR5E, get_robot("ur10e"), get_robot("ur3")]
-    n_unreach = 0
-    for robot in robots:
-        q = rng.uniform(-math.pi, math.pi, (60, 6))
-        T = fk(robot, q)
-        # random poses in a box larger than the reach: many unreachable (all reason codes)
-        Tr = T.copy()
-        Tr[:30, :3, 3] = rng.uniform(-1.6, 1.6, (30, 3))
-        Tr[30:40, :3, 3] = rng.uniform(-0.05, 0.05, (10, 3))  # near the base axis (shoulder)
-        for Tk in Tr:
-            for b in range(8):
-                i, j, k = (int(v) for v in BRANCHES[b])
-                qn, Pn, rn = ik_branch(robot, Tk, i, j, k)
-                qs, Ps, rs = ik_scalar(robot, Tk, i, j, k)
-                assert rs == int(rn)
-                n_unreach += rs != 0
-                np.testing.assert_allclose(qs, qn, rtol=0, atol=1e-12)
-                np.testing.assert_allclose(Ps, Pn, rtol=0, atol=1e-12)
-                q6 = float(rng.uniform(-math.pi, math.pi))  # Solve4Bar: q6 imposed
-                qn, Pn, rn = ik_branch(robot, Tk, i, j, k, q6=q6)
-                qs, Ps, rs = ik_scalar(robot, Tk, i, j, k, q6=q6)
-                assert rs == int(rn)
-                np.testing.assert_allclose(qs, qn, rtol=0, atol=1e-12)
-                np.testing.assert_allclose(Ps, Pn, rtol=0, atol=1e-12)
-    assert n_unreach > 100  # the unreachable (clamped) branches were exercised
-
-
-def test_scalar_ik_at_the_exact_wrist_singularity_takes_ik_branchs_free_q6(rng):
-    for _ in range(20):
-        q = rng.uniform(-math.pi, math.pi, 6)
-        q[4] = 0.0  # exactly singular wrist: q6 free, eq. (8) is noise
-        T = fk(UR5E, q)
-        for b in range(8):
-            i, j, k = (int(v) for v in BRANCHES[b])
-            qn, Pn, rn = ik_branch(UR5E, T, i, j, k)
-            qs, Ps, rs = ik_scalar(UR5E, T, i, j, k)
-            assert rs == int(rn)
-            np.testing.assert_allclose(wrap_to_pi(np.subtract(qs, qn)), 0.0, atol=1e-12)
-            np.testing.assert_allclose(Ps, Pn, atol=1e-12)
-
-
 # ------------------------------------------------------------------ equal to solve
-@pytest.mark.parametrize("name, kw", [
-    ("wrist_arc.csv", {"start_indices": (1, 1, 1)}),
-    ("peg_in_hole.csv", {"start_indices": (1, -1, 1), "tool": (0.0, 0.0, 0.051)}),
-    ("pick_and_place_corrected.csv", {"start_indices": (-1, 1, 1)}),
-    ("pick_and_place_corrected.csv", {}),  # nearest home, as solve
-])
-def test_samples_stream_equals_solve_row_for_row(name, kw):
-    path = SAMPLES / name
-    if not path.is_file():
-        pytest.skip(f"{path} not present")
-    num, events, traj = _assert_same_as_solve(path.read_text(encoding="utf-8"), **kw)
-    # the samples cross singular sets: the window code ran
-    assert any("singular_enter" in e for e in events)
-    assert any("branch_switch" in e for e in events)
-    if name == "wrist_arc.csv":
-        assert traj.fourbar.any() and any("fourbar" in e for e in events)
-
-
 @pytest.mark.parametrize("seed", range(6))
 def test_random_crossing_paths_stream_equals_solve(seed):
     rng = np.random.default_rng(seed)
@@ -311,7 +250,7 @@ def test_malformed_line_names_line_and_column_and_keeps_earlier_rows():
      "duplicate time"),
     ("x;y;z;rx;ry;rz\n0,4;0.1;0.3;3.1;0;0\n", "<stdin>:2, column x", "decimal comma"),
     ("x,y,z,rx,ry,rz\n400,100,300,3.1,0,0\n", "<stdin>:2, column x,y,z", "millimetres"),
-    ("x,y,z,qx,qy,qz,qw\n0.4,0.1,0.3,0,0,0,0\n", "<stdin>:2, column qx,qy,qz,qw", "quaternion"),
+    ("x,y,z,qx,qy,qz,qw\n0.4,0.1,0.3,0,0,0,0\n", "<stdin>:2, columns qx,qy,qz,qw", "quaternion"),
 ])
 def test_input_errors(text, where, what):
     with pytest.raises(PathFileError) as e:

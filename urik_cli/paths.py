@@ -374,7 +374,6 @@ def _slow_scan(text: str, body_start: int, first_line: int, names: list[str], de
     """Scan a CSV body that `np.loadtxt` refused, line by line: raise naming the first bad
     line/column, else return the cleaned data lines and their file line numbers (lines that
     loadtxt trips on but that hold no data, e.g. whitespace only, are dropped)."""
-    ncol = len(names)
     body = text[body_start:]
     kept: list[str] = []
     numbers: list[int] = []
@@ -383,27 +382,51 @@ def _slow_scan(text: str, body_start: int, first_line: int, names: list[str], de
         if not line:
             continue
         ln = first_line + off
-        cells = [c.strip() for c in line.split(delim)]
-        if len(cells) != ncol:
-            raise PathFileError(
-                f"{len(cells)} cells but the header has {ncol} columns", where=f"{source}:{ln}",
-                fix=f"give one value per column ({delim.join(names)}), separated by '{delim}'")
-        for c, cell in enumerate(cells):
-            try:
-                float(cell.strip('"'))
-            except ValueError:
-                hint = "write a number with '.' as the decimal separator"
-                if cell == "":
-                    what = "empty cell"
-                elif delim == ";" and re.fullmatch(r"[-+]?\d+,\d*([eE][-+]?\d+)?", cell):
-                    what = f"'{cell}' uses a decimal comma"
-                else:
-                    what = f"'{cell}' is not a number"
-                raise PathFileError(what, where=f"{source}:{ln}, column {names[c]}",
-                                    fix=hint) from None
+        parse_cells(line, names, delim, f"{source}:{ln}")
         kept.append(line)
         numbers.append(ln)
     return kept, numbers
+
+
+def parse_cells(line: str, names: list[str], delim: str, where: str) -> list[float]:
+    """The numbers of one CSV data line (comment stripped) with ``names`` columns; raises
+    `PathFileError` naming ``where`` (``source:LINE``) and the column of a bad cell."""
+    cells = line.split(delim)
+    ncol = len(names)
+    if len(cells) != ncol:
+        raise PathFileError(
+            f"{len(cells)} cells but the header has {ncol} columns", where=where,
+            fix=f"give one value per column ({delim.join(names)}), separated by '{delim}'")
+    try:
+        return [float(c.strip().strip('"')) for c in cells]
+    except ValueError:
+        pass
+    for c, raw in enumerate(cells):
+        cell = raw.strip()
+        try:
+            float(cell.strip('"'))
+        except ValueError:
+            hint = "write a number with '.' as the decimal separator"
+            if cell == "":
+                what = "empty cell"
+            elif delim == ";" and re.fullmatch(r"[-+]?\d+,\d*([eE][-+]?\d+)?", cell):
+                what = f"'{cell}' uses a decimal comma"
+            else:
+                what = f"'{cell}' is not a number"
+            raise PathFileError(what, where=f"{where}, column {names[c]}", fix=hint) from None
+    raise AssertionError("unreachable")  # pragma: no cover
+
+
+def check_times(t: F, lines: _Lines, source: str) -> None:
+    """Refuse times ``t`` (n,) that are not strictly increasing, naming the line."""
+    dt = np.diff(t)
+    if (dt <= 0).any():
+        r = int(np.argmax(dt <= 0)) + 1
+        what = "duplicate" if dt[r - 1] == 0 else "decreasing"
+        raise PathFileError(
+            f"{what} time t = {float(t[r])!r} (previous row t = {float(t[r - 1])!r})",
+            where=f"{source}:{lines[r]}, column t",
+            fix="times must be strictly increasing")
 
 
 def parse_csv_text(text: str, source: str, *, units: str = "m", angles: str = "rad",
@@ -454,8 +477,10 @@ def parse_csv_text(text: str, source: str, *, units: str = "m", angles: str = "r
 
 
 def _build_path(data: F, names: list[str], idx: dict[str, int], form: str, lines: _Lines,
-                source: str, units: str, angles: str, fc: float) -> PosePath:
-    """Poses and times from the parsed table (finite cells, orientation, monotonic t)."""
+                source: str, units: str, angles: str, fc: float, far_where: str | None = None
+                ) -> PosePath:
+    """Poses and times from the parsed table (finite cells, orientation, monotonic t).
+    ``far_where``: where to place the "farther than 5 m" refusal (default: the source)."""
     bad = ~np.isfinite(data)
     if bad.any():
         r, c = np.argwhere(bad)[0]
@@ -491,14 +516,7 @@ def _build_path(data: F, names: list[str], idx: dict[str, int], form: str, lines
 
     if "t" in idx:
         t = np.ascontiguousarray(data[:, idx["t"]])
-        dt = np.diff(t)
-        if (dt <= 0).any():
-            r = int(np.argmax(dt <= 0)) + 1
-            what = "duplicate" if dt[r - 1] == 0 else "decreasing"
-            raise PathFileError(
-                f"{what} time t = {float(t[r])!r} (previous row t = {float(t[r - 1])!r})",
-                where=f"{source}:{lines[r]}, column t",
-                fix="times must be strictly increasing")
+        check_times(t, lines, source)
         t_given = True
     else:
         t = np.arange(N, dtype=float) / float(fc)
@@ -510,7 +528,7 @@ def _build_path(data: F, names: list[str], idx: dict[str, int], form: str, lines
 
     nearest = min((float(np.min(np.linalg.norm(positions(a, b), axis=1))) for a, b in blocks),
                   default=0.0)
-    _refuse_mm(nearest, source, "--units mm")
+    _refuse_mm(nearest, far_where or source, "--units mm")
     conv = rotvec_to_matrix if form == "rotvec" else rpy_to_matrix
     T = np.empty((N, 4, 4))
     T[:, 3, :3] = 0.0

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import json
 import math
-from collections import defaultdict
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any
@@ -33,9 +32,8 @@ from .rotations import (
 from .solver import Trajectory
 from .tolerances import STEP_MARGIN, Tolerances
 
-__all__ = ["EVENT_KINDS", "Analysis", "analyse", "build_report", "joints_csv_text",
-           "joints_csv_chunks",
-           "JOINTS_HEADER", "runs"]
+__all__ = ["EVENT_KINDS", "Analysis", "analyse", "event_masks", "event_cells", "build_report",
+           "joints_csv_text", "joints_csv_chunks", "joints_csv_rows", "JOINTS_HEADER", "runs"]
 
 EVENT_KINDS = ("singular_enter", "singular_leave", "branch_switch", "fourbar", "unreachable",
                "jump", "speed_limit", "joint_limit")
@@ -164,6 +162,57 @@ def _step_checks(q: NDArray[np.float64], bound: NDArray[np.float64]
     return over, is_jump, max_step, rows
 
 
+def _starts(m: NDArray[np.bool_], before: bool | NDArray[np.bool_] = False
+            ) -> NDArray[np.bool_]:
+    """Rows where a run of ``m`` (N, ...) starts (``before``: the row before row 0)."""
+    prev = np.empty_like(m)
+    prev[:1] = before
+    prev[1:] = m[:-1]
+    return m & ~prev
+
+
+def event_masks(P: NDArray[np.float64], ind: NDArray, reason: NDArray, fourbar: NDArray,
+                q: NDArray[np.float64], eps: NDArray[np.float64], bound: NDArray[np.float64],
+                lower: NDArray[np.float64], upper: NDArray[np.float64],
+                steps: tuple[NDArray[np.bool_], NDArray[np.bool_]] | None = None
+                ) -> NDArray[np.bool_]:
+    """The ``event`` column's rules, (N, len(EVENT_KINDS)) booleans, for rows 0..N-1 of a
+    trajectory starting at row 0: ``singular_enter`` / ``singular_leave`` on the first row in /
+    back outside a window |Pn| < eps_n; ``branch_switch`` where (i, j, k) changes;
+    ``fourbar``; ``unreachable`` on every unreached row; ``jump`` on the first step of a run of
+    steps over the bound whose velocity change alone is over it; ``speed_limit`` on every other
+    step over the bound; ``joint_limit`` on the first row of a run outside the limits.
+
+    Row n depends on rows n-3..n only: the online stream applies this to its last four rows
+    (then rows 0..2 of that window are not meaningful). ``steps``: `_step_checks`' (over,
+    is_jump) if already computed."""
+    N = q.shape[0]
+    out = np.zeros((N, len(EVENT_KINDS)), dtype=bool)
+    sing = np.abs(P) < eps
+    prev = np.zeros_like(sing)
+    prev[1:] = sing[:-1]
+    out[:, 0] = (sing & ~prev).any(axis=1)
+    out[1:, 1] = (prev[1:] & ~sing[1:]).any(axis=1)
+    if N > 1:
+        out[1:, 2] = (ind[1:] != ind[:-1]).any(axis=1)
+    out[:, 3] = fourbar
+    out[:, 4] = reason != REASON_OK
+    if N > 1:
+        over, is_jump = steps if steps is not None else _step_checks(q, bound)[:2]
+        out[1:, 5] = _starts(is_jump).any(axis=1)
+        out[1:, 6] = (over & ~is_jump).any(axis=1)
+    out[:, 7] = _starts((q < lower) | (q > upper)).any(axis=1)
+    return out
+
+
+def event_cells(masks: NDArray[np.bool_]) -> list[str]:
+    """``event`` cells of `event_masks` rows: kinds in `EVENT_KINDS` order, '|'-joined."""
+    cells = [""] * masks.shape[0]
+    for n in np.flatnonzero(masks.any(axis=1)).tolist():
+        cells[n] = "|".join(k for k, on in zip(EVENT_KINDS, masks[n].tolist()) if on)
+    return cells
+
+
 def analyse(robot: Robot, T_req: NDArray[np.float64], t: NDArray[np.float64], traj: Trajectory,
             tol: Tolerances, tool=None) -> Analysis:
     """Events and figures of a trajectory against the requested TCP poses ``T_req`` (N, 4, 4).
@@ -179,14 +228,11 @@ def analyse(robot: Robot, T_req: NDArray[np.float64], t: NDArray[np.float64], tr
     eps = np.asarray(tol.eps)
     qd = np.asarray(tol.qdot_max)
     bound = qd / fc * (1.0 + STEP_MARGIN)
-    per_row: defaultdict[int, list[str]] = defaultdict(list)  # only rows with events
     events: list[dict[str, Any]] = []
     tt = t.tolist()
 
     def ev(step: int, kind: str, **kw: Any) -> None:
         events.append({"step": int(step), "t": float(tt[step]), "kind": kind, **kw})
-        if kind not in per_row[step]:
-            per_row[step].append(kind)
 
     # singular windows per factor
     for n_f in range(3):
@@ -219,9 +265,6 @@ def analyse(robot: Robot, T_req: NDArray[np.float64], t: NDArray[np.float64], tr
         unreachable.append(item)
         ev(a, "unreachable", end=b, count=b - a + 1, reason=item["reason"],
            max_position_error=item["max_position_error"])
-        for n in range(a + 1, b + 1):
-            if "unreachable" not in per_row[n]:
-                per_row[n].append("unreachable")
     good = ~unreach & ~traj.fourbar
     fk_pos = float(pos[good].max()) if good.any() else 0.0
     fk_rot = float(rot[good].max()) if good.any() else 0.0
@@ -245,9 +288,6 @@ def analyse(robot: Robot, T_req: NDArray[np.float64], t: NDArray[np.float64], tr
             for a, b in runs(over[:, h] & ~is_jump[:, h]):
                 ev(a + 1, "speed_limit", joint=_JOINT[h], end=b + 1,
                    value=step_max(a, b, h) * fc, limit=float(qd[h]))
-                for n in range(a + 2, b + 2):
-                    if "speed_limit" not in per_row[n]:
-                        per_row[n].append("speed_limit")
         h = int(np.argmax(max_step / bound))
         r = int(rows[h])
         worst = {"step": int(r) + 1, "joint": _JOINT[h], "value": float(max_step[h]),
@@ -287,9 +327,8 @@ def analyse(robot: Robot, T_req: NDArray[np.float64], t: NDArray[np.float64], tr
                           f"range(s); first at step {unreachable[0]['start']}")
     mid = _midpoint_deviation(robot, q, T_req, tool, unreach)
     events.sort(key=lambda e: (e["step"], EVENT_KINDS.index(e["kind"])))
-    row_events = [""] * N
-    for n, kinds in per_row.items():
-        row_events[n] = "|".join(sorted(kinds, key=EVENT_KINDS.index))
+    row_events = event_cells(event_masks(P, ind, traj.reason, traj.fourbar, q, eps, bound, lo,
+                                         hi, (over, is_jump) if N > 1 else None))
     return Analysis(events, row_events, unreachable, max_step, max_step * fc, bound, worst,
                     fk_pos, fk_rot, fb_res, mid, violations, warnings)
 
@@ -374,11 +413,23 @@ def _rows_text(block: NDArray) -> list[str]:
 _IJK_TEXT = np.array([f"{i},{j},{k}" for i, j, k in BRANCHES], dtype=object)
 
 
+def joints_csv_rows(a: int, t: NDArray[np.float64], q: NDArray[np.float64], ind: NDArray,
+                    P: NDArray[np.float64], row_events: list[str]) -> str:
+    """Rows a, a+1, ... of ``joints.csv`` (``t`` (n,), ``q`` (n, 6), ``ind`` (n, 3), ``P``
+    (n, 3), the ``event`` cells), each line ending in a newline; floats as shortest
+    round-trip decimals (full precision). The one row format of `urik solve` and `urik stream`."""
+    tq = _rows_text(np.column_stack([t, q]))
+    ijk = _IJK_TEXT[branch_index(*np.asarray(ind).T)].tolist()
+    fac = _rows_text(np.asarray(P))
+    return "".join([f"{n},{h},{m},{f},{e}\n" for n, h, m, f, e in
+                    zip(range(a, a + len(tq)), tq, ijk, fac, row_events)])
+
+
 def joints_csv_chunks(t: NDArray[np.float64], traj: Trajectory, row_events: list[str],
                       chunk: int = 16384) -> Iterator[str]:
-    """``joints.csv`` as text chunks: ``step,t,q1..q6,i,j,k,P1,P2,P3,event``, floats as
-    shortest round-trip decimals (full precision). Raises before yielding anything if a value
-    is not finite (never NaN in an output file)."""
+    """``joints.csv`` as text chunks: ``step,t,q1..q6,i,j,k,P1,P2,P3,event`` (see
+    `joints_csv_rows`). Raises before yielding anything if a value is not finite (never NaN in
+    an output file)."""
     q, P = traj.q, traj.P
     if not (np.isfinite(q).all() and np.isfinite(P).all() and np.isfinite(t).all()):
         raise SafetyError("non-finite value in the solved trajectory: nothing written",
@@ -387,11 +438,7 @@ def joints_csv_chunks(t: NDArray[np.float64], traj: Trajectory, row_events: list
     N = q.shape[0]
     for a in range(0, N, chunk):
         b = min(a + chunk, N)
-        tq = _rows_text(np.column_stack([t[a:b], q[a:b]]))
-        ijk = _IJK_TEXT[branch_index(*traj.indices[a:b].T)].tolist()
-        fac = _rows_text(P[a:b])
-        yield "".join([f"{n},{h},{m},{f},{e}\n" for n, h, m, f, e in
-                       zip(range(a, b), tq, ijk, fac, row_events[a:b])])
+        yield joints_csv_rows(a, t[a:b], q[a:b], traj.indices[a:b], P[a:b], row_events[a:b])
 
 
 def joints_csv_text(t: NDArray[np.float64], traj: Trajectory, row_events: list[str]) -> str:

@@ -43,6 +43,8 @@ __all__ = [
     "solve_reference",
     "choose_start",
     "unwrap_joints",
+    "Unwrapper",
+    "window_step",
 ]
 
 STRATEGIES = ("switch", "fixed", "nearest")
@@ -212,6 +214,7 @@ class _Walker:
         self.robot = robot
         self.opts = opts
         self.eps = np.asarray(opts.tol.eps, dtype=float)
+        self.eps_l = tuple(self.eps.tolist())
         self.eps_w = float(opts.tol.eps_wrist)
         self.q_out = q_out
         self.predicted = opts.select == "predicted"
@@ -308,6 +311,33 @@ def _closing_q6(robot: Robot, T06: np.ndarray, q1: float, q6_est: float) -> floa
     return None if best is None else float(wrap_to_pi(best[1]))
 
 
+def window_step(walker: _Walker, n: int, T06: np.ndarray, cur: tuple[int, int, int],
+                q8: np.ndarray, P8: np.ndarray, r8: np.ndarray, P8l: list | None = None,
+                r8l: list | None = None) -> tuple | None:
+    """One pose of Algorithm 1 given its 8 branch solutions (`ik_all` of pose n: ``q8`` (8, 6),
+    ``P8`` (8, 3), ``r8`` (8,); ``P8l``, ``r8l`` the same as plain lists, if at hand).
+
+    Returns None when the current branch ``cur`` is regular there (lines 4-8: keep it; the
+    caller takes its solution), else ``(q (6,), P (3,), reason, indices, fourbar)``: the 4-bar
+    step where |P2| < eps' (lines 10-13), or the candidate of I x J x K nearest the reference
+    (lines 15-24). The one per-pose step that `solve`, `solve_reference` and the online
+    `stream.OnlineSolver` all run; ``walker.q_out[:n]`` holds the previous rows."""
+    if P8l is None:
+        P8l, r8l = P8.tolist(), r8.tolist()
+    b = _row(cur)
+    Pi = P8l[b]
+    e1, e2, e3 = walker.eps_l
+    if r8l[b] == REASON_OK and abs(Pi[0]) >= e1 and abs(Pi[1]) >= e2 and abs(Pi[2]) >= e3:
+        return None
+    if abs(Pi[1]) < walker.wrist_eps(Pi):
+        qf, Pf, kf = walker.fourbar(n, T06, cur)
+        if qf is not None:
+            return qf, Pf, REASON_OK, (cur[0], cur[1], kf), True
+    rows = _rows_for(cur, P8l, r8l, walker.eps)
+    best = walker.pick(n, rows, q8, r8l)
+    return q8[best], P8[best], r8[best], _BRANCH_TUPLES[best], False
+
+
 def _regular_mask(P: np.ndarray, reason: np.ndarray, eps: np.ndarray) -> np.ndarray:
     return (reason == REASON_OK) & np.all(np.abs(P) >= eps, axis=-1)
 
@@ -333,33 +363,19 @@ def _solve_switch(robot: Robot, T06: np.ndarray, start: tuple[int, int, int], op
         if n == m:
             continue
         # sequential window (Alg. 1 lines 9-24), all branches of a block precomputed
-        e1, e2, e3 = eps.tolist()
         while n < N:
             e = min(n + _BLOCK, N)
             q8, P8, r8 = ik_all(robot, T06[n:e])
             P8l, r8l = P8.tolist(), r8.tolist()  # plain floats for the per-pose tests
             left = False
             for s in range(e - n):
-                b = _row(cur)
-                Pi = P8l[s][b]
-                if (r8l[s][b] == REASON_OK and abs(Pi[0]) >= e1 and abs(Pi[1]) >= e2
-                        and abs(Pi[2]) >= e3):
+                row = n + s
+                out = window_step(walker, row, T06[row], cur, q8[s], P8[s], r8[s],
+                                  P8l[s], r8l[s])
+                if out is None:
                     left = True
                     break
-                row = n + s
-                if abs(Pi[1]) < walker.wrist_eps(Pi):
-                    qf, Pf, kf = walker.fourbar(row, T06[row], cur)
-                    if qf is not None:
-                        q_out[row], P_out[row] = qf, Pf
-                        reason_out[row] = REASON_OK
-                        fb_out[row] = True
-                        cur = (cur[0], cur[1], kf)
-                        ind_out[row] = cur
-                        continue
-                rows = _rows_for(cur, P8l[s], r8l[s], eps)
-                best = walker.pick(row, rows, q8[s], r8l[s])
-                q_out[row], P_out[row], reason_out[row] = q8[s, best], P8[s, best], r8[s, best]
-                cur = _BRANCH_TUPLES[best]
+                q_out[row], P_out[row], reason_out[row], cur, fb_out[row] = out
                 ind_out[row] = cur
             n += s if left else (e - n)
             if left:
@@ -499,6 +515,40 @@ def unwrap_joints(qw: NDArray[np.float64], robot: Robot,
     return q
 
 
+class Unwrapper:
+    """`unwrap_joints` one row at a time, bit for bit, without its whole-trajectory shift into
+    the limits (which needs the whole path): `push` takes a wrapped row (6 floats) and returns
+    the continuous one."""
+
+    def __init__(self, start_q: ArrayLike | None = None) -> None:
+        self.start_q = None if start_q is None else [float(v) for v in np.ravel(start_q)]
+        self._first: list[float] | None = None
+        self._prev: list[float] = []
+        self._S: list[float] = []
+
+    def push(self, qw: list[float]) -> list[float]:
+        w = wrap_angle
+        if self._first is None:
+            sq = self.start_q
+            self._first = list(qw) if sq is None else [
+                s + w(x - s) for x, s in zip(qw, sq, strict=True)]
+            S = [0.0] * 6
+        else:  # the running sum of wrapped steps, in np.cumsum's order
+            S = [s + w(x - p) for s, x, p in zip(self._S, qw, self._prev, strict=True)]
+        self._S, self._prev = S, list(qw)
+        inv, cs = 1.0 / _TWO_PI, math.copysign  # (copysign: np.round keeps the sign of 0)
+        return [x + _TWO_PI * cs(round(v), v)
+                for x, v in ((x, (s + f - x) * inv) for x, f, s in zip(qw, self._first, S,
+                                                                       strict=True))]
+
+
+def _buffers(N: int) -> tuple[np.ndarray, ...]:
+    """The per-row outputs of a solve: wrapped q (N, 6), indices (N, 3), P (N, 3), reason (N,),
+    fourbar (N,)."""
+    return (np.empty((N, 6)), np.empty((N, 3), dtype=np.int8), np.empty((N, 3)),
+            np.empty(N, dtype=np.int8), np.zeros(N, dtype=bool))
+
+
 def solve(robot: Robot, T: ArrayLike, opts: SolveOptions, tool: ArrayLike | None = None
           ) -> Trajectory:
     """Solve TCP poses ``T`` (N, 4, 4) with the chosen strategy; see `SolveOptions`."""
@@ -506,11 +556,7 @@ def solve(robot: Robot, T: ArrayLike, opts: SolveOptions, tool: ArrayLike | None
     N = T06.shape[0]
     t0 = time.perf_counter()
     start, note = choose_start(robot, T06[0], opts)
-    q_w = np.empty((N, 6))
-    ind = np.empty((N, 3), dtype=np.int8)
-    P = np.empty((N, 3))
-    reason = np.empty(N, dtype=np.int8)
-    fb = np.zeros(N, dtype=bool)
+    q_w, ind, P, reason, fb = _buffers(N)
     if opts.strategy == "switch":
         _solve_switch(robot, T06, start, opts, q_w, ind, P, reason, fb)
     elif opts.strategy == "fixed":
@@ -530,12 +576,7 @@ def solve_reference(robot: Robot, T: ArrayLike, opts: SolveOptions,
     N = T06.shape[0]
     t0 = time.perf_counter()
     start, note = choose_start(robot, T06[0], opts)
-    eps = np.asarray(opts.tol.eps, dtype=float)
-    q_w = np.empty((N, 6))
-    ind = np.empty((N, 3), dtype=np.int8)
-    P = np.empty((N, 3))
-    reason = np.empty(N, dtype=np.int8)
-    fb = np.zeros(N, dtype=bool)
+    q_w, ind, P, reason, fb = _buffers(N)
     walker = _Walker(robot, opts, q_w)
     cur = start
     prev_cs = np.zeros(12)  # cos/sin of the previous selected joints (nearest)
@@ -554,20 +595,12 @@ def solve_reference(robot: Robot, T: ArrayLike, opts: SolveOptions,
                     d = np.where(r8 == REASON_OK, d, np.inf)
                 best = int(np.argmax(d <= d.min() + _TIE))
         else:
-            Pi = P8[b]
-            if r8[b] == REASON_OK and np.all(np.abs(Pi) >= eps):
-                best = b
-            else:
-                best = None
-                if abs(Pi[1]) < walker.wrist_eps(Pi):
-                    qf, Pf, kf = walker.fourbar(n, T06[n], cur)
-                    if qf is not None:
-                        q_w[n], P[n], reason[n], fb[n] = qf, Pf, REASON_OK, True
-                        cur = (cur[0], cur[1], kf)
-                        ind[n] = cur
-                        continue
-                rows = _rows_for(cur, P8, r8, eps)
-                best = walker.pick(n, rows, q8, r8)
+            out = window_step(walker, n, T06[n], cur, q8, P8, r8)
+            if out is not None:
+                q_w[n], P[n], reason[n], cur, fb[n] = out
+                ind[n] = cur
+                continue
+            best = b
         q_w[n], P[n], reason[n] = q8[best], P8[best], r8[best]
         prev_cs = cs8[best]
         cur = tuple(int(v) for v in BRANCHES[best])
