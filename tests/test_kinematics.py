@@ -30,8 +30,6 @@ from urik_cli.kinematics import (
     pose_components,
     posture_names,
     tool_matrix,
-    wrap_to_pi,
-    wrap_to_pi_inplace,
 )
 from urik_cli.robots import BUILTIN, get_robot
 
@@ -166,26 +164,6 @@ def test_fk_components_are_the_entries_of_fk(rng):
     Et = fk_components(r, q, tool)
     np.testing.assert_allclose(np.moveaxis(Et, (0, 1), (-2, -1)),
                                (fk(r, q) @ tool_matrix(tool))[..., :3, :], rtol=0, atol=1e-15)
-
-
-def test_wrap_to_pi_inplace_is_bit_equal_and_in_place(rng):
-    x = np.concatenate([[PI, -PI, 3 * PI, -1e-300, 0.0, 1e6], rng.normal(0, 20, 69996)])
-    x = x.reshape(-1, 6)
-    ref = wrap_to_pi(x)
-    y = x.copy()
-    out = wrap_to_pi_inplace(y, block=1000)
-    assert out is y
-    np.testing.assert_array_equal(y.view(np.int64), ref.view(np.int64))
-    with pytest.raises(ValueError, match="contiguous"):
-        wrap_to_pi_inplace(x[:, :3])
-
-
-def test_wrap_to_pi():
-    x = np.array([-3 * PI, -PI, -1e-17, 0.0, PI, PI + 1e-12, 2 * PI, 7.0, -7.0, 1e6])
-    w = wrap_to_pi(x)
-    assert np.all((w > -PI) & (w <= PI))
-    assert angle_diff(w, x).max() < 1e-9
-    assert wrap_to_pi(PI) == PI and wrap_to_pi(-PI) == PI
 
 
 # -- factors and det J (eqs. 13, 14) ----------------------------------------------------------

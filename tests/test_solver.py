@@ -9,7 +9,8 @@ import math
 import numpy as np
 import pytest
 
-from urik_cli.kinematics import classify, factors, fk, wrap_to_pi
+from urik_cli.angles import wrap_to_pi
+from urik_cli.kinematics import classify, factors, fk
 from urik_cli.robots import get_robot
 from urik_cli.solver import SolveOptions, solve, solve_reference, unwrap_joints
 from urik_cli.tolerances import epsilon

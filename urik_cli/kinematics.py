@@ -27,6 +27,7 @@ from typing import Final
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .angles import wrap_to_pi
 from .robots import Robot
 
 __all__ = [
@@ -50,9 +51,6 @@ __all__ = [
     "det_jacobian",
     "classify",
     "posture_names",
-    "wrap_angle",
-    "wrap_to_pi",
-    "wrap_to_pi_inplace",
     "tool_matrix",
 ]
 
@@ -88,37 +86,6 @@ def branch_index(i: ArrayLike, j: ArrayLike, k: ArrayLike) -> NDArray[np.intp]:
     """Row of `BRANCHES` for indices (i, j, k) (arrays broadcast)."""
     i, j, k = (np.asarray(x) for x in (i, j, k))
     return (4 * (i < 0) + 2 * (j < 0) + (k < 0)).astype(np.intp)
-
-
-def wrap_to_pi(q: ArrayLike) -> FloatArray:
-    """Map angles to (-pi, pi] (the paper's WrapToPi). Angles already inside come back
-    bit for bit (so tiny ones near a singularity keep their digits); ceil is ~3x cheaper than
-    np.mod."""
-    q = np.asarray(q, dtype=float)
-    return q - _TWO_PI * np.ceil((q - math.pi) * (1.0 / _TWO_PI))
-
-
-def wrap_angle(x: float) -> float:
-    """`wrap_to_pi` of one float, bit for bit (for the sequential steps of Algorithm 1)."""
-    return x - _TWO_PI * math.ceil((x - math.pi) * (1.0 / _TWO_PI))
-
-
-def wrap_to_pi_inplace(q: FloatArray, block: int = 32768) -> FloatArray:
-    """`wrap_to_pi` of a float array in place, bit for bit, through one small scratch buffer
-    (a long path's (N, 6) joints need no full-size temporaries). Returns ``q``."""
-    if not q.flags.c_contiguous:
-        raise ValueError("wrap_to_pi_inplace needs a C-contiguous array")
-    flat = q.reshape(-1)  # a view
-    tmp = np.empty(min(block, flat.size))
-    for a in range(0, flat.size, block):
-        x = flat[a:a + block]
-        t = tmp[:x.size]
-        np.subtract(x, math.pi, out=t)
-        t *= 1.0 / _TWO_PI
-        np.ceil(t, out=t)
-        t *= _TWO_PI
-        np.subtract(x, t, out=x)
-    return q
 
 
 def tool_matrix(offset: ArrayLike | None) -> FloatArray | None:

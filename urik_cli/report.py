@@ -131,6 +131,19 @@ def _midpoint_deviation(robot: Robot, q: NDArray[np.float64], T_req: NDArray[np.
     return {"position": best_p, "orientation": best_r, "step": best_s + 1}
 
 
+def _over_jump(dq: NDArray[np.float64], before: NDArray[np.float64], bound: NDArray[np.float64],
+               over: NDArray[np.bool_], is_jump: NDArray[np.bool_]) -> None:
+    """The continuity rule per step and joint, into ``over`` / ``is_jump`` (S, 6): a step is
+    over when |dq| > bound, a jump when it is over and its one-step change of velocity
+    |dq_n - dq_{n-1}| alone exceeds the bound (``before``: the step before ``dq[0]``)."""
+    acc = np.empty_like(dq)
+    acc[0] = dq[0] - before
+    np.subtract(dq[1:], dq[:-1], out=acc[1:])
+    np.abs(acc, out=acc)
+    np.greater(np.abs(dq), bound, out=over)
+    np.logical_and(over, acc > bound, out=is_jump)
+
+
 def _step_checks(q: NDArray[np.float64], bound: NDArray[np.float64]
                  ) -> tuple[NDArray[np.bool_], NDArray[np.bool_], NDArray[np.float64],
                             NDArray[np.intp]]:
@@ -147,14 +160,9 @@ def _step_checks(q: NDArray[np.float64], bound: NDArray[np.float64]
     for a in range(0, S, _BLOCK):
         b = min(a + _BLOCK, S)
         dq = q[a + 1:b + 1] - q[a:b]
-        acc = np.empty_like(dq)
-        acc[0] = dq[0] - prev
-        np.subtract(dq[1:], dq[:-1], out=acc[1:])
-        prev = dq[-1].copy()
-        np.abs(acc, out=acc)
+        _over_jump(dq, prev, bound, over[a:b], is_jump[a:b])
+        prev = q[b] - q[b - 1]
         np.abs(dq, out=dq)
-        np.greater(dq, bound, out=over[a:b])
-        np.logical_and(over[a:b], acc > bound, out=is_jump[a:b])
         r = dq.argmax(axis=0)
         m = dq[r, np.arange(6)]
         better = m > max_step
@@ -198,7 +206,11 @@ def event_masks(P: NDArray[np.float64], ind: NDArray, reason: NDArray, fourbar: 
     out[:, 3] = fourbar
     out[:, 4] = reason != REASON_OK
     if N > 1:
-        over, is_jump = steps if steps is not None else _step_checks(q, bound)[:2]
+        if steps is None:
+            over, is_jump = np.empty((N - 1, 6), dtype=bool), np.empty((N - 1, 6), dtype=bool)
+            _over_jump(q[1:] - q[:-1], np.zeros(6), bound, over, is_jump)
+        else:
+            over, is_jump = steps
         out[1:, 5] = _starts(is_jump).any(axis=1)
         out[1:, 6] = (over & ~is_jump).any(axis=1)
     out[:, 7] = _starts((q < lower) | (q > upper)).any(axis=1)

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .angles import unwrap, wrap_angle, wrap_to_pi
 from .errors import OptionError
 from .kinematics import (
     BRANCHES,
@@ -26,9 +27,6 @@ from .kinematics import (
     ik_all_terms,
     ik_branch,
     tool_matrix,
-    wrap_angle,
-    wrap_to_pi,
-    wrap_to_pi_inplace,
 )
 from .robots import HOME_Q, Robot
 from .tolerances import Tolerances
@@ -43,7 +41,6 @@ __all__ = [
     "solve_reference",
     "choose_start",
     "unwrap_joints",
-    "Unwrapper",
     "window_step",
 ]
 
@@ -52,7 +49,6 @@ SELECTIONS = ("predicted", "previous")
 _TWO_PI = 2.0 * math.pi
 _CHUNK = 8192  # poses per vectorised pass (bounds memory on long paths)
 _BLOCK = 64  # poses per all-branch block inside a singular window
-_UNWRAP_BLOCK = 16384  # rows per block of `unwrap_joints` (fits in cache)
 _TIE = 1e-12  # chordal distances this close count as equal (nearest, Algorithm 2)
 _WRIST_EPS_SHOULDER = 1e-7  # eps' next to the shoulder singularity (see _Walker.wrist_eps)
 
@@ -305,7 +301,7 @@ def _closing_q6(robot: Robot, T06: np.ndarray, q1: float, q6_est: float) -> floa
         phi = math.atan2(al, be)
         for sgn in (1.0, -1.0):
             cand = phi + sgn * math.acos(ratio)
-            d = abs(math.remainder(cand - q6_est, 2 * math.pi))
+            d = abs(wrap_angle(cand - q6_est))
             if best is None or d < best[0]:
                 best = (d, cand)
     return None if best is None else float(wrap_to_pi(best[1]))
@@ -470,39 +466,8 @@ def unwrap_joints(qw: NDArray[np.float64], robot: Robot,
     The first row is placed within pi of ``start_q`` when given (the robot's measured joints),
     else in (-pi, pi], then shifted by whole turns per joint if that brings the whole
     trajectory inside the robot's limits. Exact: q = qw + 2 pi * turns (no drift)."""
-    qw = np.asarray(qw, dtype=float)
-    if qw.shape[0] == 0:
-        return qw.copy()
-    first = qw[0].copy()
-    if start_q is not None:
-        sq = np.asarray(start_q, dtype=float)
-        first = sq + wrap_to_pi(qw[0] - sq)
-    # q = qw + 2 pi * round((first + cumsum(wrapped steps) - qw) / 2 pi), built in one buffer
-    # block by block (each block stays in cache); the running sum enters each block's first
-    # row before its cumsum, so the sums are np.cumsum's over the whole path bit for bit
-    q = np.empty_like(qw)
-    N = qw.shape[0]
-    S = np.zeros(6)
-    for a in range(0, N, _UNWRAP_BLOCK):
-        b = min(a + _UNWRAP_BLOCK, N)
-        blk = q[a:b]
-        if a == 0:
-            blk[0] = 0.0
-            np.subtract(qw[1:b], qw[:b - 1], out=blk[1:])
-            wrap_to_pi_inplace(blk[1:])
-        else:
-            np.subtract(qw[a:b], qw[a - 1:b - 1], out=blk)
-            wrap_to_pi_inplace(blk)
-            blk[0] += S
-        np.cumsum(blk, axis=0, out=blk)
-        S = blk[-1].copy()
-        blk += first
-        blk -= qw[a:b]
-        blk *= 1.0 / _TWO_PI
-        np.round(blk, out=blk)
-        blk *= _TWO_PI
-        blk += qw[a:b]
-    if start_q is None:
+    q = unwrap(qw, start_q)
+    if start_q is None and q.shape[0]:
         lo, hi = robot.lower, robot.upper
         qmin, qmax = q.min(axis=0), q.max(axis=0)
         for h in range(6):
@@ -513,33 +478,6 @@ def unwrap_joints(qw: NDArray[np.float64], robot: Robot,
                     q[:, h] += sh * _TWO_PI
                     break
     return q
-
-
-class Unwrapper:
-    """`unwrap_joints` one row at a time, bit for bit, without its whole-trajectory shift into
-    the limits (which needs the whole path): `push` takes a wrapped row (6 floats) and returns
-    the continuous one."""
-
-    def __init__(self, start_q: ArrayLike | None = None) -> None:
-        self.start_q = None if start_q is None else [float(v) for v in np.ravel(start_q)]
-        self._first: list[float] | None = None
-        self._prev: list[float] = []
-        self._S: list[float] = []
-
-    def push(self, qw: list[float]) -> list[float]:
-        w = wrap_angle
-        if self._first is None:
-            sq = self.start_q
-            self._first = list(qw) if sq is None else [
-                s + w(x - s) for x, s in zip(qw, sq, strict=True)]
-            S = [0.0] * 6
-        else:  # the running sum of wrapped steps, in np.cumsum's order
-            S = [s + w(x - p) for s, x, p in zip(self._S, qw, self._prev, strict=True)]
-        self._S, self._prev = S, list(qw)
-        inv, cs = 1.0 / _TWO_PI, math.copysign  # (copysign: np.round keeps the sign of 0)
-        return [x + _TWO_PI * cs(round(v), v)
-                for x, v in ((x, (s + f - x) * inv) for x, f, s in zip(qw, self._first, S,
-                                                                       strict=True))]
 
 
 def _buffers(N: int) -> tuple[np.ndarray, ...]:

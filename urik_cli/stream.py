@@ -4,7 +4,7 @@ Each row is decided from past samples only, as on a controller, by the same code
 runs: the line is parsed by `paths` (`parse_cells`, `_build_path`), the pose solved on the
 current branch by `kinematics.ik_branch` and, outside the regular set, by the solver's
 per-pose step `solver.window_step` (candidate set, eps', 4-bar step, selection); joints are
-unwrapped by `solver.Unwrapper`, the ``event`` cell follows `report.event_masks` and the row is
+unwrapped by `angles.Unwrapper`, the ``event`` cell follows `report.event_masks` and the row is
 formatted by `report.joints_csv_rows`. Rows equal `solver.solve` (strategy ``switch``) row for
 row.
 
@@ -27,6 +27,7 @@ from typing import Any, TextIO
 import numpy as np
 from numpy.typing import NDArray
 
+from .angles import Unwrapper
 from .errors import PathFileError, SafetyError
 from .kinematics import ik_all, ik_branch, tool_matrix
 from .paths import _build_path, _check_options, _Lines, _parse_header, check_times, parse_cells
@@ -34,7 +35,6 @@ from .report import JOINTS_HEADER, event_cells, event_masks, joints_csv_rows
 from .robots import Robot
 from .solver import (
     SolveOptions,
-    Unwrapper,
     _regular_mask,
     _row,
     _Walker,

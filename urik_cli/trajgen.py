@@ -14,6 +14,7 @@ from typing import Final
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .angles import nearest_turn
 from .rotations import rotvec_to_matrix, zyz_to_matrix
 
 __all__ = [
@@ -154,9 +155,6 @@ def approach_zyz(direction: ArrayLike, roll: float = 0.0, reverse: bool = False)
     return np.array([phi, theta, float(roll)])
 
 
-def _nearest(a: float, ref: float) -> float:
-    """a + 2 pi m closest to ref."""
-    return a + 2.0 * math.pi * round((ref - a) / (2.0 * math.pi))
 
 
 def matrix_to_zyz(R: ArrayLike, near: ArrayLike | None = None) -> F:
@@ -178,7 +176,7 @@ def matrix_to_zyz(R: ArrayLike, near: ArrayLike | None = None) -> F:
         cands = [(phi, theta, psi), (phi + math.pi, -theta, psi + math.pi)]
         best = None
         for c in cands:
-            e = np.array([_nearest(c[0], ref[0]), _nearest(c[1], ref[1]), _nearest(c[2], ref[2])])
+            e = np.array([nearest_turn(float(c[h]), float(ref[h])) for h in range(3)])
             cost = float(np.sum((e - ref) ** 2))
             if best is None or cost < best[0]:
                 best = (cost, e)
@@ -186,12 +184,12 @@ def matrix_to_zyz(R: ArrayLike, near: ArrayLike | None = None) -> F:
         return best[1]
     if R[2, 2] > 0:  # theta = 0: R = Rz(phi + psi)
         sigma = math.atan2(R[1, 0], R[0, 0])
-        sigma = _nearest(sigma, ref[0] + ref[2])
+        sigma = nearest_turn(sigma, ref[0] + ref[2])
         half = 0.5 * (sigma - ref[0] - ref[2])
-        return np.array([ref[0] + half, _nearest(0.0, ref[1]), ref[2] + half])
+        return np.array([ref[0] + half, nearest_turn(0.0, ref[1]), ref[2] + half])
     # theta = pi: R = Rz(phi - psi) diag(-1, 1, -1)
     delta = math.atan2(-R[1, 0], -R[0, 0])
-    delta = _nearest(delta, ref[0] - ref[2])
+    delta = nearest_turn(delta, ref[0] - ref[2])
     half = 0.5 * (delta - ref[0] + ref[2])
     th = math.pi if ref[1] >= 0 else -math.pi
-    return np.array([ref[0] + half, _nearest(th, ref[1]), ref[2] - half])
+    return np.array([ref[0] + half, nearest_turn(th, ref[1]), ref[2] - half])
