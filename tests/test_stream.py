@@ -23,7 +23,7 @@ from urik_cli.report import JOINTS_HEADER, analyse
 from urik_cli.robots import BUILTIN, get_robot
 from urik_cli.rotations import matrix_to_quat, matrix_to_rpy
 from urik_cli.solver import SolveOptions, solve
-from urik_cli.stream import measure_latency, run_stream
+from urik_cli.stream import StreamStopped, measure_latency, run_stream
 from urik_cli.tolerances import epsilon
 
 UR5E = get_robot("ur5e")
@@ -32,12 +32,18 @@ SAMPLES = Path(__file__).resolve().parents[1] / "samples"
 
 
 # ------------------------------------------------------------------ helpers
+def _free_accel(robot):
+    """``robot`` with an acceleration limit these paths never reach (they do not start from
+    rest; the stream's acceleration gate is tested in tests/test_stream_gate.py)."""
+    return dataclasses.replace(robot, qddot_max=(1e12,) * 6)
+
+
 def _stream(text: str, robot=UR5E, **kw) -> str:
     args = dict(fc=FC, start_indices=None, start_q=None, tool=None, units="m", angles="rad",
                 select="predicted")
     args.update(kw)
     out = io.StringIO()
-    run_stream(io.StringIO(text), out, robot=robot, **args)
+    run_stream(io.StringIO(text), out, robot=_free_accel(robot), **args)
     return out.getvalue()
 
 
@@ -147,7 +153,7 @@ def test_every_csv_form_and_unit_streams_like_solve(form, delim, mm, deg, rng):
 
 def test_start_q_unwraps_within_pi_of_the_measured_joints(rng):
     q = _crossing_joints(rng, n=80, cross="1")
-    sq = tuple(float(v) for v in q[0] + 2 * math.pi * np.array([1, 0, -1, 0, 1, 0]))
+    sq = tuple(float(v) for v in q[0] - 2 * math.pi * np.sign(q[0]) * [1, 0, 0, 1, 0, 1])
     num, _, traj = _assert_same_as_solve(_csv(fk(UR5E, q)), start_q=sq)
     assert np.all(np.abs(num[0, 2:8] - np.array(sq)) <= math.pi)
     np.testing.assert_allclose(num[:, 2:8], q + (np.array(sq) - q[0]), atol=1e-9)
@@ -160,26 +166,32 @@ def test_no_start_given_picks_the_branch_nearest_home():
     assert tuple(num[0, 8:11].astype(int)) == tuple(traj.start_indices)
 
 
-def test_jump_and_speed_limit_events_equal_the_reports(rng):
+def test_stops_before_a_jump_and_before_a_step_over_the_speed_limit():
     q = np.array([0.3, -1.2, 1.3, -1.0, 1.1, 0.4])[None] + np.zeros((40, 1))
     q[:, 0] += np.concatenate([np.zeros(10), np.full(30, 0.5)])  # a jump of q1 at step 10
+    text = _csv(fk(UR5E, q))
+    with pytest.raises(StreamStopped, match=r"row 10: jump: q1 moves 0\.5 rad") as e:
+        _stream(text, start_indices=_start(q[0]))
+    assert e.value.exit_code == 1
+    out = io.StringIO()
+    with pytest.raises(StreamStopped):
+        run_stream(io.StringIO(text), out, robot=_free_accel(UR5E), fc=FC,
+                   start_indices=_start(q[0]), start_q=None, tool=None, units="m",
+                   angles="rad", select="predicted")
+    assert len(out.getvalue().splitlines()) == 1 + 10  # header and rows 0..9
+    q = np.array([0.3, -1.2, 1.3, -1.0, 1.1, 0.4])[None] + np.zeros((40, 1))
     q[20:, 5] += np.cumsum(np.full(20, 0.01))  # 5 rad/s on q6 from step 20 (over 3.14)
-    num, events, _ = _assert_same_as_solve(_csv(fk(UR5E, q)), start_indices=_start(q[0]))
-    assert events[10] == "jump"
-    assert all(events[n] == "speed_limit" for n in range(21, 40))
+    with pytest.raises(StreamStopped, match=r"row 20: .*q6 moves 0\.01 rad.*limit 0\.00628"):
+        _stream(_csv(fk(UR5E, q)), start_indices=_start(q[0]))
 
 
-def test_joint_limit_event_when_a_joint_leaves_its_limits():
+def test_stops_where_a_joint_leaves_its_limits():
     narrow = dataclasses.replace(UR5E, q_min=(-1.0,) * 6, q_max=(1.0,) * 6)
     q = np.array([0.3, -0.8, 0.9, -0.7, 0.6, 0.95])[None] + np.zeros((30, 1))
     q[:, 5] += np.linspace(0.0, 0.1, 30)  # q6 crosses +1.0
-    text = _csv(fk(narrow, q))
-    num, events = _parse(_stream(text, narrow, start_q=tuple(q[0])))
-    pp, traj, an = _solve_like_cli(text, narrow, start_q=tuple(q[0]))
-    first_out = int(np.argmax(num[:, 7] > 1.0))
-    assert first_out > 0 and "joint_limit" in events[first_out]
-    assert sum("joint_limit" in e for e in events) == 1
-    assert events == an.row_events
+    first_out = int(np.argmax(q[:, 5] > 1.0))
+    with pytest.raises(StreamStopped, match=rf"row {first_out}: q6 = .* outside its limits"):
+        _stream(_csv(fk(narrow, q)), narrow, start_q=tuple(q[0]))
 
 
 def test_output_is_deterministic():
@@ -216,7 +228,7 @@ def test_each_row_is_written_and_flushed_before_the_next_line_is_read():
         for n, row in enumerate(pose_rows(fk(UR5E, q)))) + "\n"
     out = _FlushCount()
     stdin = _Recorder(text, out)
-    run_stream(stdin, out, robot=UR5E, fc=FC, start_indices=_start(q[0]), start_q=None,
+    run_stream(stdin, out, robot=_free_accel(UR5E), fc=FC, start_indices=_start(q[0]), start_q=None,
                tool=None, units="m", angles="rad", select="predicted")
     # before reading line L (1-based) the header and the rows of lines 2..L-1 are out
     assert stdin.seen[:14] == list(range(14))
@@ -230,7 +242,7 @@ def test_malformed_line_names_line_and_column_and_keeps_earlier_rows():
     lines[5] = ",".join(cells)
     out = io.StringIO()
     with pytest.raises(PathFileError) as e:
-        run_stream(io.StringIO("\n".join(lines) + "\n"), out, robot=UR5E, fc=FC,
+        run_stream(io.StringIO("\n".join(lines) + "\n"), out, robot=_free_accel(UR5E), fc=FC,
                    start_indices=_start(q[0]), start_q=None, tool=None, units="m",
                    angles="rad", select="predicted")
     assert e.value.where == "<stdin>:6, column ry"
@@ -260,18 +272,18 @@ def test_input_errors(text, where, what):
     assert e.value.exit_code == 2 and e.value.fix
 
 
-def test_unreachable_rows_are_flagged_and_finite():
+def test_stops_before_an_unreachable_pose():
     text = "x,y,z,rx,ry,rz\n0.4,0.1,0.3,3.1,0,0\n1.5,0.1,0.3,3.1,0,0\n0.4,0.1,0.3,3.1,0,0\n"
-    num, events = _parse(_stream(text, start_indices=(1, 1, 1)))
-    assert np.isfinite(num).all()
-    assert "unreachable" in events[1] and "unreachable" not in events[0] + events[2]
+    with pytest.raises(StreamStopped, match="row 1: pose out of reach") as e:
+        _stream(text, start_indices=(1, 1, 1))
+    assert e.value.where == "<stdin>:3"
 
 
 # ------------------------------------------------------------------ latency helper
 def test_measure_latency_gives_one_positive_value_per_pose():
     q = np.array([0.3, -1.2, 1.3, -1.0, 1.1, 0.4])[None] + np.linspace(0, 0.05, 200)[:, None]
     lines = _csv(fk(UR5E, q)).splitlines(keepends=True)
-    lat = measure_latency(lines, robot=UR5E, fc=FC, start_indices=_start(q[0]))
+    lat = measure_latency(lines, robot=_free_accel(UR5E), fc=FC, start_indices=_start(q[0]))
     assert lat.shape == (200,)
     assert np.all(lat > 0) and np.isfinite(lat).all()
     # generous: the scalar hot path, not ~100 us numpy calls per pose (CI machines are shared)
@@ -279,8 +291,15 @@ def test_measure_latency_gives_one_positive_value_per_pose():
 
 
 # ------------------------------------------------------------------ CLI
+def rest_to_rest(q0, dq, n: int) -> np.ndarray:
+    """Joints (n, 6) from q0 to q0 + dq on a cosine law: at rest at both ends, gentle."""
+    s = 0.5 * (1.0 - np.cos(np.linspace(0.0, math.pi, n)))
+    return np.asarray(q0)[None] + s[:, None] * np.asarray(dq)[None]
+
+
 def test_cli_stream_through_typer_runner():
-    q = _crossing_joints(np.random.default_rng(11), n=120, cross="2")
+    q = rest_to_rest([0.3, -1.2, 1.3, -1.0, 1.1, 0.4], [0.02, -0.02, 0.02, 0.02, -0.02, 0.02],
+                     120)
     text = _csv(fk(UR5E, q, tool_matrix(np.array([0.0, 0.0, 0.05]))))
     idx = _start(q[0])
     res = CliRunner().invoke(app, ["stream", "--robot", "ur5e", "--tool", "0,0,0.05",

@@ -2,10 +2,15 @@
 rows (joints to 1e-12 rad, the same branch indices and factors, the same events) on every
 sample (through its CSV twin), on the property tests' random paths, and on paths built to
 cross two or three singular sets at one instant (q5 = 0 with q3 = 0 or P3 = 0; q3 = q5 = P3 =
-0) on the UR10e and the UR3, exactly on a sample or between two."""
+0) on the UR10e and the UR3, exactly on a sample or between two.
+
+The stream stops before a row its safety gate refuses (tests/test_stream_gate.py); here the
+robots carry a huge acceleration limit so that the gate stops only where `solve` reports a
+violation (unreachable, jump, speed or joint limit), and the rows before it are compared."""
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import math
 from pathlib import Path
@@ -19,7 +24,7 @@ from urik_cli.paths import load_path, parse_csv_text, pose_rows
 from urik_cli.report import JOINTS_HEADER, analyse
 from urik_cli.robots import get_robot
 from urik_cli.solver import SolveOptions, solve
-from urik_cli.stream import run_stream
+from urik_cli.stream import StreamStopped, run_stream
 from urik_cli.tolerances import epsilon
 
 try:  # the property tests' generators (package or rootdir-style test layout)
@@ -36,34 +41,53 @@ def _csv(T: np.ndarray) -> str:
         ",".join(repr(float(v)) for v in r) + "\n" for r in rows)
 
 
+_GATE_KINDS = ("unreachable", "jump", "speed_limit", "joint_limit")
+
+
+def free_accel(robot):
+    """``robot`` with an acceleration limit no path here reaches (the gate's accel rule off)."""
+    return dataclasses.replace(robot, qddot_max=(1e12,) * 6)
+
+
 def _stream_rows(text: str, robot, **kw):
+    """Rows the stream wrote (numbers, event cells) and whether it stopped."""
     out = io.StringIO()
-    run_stream(io.StringIO(text), out, robot=robot, units="m", angles="rad",
-               select=kw.pop("select", "predicted"), **kw)
+    stopped = False
+    try:
+        run_stream(io.StringIO(text), out, robot=robot, units="m", angles="rad",
+                   select=kw.pop("select", "predicted"), **kw)
+    except StreamStopped:
+        stopped = True
     lines = out.getvalue().splitlines()
     assert lines[0] == JOINTS_HEADER
     cells = [ln.split(",") for ln in lines[1:]]
-    return np.array([c[:14] for c in cells], dtype=float), [c[14] for c in cells]
+    return (np.array([c[:14] for c in cells], dtype=float).reshape(-1, 14),
+            [c[14] for c in cells], stopped)
 
 
 def assert_stream_equals_solve(text: str, robot, *, fc: float = FC, start_indices=None,
                                start_q=None, tool=None, select: str = "predicted"):
     """Feed ``text`` (a CSV pose table) to `run_stream` and to `solve` + `analyse` as the CLI
-    does; assert row-for-row equality. Returns the solved trajectory and its events."""
-    num, events = _stream_rows(text, robot, fc=fc, start_indices=start_indices,
-                               start_q=start_q, tool=tool, select=select)
+    does; assert row-for-row equality up to the first row solve flags unsafe, where the stream
+    must have stopped. Returns the solved trajectory and its events."""
+    robot = free_accel(robot)
+    num, events, stopped = _stream_rows(text, robot, fc=fc, start_indices=start_indices,
+                                        start_q=start_q, tool=tool, select=select)
     pp = parse_csv_text(text, "<test>", fc=fc)
     tol = epsilon(robot, fc)
     opts = SolveOptions(tol=tol, select=select, start_indices=start_indices, start_q=start_q)
     traj = solve(robot, pp.T, opts, tool)
     an = analyse(robot, pp.T, pp.t, traj, tol, tool)
-    assert num.shape[0] == traj.q.shape[0]
-    np.testing.assert_array_equal(num[:, 1], pp.t)
-    np.testing.assert_allclose(num[:, 2:8], traj.q, rtol=0, atol=1e-12)
-    np.testing.assert_array_equal(num[:, 8:11], traj.indices)
-    np.testing.assert_allclose(num[:, 11:14], traj.P, rtol=0, atol=1e-12)
-    assert events == an.row_events
-    return traj, events
+    unsafe = [n for n, e in enumerate(an.row_events) if any(k in e for k in _GATE_KINDS)]
+    n = num.shape[0]
+    assert n == (unsafe[0] if unsafe else traj.q.shape[0])
+    assert stopped == bool(unsafe)
+    np.testing.assert_array_equal(num[:, 1], pp.t[:n])
+    np.testing.assert_allclose(num[:, 2:8], traj.q[:n], rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(num[:, 8:11], traj.indices[:n])
+    np.testing.assert_allclose(num[:, 11:14], traj.P[:n], rtol=0, atol=1e-12)
+    assert events == an.row_events[:n]
+    return traj, an.row_events
 
 
 # ------------------------------------------------------------------ samples, via their CSV twins
@@ -81,6 +105,8 @@ def test_every_sample_streams_like_solve(name: str, select: str):
         csv.read_text(encoding="utf-8"), get_robot(pp.robot or "ur5e"), fc=pp.fc or FC,
         start_indices=indices, start_q=q, tool=pp.tool, select=select)
     assert any("branch_switch" in e for e in events)  # the window step ran
+    if name == "pick_and_place":  # infeasible as printed: the stream stops where solve fails
+        assert any(k in e for e in events for k in _GATE_KINDS)
 
 
 # ------------------------------------------------------------------ property-test paths

@@ -526,8 +526,9 @@ def _build_path(data: F, names: list[str], idx: dict[str, int], form: str, lines
         p = data[a:b, pcols]
         return p if scale is None else p * scale
 
-    nearest = min((float(np.min(np.linalg.norm(positions(a, b), axis=1))) for a, b in blocks),
-                  default=0.0)
+    with np.errstate(over="ignore"):  # a coordinate like 1e200: its norm is inf, refused below
+        nearest = min((float(np.min(np.linalg.norm(positions(a, b), axis=1)))
+                       for a, b in blocks), default=0.0)
     _refuse_mm(nearest, far_where or source, "--units mm")
     conv = rotvec_to_matrix if form == "rotvec" else rpy_to_matrix
     T = np.empty((N, 4, 4))

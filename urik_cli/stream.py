@@ -15,7 +15,12 @@ What differs from ``urik solve`` (it cannot be done online):
   ``start_q``); a joint outside its limits gets a ``joint_limit`` event at the row it leaves
   them (the same rule as the report's, on the unshifted joints);
 * the "farther than 5 m: millimetres?" check applies to each pose as it comes (a pose no arm
-  reaches is bad input), and "no pose is within reach" is not raised.
+  reaches is bad input), and "no pose is within reach" is not raised;
+* it stops instead of writing an unsafe row (`StreamGate`): a row that comes from an
+  unreachable pose, leaves the joint limits, steps over qdot_max / f_c (``jump`` or
+  ``speed_limit`` under the report's rules, same margin) or changes the joint velocity faster
+  than qddot_max (the arm at rest before row 0) is not written; `StreamStopped` (exit 1)
+  names the row, joint, value and limit. Every row on stdout is safe to send.
 """
 
 from __future__ import annotations
@@ -44,10 +49,72 @@ from .solver import (
 )
 from .tolerances import STEP_MARGIN, epsilon
 
-__all__ = ["OnlineSolver", "Streamer", "run_stream", "measure_latency", "STDIN_NAME"]
+__all__ = ["OnlineSolver", "Streamer", "StreamGate", "StreamStopped", "run_stream",
+           "measure_latency", "STDIN_NAME"]
 
 STDIN_NAME = "<stdin>"
 _EVENT_ROWS = 4  # `report.event_masks` decides row n from rows n-3..n
+_JOINT = ("q1", "q2", "q3", "q4", "q5", "q6")
+
+
+class StreamStopped(SafetyError):
+    """The stream stopped before a row that must not reach the arm (exit code 1)."""
+
+
+class StreamGate:
+    """What `urik stream` refuses to write. `check` takes row n (continuous joints ``q``, its
+    events, the reason code) and raises `StreamStopped` naming row, joint, value and limit:
+
+    * ``unreachable``: the pose is out of reach (the row is the clamped nearest configuration);
+    * ``joint_limit``: a joint outside [q_min, q_max];
+    * ``jump`` / ``speed_limit``: a step |dq| over qdot_max / f_c * (1 + STEP_MARGIN) (the
+      report's bound);
+    * acceleration: |dq_n - dq_{n-1}| f_c^2 over qddot_max * (1 + STEP_MARGIN), with the arm
+      at rest before row 0 (dq_0 = 0). (The report's own acceleration check belongs to the
+      safety contract; this is the one place the stream applies it.)
+    """
+
+    def __init__(self, robot: Robot, fc: float, qdot_max: NDArray[np.float64]) -> None:
+        self.fc = fc
+        self.lower, self.upper = robot.lower.tolist(), robot.upper.tolist()
+        self.step_bound = (np.asarray(qdot_max) / fc * (1.0 + STEP_MARGIN)).tolist()
+        self.accel = (robot.accels * (1.0 + STEP_MARGIN)).tolist()
+        self._q: list[float] | None = None
+        self._dq = [0.0] * 6  # at rest before row 0
+
+    def check(self, n: int, q: list[float], events: str, reason: int, where: str) -> None:
+        def stop(what: str, fix: str) -> None:
+            raise StreamStopped(f"row {n}: {what}; stream stopped, rows 0..{n - 1} were written"
+                                if n else f"row 0: {what}; stream stopped, nothing written",
+                                where=where, fix=fix)
+
+        if "unreachable" in events:
+            from .kinematics import REASON_TEXT
+
+            stop(f"pose out of reach ({REASON_TEXT.get(reason, reason)})",
+                 "keep the path inside the arm's workspace")
+        for h, (x, lo, hi) in enumerate(zip(q, self.lower, self.upper, strict=True)):
+            if not lo <= x <= hi:
+                stop(f"{_JOINT[h]} = {x:.6g} rad outside its limits [{lo:.6g}, {hi:.6g}]",
+                     "start from other joints (--start-q) or keep the path inside the limits")
+        if self._q is not None:
+            dq = [a - b for a, b in zip(q, self._q, strict=True)]
+            worst = max(range(6), key=lambda h: abs(dq[h]) / self.step_bound[h])
+            if abs(dq[worst]) > self.step_bound[worst]:
+                kind = "jump" if "jump" in events else "step over the speed limit"
+                stop(f"{kind}: {_JOINT[worst]} moves {abs(dq[worst]):.6g} rad in one period, "
+                     f"limit {self.step_bound[worst]:.6g} rad (qdot_max / f_c)",
+                     "slow the path down or keep it away from the singular sets")
+        else:
+            dq = [0.0] * 6
+        f2 = self.fc * self.fc
+        acc = [abs(a - b) * f2 for a, b in zip(dq, self._dq, strict=True)]
+        worst = max(range(6), key=lambda h: acc[h] / self.accel[h])
+        if acc[worst] > self.accel[worst]:
+            stop(f"{_JOINT[worst]} accelerates at {acc[worst]:.6g} rad/s^2, limit "
+                 f"{self.accel[worst]:.6g} rad/s^2 (qddot_max; the arm is at rest before row 0)",
+                 "ramp the path's speed up and down more gently")
+        self._q, self._dq = q, dq
 
 
 class OnlineSolver:
@@ -121,6 +188,7 @@ class Streamer:
         self.solver = OnlineSolver(robot, self.opts)
         self._tool = tool_matrix(None if tool is None else np.asarray(tool, dtype=float))
         self._unwrap = Unwrapper(sq)
+        self.gate = StreamGate(robot, self.fc, np.asarray(tol.qdot_max, dtype=float))
         self._bound = np.asarray(tol.qdot_max) / self.fc * (1.0 + STEP_MARGIN)
         self._eps = np.asarray(tol.eps, dtype=float)
         self.line_no = 0
@@ -189,6 +257,7 @@ class Streamer:
         if not (np.isfinite(row).all() and np.isfinite(P).all()):
             raise SafetyError("non-finite value in a trajectory row: refusing to write it",
                               fix="report this input with --debug: it is a urik bug")
+        self.gate.check(n, q, ev[0], reason, f"{self.source}:{self.line_no}")
         self.rows = n + 1
         return joints_csv_rows(n, np.array([t]), row, np.array([ind]), P[None], ev)[:-1]
 
@@ -199,7 +268,8 @@ def run_stream(stdin: TextIO, stdout: TextIO, *, robot: Robot, fc: float,
                qdot_max: Any = None, eps: Any = None, eps_wrist: float | None = None) -> None:
     """`urik stream`: read CSV pose lines from ``stdin``, write the ``joints.csv`` header and one
     row per pose to ``stdout``, flushed per line. Raises `PathFileError` (exit 2) naming
-    ``<stdin>:LINE, column NAME`` on a malformed line; rows already written stay written."""
+    ``<stdin>:LINE, column NAME`` on a malformed line, `StreamStopped` (exit 1) before a row
+    `StreamGate` refuses; rows already written stay written (each was safe to send)."""
     st = Streamer(robot=robot, fc=fc, start_indices=start_indices, start_q=start_q, tool=tool,
                   units=units, angles=angles, select=select, history=history,
                   qdot_max=qdot_max, eps=eps, eps_wrist=eps_wrist)
