@@ -27,6 +27,7 @@ from urik_cli.kinematics import (
     fk_components,
     ik,
     ik_branch,
+    ik_one,
     pose_components,
     posture_names,
     tool_matrix,
@@ -490,3 +491,29 @@ def test_near_double_singular_poses_stay_reachable(rng):
     q[:, 4] = rng.choice([-1.0, 1.0], len(q)) * 2e-6
     err, prod, mn, reason = _recovery(r, q)
     assert np.all(reason == REASON_OK)
+
+
+def test_ik_one_is_ik_branch_in_plain_floats(rng):
+    """The same closed form on one pose: equal to `ik_branch` to 1e-12 wherever it answers
+    (every |Pn| >= near), and it declines (None) near the singular sets."""
+    answered = declined = 0
+    for name in ("ur5e", "ur10e", "ur3"):
+        r = get_robot(name)
+        q = rng.uniform(-PI, PI, (150, 6))
+        q[:20, 4] = rng.uniform(-0.01, 0.01, 20)  # near the wrist set
+        q[20:30, 4] = 0.0
+        T = fk(r, q)
+        T[30:60, :3, 3] = rng.uniform(-1.6, 1.6, (30, 3))  # many unreachable
+        for Tk in T:
+            for i, j, k in BRANCHES.tolist():
+                one = ik_one(r, Tk, i, j, k)
+                qn, Pn, rn = ik_branch(r, Tk, i, j, k)
+                if one is None:
+                    declined += 1
+                    assert np.abs(Pn).min() < 0.05 + 1e-9
+                    continue
+                answered += 1
+                assert one[2] == int(rn)
+                np.testing.assert_allclose(one[0], qn, rtol=0, atol=1e-12)
+                np.testing.assert_allclose(one[1], Pn, rtol=0, atol=1e-12)
+    assert answered > 2000 and declined > 200

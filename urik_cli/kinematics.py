@@ -27,7 +27,7 @@ from typing import Final
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .angles import wrap_to_pi
+from .angles import wrap_angle, wrap_to_pi
 from .robots import Robot
 
 __all__ = [
@@ -45,6 +45,7 @@ __all__ = [
     "fk_chain",
     "ik",
     "ik_branch",
+    "ik_one",
     "ik_all",
     "ik_all_terms",
     "factors",
@@ -278,11 +279,57 @@ def ik_branch(
     return q, P, reason, CS
 
 
-def _reason(e: dict) -> NDArray:
+def _reason(e: dict, xp=np) -> NDArray:
     """Reason code of `_ik_terms` results (broadcast shape, not yet int8)."""
-    return np.where(e["bad_sh"], REASON_SHOULDER,
-                    np.where(e["bad_wr"], REASON_WRIST,
-                             np.where(e["bad_el"], REASON_ELBOW, REASON_OK)))
+    return xp.where(e["bad_sh"], REASON_SHOULDER,
+                    xp.where(e["bad_wr"], REASON_WRIST,
+                             xp.where(e["bad_el"], REASON_ELBOW, REASON_OK)))
+
+
+class _ScalarMath:
+    """The numpy functions `_ik_terms` calls, on plain floats: the same closed form evaluated
+    for one pose and one branch by `math` (~20x cheaper than numpy on a single pose)."""
+
+    arctan2 = staticmethod(math.atan2)
+    sqrt = staticmethod(math.sqrt)
+    sin = staticmethod(math.sin)
+    cos = staticmethod(math.cos)
+    abs = staticmethod(abs)
+    maximum = staticmethod(max)
+    all = staticmethod(bool)
+
+    @staticmethod
+    def where(c, a, b):
+        return a if c else b
+
+    @staticmethod
+    def clip(x, lo, hi):
+        return lo if x < lo else (hi if x > hi else x)
+
+    @staticmethod
+    def asarray(x, dtype=None):
+        return float(x)
+
+
+_SCALAR = _ScalarMath()
+
+
+def ik_one(robot: Robot, T06: FloatArray, i: int, j: int, k: int, near: float = 0.05
+           ) -> tuple[list[float], tuple[float, float, float], int] | None:
+    """`ik_branch` of one flange pose (4, 4) on branch (i, j, k), the same lines (`_ik_terms`)
+    evaluated in plain floats: ``(q (6,) wrapped, (P1, P2, P3), reason)``, equal to
+    `ik_branch`'s to rounding. None where that equality cannot be promised to 1e-12 (some
+    |Pn| < ``near``: joints ill-conditioned, and math's and numpy's sin/atan2 may differ by an
+    ulp; or an inf): the caller then runs `ik_branch`."""
+    try:
+        e = _ik_terms(robot, T06[:3].tolist(), float(i), float(j), float(k), None, False,
+                      _SCALAR)
+    except (ValueError, OverflowError):
+        return None
+    P = e["P"]
+    if not min(abs(P[0]), abs(P[1]), abs(P[2])) >= near:
+        return None
+    return [wrap_angle(x) for x in e["q"]], P, int(_reason(e, _SCALAR))
 
 
 def pose_components(T: FloatArray) -> FloatArray:
@@ -292,12 +339,13 @@ def pose_components(T: FloatArray) -> FloatArray:
     return np.ascontiguousarray(np.moveaxis(T[..., :3, :], (-2, -1), (0, 1)))
 
 
-def _ik_terms(robot: Robot, E: FloatArray, i, j, k, q6, trig: bool = True) -> dict:
+def _ik_terms(robot: Robot, E: FloatArray, i, j, k, q6, trig: bool = True, xp=np) -> dict:
     """The closed form of `ik_branch` (eqs. 1-12) on pose entries ``E`` (3, 4, ...) (see
     `pose_components`), nothing stacked: joints q1..q6 (q1, q4 not wrapped), their cos and sin
     (with ``trig``), P1..P3 and the reason masks, each in its own broadcast shape. With
     i (2,1,1,1), j (1,2,1,1), k (1,1,2,1) against (N,) entries, q1 is solved on 2 branches,
-    q5, q6 and the elbow's reach on 4, and only q2, q3, q4 on all 8."""
+    q5, q6 and the elbow's reach on 4, and only q2, q3, q4 on all 8. ``xp``: numpy, or
+    `_SCALAR` to evaluate the same lines on one pose and branch in plain floats."""
     a2, a3, d1, d4, d5, d6 = robot.a2, robot.a3, robot.d1, robot.d4, robot.d5, robot.d6
     (xx, yx, zx, px), (xy, yy, zy, py), (xz, yz, zz, pz) = E
 
@@ -308,34 +356,34 @@ def _ik_terms(robot: Robot, E: FloatArray, i, j, k, q6, trig: bool = True) -> di
     r2 = p5x * p5x + p5y * p5y
     h2 = r2 - d4 * d4
     bad_sh = h2 < -2.0 * abs(d4) * _REACH_TOL_M
-    beta2 = np.arctan2(np.sqrt(np.maximum(h2, 0.0)), d4)
-    q1 = np.arctan2(p5y, p5x) + i * beta2 + 0.5 * math.pi
-    s1, c1 = np.sin(q1), np.cos(q1)
+    beta2 = xp.arctan2(xp.sqrt(xp.maximum(h2, 0.0)), d4)
+    q1 = xp.arctan2(p5y, p5x) + i * beta2 + 0.5 * math.pi
+    s1, c1 = xp.sin(q1), xp.cos(q1)
 
     # eqs. (5)-(8): z1 = [s1, -c1, 0]; R16 third row = [s5 c6, -s5 s6, c5]
     A = s1 * xx - c1 * xy
     B = s1 * yx - c1 * yy
     C = s1 * zx - c1 * zy
     w6 = (px * s1 - py * c1 - d4) / d6  # eq. (6) argument, checked only
-    bad_wr = np.abs(w6) > 1.0 + 1e-9
-    hh = A * A + B * B  # (sqrt of sums of squares: np.hypot costs ~20 ns per value)
-    h = np.sqrt(hh)
-    q5 = j * np.arctan2(h, C)
-    rho = np.sqrt(hh + C * C)  # = 1 up to rounding: (A, B, C) is a row of a rotation
+    bad_wr = xp.abs(w6) > 1.0 + 1e-9
+    hh = A * A + B * B  # (sqrt of sums of squares: xp.hypot costs ~20 ns per value)
+    h = xp.sqrt(hh)
+    q5 = j * xp.arctan2(h, C)
+    rho = xp.sqrt(hh + C * C)  # = 1 up to rounding: (A, B, C) is a row of a rotation
     s5, c5 = j * h / rho, C / rho  # sin, cos of q5 without evaluating them
     exact_wrist = None
     if q6 is None:
-        q6 = np.arctan2(-j * B, j * A)  # eq. (8), sgn(s5) = j
+        q6 = xp.arctan2(-j * B, j * A)  # eq. (8), sgn(s5) = j
         exact_wrist = h < _S5_EXACT
-        hs = np.where(h > 0.0, h, 1.0)
+        hs = xp.where(h > 0.0, h, 1.0)
         s6, c6 = -j * B / hs, j * A / hs
-        if not (h > 0.0).all():  # exactly singular: the unit vector of the q6 atan2 chose
-            flat = np.broadcast_to(h, np.broadcast_shapes(h.shape, q6.shape)) == 0.0
-            s6 = np.where(flat, np.sin(q6), s6)
-            c6 = np.where(flat, np.cos(q6), c6)
+        if not xp.all(h > 0.0):  # exactly singular: the unit vector of the q6 atan2 chose
+            flat = h == 0.0
+            s6 = xp.where(flat, xp.sin(q6), s6)
+            c6 = xp.where(flat, xp.cos(q6), c6)
     else:
-        q6 = np.asarray(q6, dtype=float) + 0.0 * q5
-        s6, c6 = np.sin(q6), np.cos(q6)
+        q6 = xp.asarray(q6, dtype=float) + 0.0 * q5
+        s6, c6 = xp.sin(q6), xp.cos(q6)
 
     # O4 = O5 - d5 z4, z4 = -(s6 x6 + c6 y6); x4 = c5 (c6 x6 - s6 y6) - s5 z6
     o4x = p5x + d5 * (s6 * xx + c6 * yx)
@@ -345,8 +393,8 @@ def _ik_terms(robot: Robot, E: FloatArray, i, j, k, q6, trig: bool = True) -> di
     x4y = c5 * (c6 * xy - s6 * yy) - s5 * zy
     x4z = c5 * (c6 * xz - s6 * yz) - s5 * zz
     x4c = c1 * x4x + s1 * x4y
-    q234 = np.arctan2(x4z, x4c)
-    n234 = np.sqrt(x4z * x4z + x4c * x4c)
+    q234 = xp.arctan2(x4z, x4c)
+    n234 = xp.sqrt(x4z * x4z + x4c * x4c)
     s234, c234 = x4z / n234, x4c / n234
 
     # eq. (9): O3 in frame 1 (x1 = [c1, s1, 0], y1 = [0, 0, 1]); planar 2R of eqs. (10)-(11)
@@ -358,23 +406,23 @@ def _ik_terms(robot: Robot, E: FloatArray, i, j, k, q6, trig: bool = True) -> di
     one_plus_c3 = (n2 - (a2 - a3) ** 2) / two_a2a3
     tol_el = _REACH_TOL_M * (abs(a2) + abs(a3)) / abs(a2 * a3)
     bad_el = (one_minus_c3 < -tol_el) | (one_plus_c3 < -tol_el)
-    omc = np.clip(one_minus_c3, 0.0, 2.0)
-    opc = np.clip(one_plus_c3, 0.0, 2.0)
+    omc = xp.clip(one_minus_c3, 0.0, 2.0)
+    opc = xp.clip(one_plus_c3, 0.0, 2.0)
     # eq. (10) in atan2 form: q3 = k * 2 atan2(sqrt(1 - c3), sqrt(1 + c3))
-    q3 = k * 2.0 * np.arctan2(np.sqrt(omc), np.sqrt(opc))
+    q3 = k * 2.0 * xp.arctan2(xp.sqrt(omc), xp.sqrt(opc))
     # sin, cos of q3 = 2 k atan2(sqrt(omc), sqrt(opc)) in closed form
     den = omc + opc
-    s3 = k * 2.0 * np.sqrt(omc * opc) / den
+    s3 = k * 2.0 * xp.sqrt(omc * opc) / den
     c3 = (opc - omc) / den
     m = a2 + a3 * c3
     Y = -a3 * s3 * u + m * v
     X = m * u + a3 * s3 * v
-    q2 = np.arctan2(Y, X)  # eq. (11)
+    q2 = xp.arctan2(Y, X)  # eq. (11)
     q4 = q234 - q2 - q3  # eq. (12)
 
-    n = np.sqrt(X * X + Y * Y)
-    ns = np.where(n > 0.0, n, 1.0)
-    c2, s2 = np.where(n > 0.0, X / ns, 1.0), Y / ns
+    n = xp.sqrt(X * X + Y * Y)
+    ns = xp.where(n > 0.0, n, 1.0)
+    c2, s2 = xp.where(n > 0.0, X / ns, 1.0), Y / ns
     c23 = c2 * c3 - s2 * s3
     P3 = (a2 * c2 + a3 * c23 + d5 * s234) / abs(a2)
     e = {"q": (q1, q2, q3, q4, q5, q6), "P": (s3, s5, P3), "bad_sh": bad_sh,

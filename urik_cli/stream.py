@@ -2,7 +2,8 @@
 
 Each row is decided from past samples only, as on a controller, by the same code `urik solve`
 runs: the line is parsed by `paths` (`parse_cells`, `_build_path`), the pose solved on the
-current branch by `kinematics.ik_branch` and, outside the regular set, by the solver's
+current branch by `kinematics.ik_branch`'s closed form (`ik_one`: the same lines in plain
+floats, well inside the regular set) and, outside the regular set, by the solver's
 per-pose step `solver.window_step` (candidate set, eps', 4-bar step, selection); joints are
 unwrapped by `angles.Unwrapper`, the ``event`` cell follows `report.event_masks` and the row is
 formatted by `report.joints_csv_rows`. Rows equal `solver.solve` (strategy ``switch``) row for
@@ -34,7 +35,7 @@ from numpy.typing import NDArray
 
 from .angles import Unwrapper
 from .errors import PathFileError, SafetyError
-from .kinematics import ik_all, ik_branch, tool_matrix
+from .kinematics import REASON_OK, ik_all, ik_branch, ik_one, tool_matrix
 from .paths import _build_path, _check_options, _Lines, _parse_header, check_times, parse_cells
 from .report import JOINTS_HEADER, event_cells, event_masks, joints_csv_rows
 from .robots import Robot
@@ -132,11 +133,28 @@ class OnlineSolver:
         self.start: tuple[int, int, int] | None = None
         self.start_note = ""
         self._eps = np.asarray(opts.tol.eps, dtype=float)
+        # `ik_one` answers only where every |Pn| >= near: well inside the regular set, where its
+        # plain-float rounding cannot change the regular test or the joints beyond 1e-12
+        self._near = max(0.05, 2.0 * float(self._eps.max()))
         self._K = max(opts.history, 2)
         self._buf = np.zeros((self._K + 1, 6))  # the last K rows, oldest first
         self._walker = _Walker(robot, opts, self._buf)
         self._cur: tuple[int, int, int] = (1, 1, 1)
         self.n = 0
+
+    def _numpy_step(self, n: int, T06: NDArray[np.float64], cur: tuple[int, int, int]
+                    ) -> tuple:
+        """Lines 4-24 as `solver._solve_switch` runs them: `ik_branch` on the current branch,
+        then, outside the regular set, `window_step` on `ik_all` of the pose."""
+        q, P, r = ik_branch(self.robot, T06[None], *cur)
+        if _regular_mask(P, r, self._eps)[0]:
+            return q[0], P[0], int(r[0]), cur, False
+        q8, P8, r8 = ik_all(self.robot, T06[None])
+        out = window_step(self._walker, min(n, self._K), T06, cur, q8[0], P8[0], r8[0])
+        if out is None:  # (ik_all is bit-equal to ik_branch: does not happen)
+            b = _row(cur)
+            out = (q8[0, b], P8[0, b], int(r8[0, b]), cur, False)
+        return out
 
     def step(self, T06: NDArray[np.float64]) -> tuple:
         n, K = self.n, self._K
@@ -144,15 +162,11 @@ class OnlineSolver:
             self.start, self.start_note = choose_start(self.robot, T06, self.opts)
             self._cur = self.start
         cur = self._cur
-        q, P, r = ik_branch(self.robot, T06[None], *cur)
-        if _regular_mask(P, r, self._eps)[0]:
-            out = (q[0], P[0], int(r[0]), cur, False)
+        one = ik_one(self.robot, T06, *cur, near=self._near)  # plain floats, far from the sets
+        if one is not None and one[2] == REASON_OK:
+            out = (np.array(one[0]), np.array(one[1]), REASON_OK, cur, False)
         else:
-            q8, P8, r8 = ik_all(self.robot, T06[None])
-            out = window_step(self._walker, min(n, K), T06, cur, q8[0], P8[0], r8[0])
-            if out is None:  # (bit-equal to ik_branch: does not happen)
-                b = _row(cur)
-                out = (q8[0, b], P8[0, b], int(r8[0, b]), cur, False)
+            out = self._numpy_step(n, T06, cur)
         self._cur = out[3]
         buf = self._buf
         if n < K:
