@@ -14,9 +14,9 @@ import pytest
 pytest.importorskip("matplotlib")
 
 from urik_cli.errors import InputError  # noqa: E402
+from urik_cli.jointfile import HEADER as JOINTS_HEADER  # noqa: E402
 from urik_cli.kinematics import classify, factors  # noqa: E402
 from urik_cli.plots import (  # noqa: E402
-    JOINTS_HEADER,
     decimate,
     load_plot_data,
     plot_compare,
@@ -217,7 +217,7 @@ def test_bad_inputs_name_where(tmp_path: Path) -> None:
     (tmp_path / "joints.csv").write_text("\n".join(lines) + "\n")
     with pytest.raises(InputError) as e:
         load_plot_data(tmp_path)
-    assert e.value.where.startswith(f"{tmp_path / 'joints.csv'}:5:7")
+    assert e.value.where == f"{tmp_path / 'joints.csv'}:5, column 7 (q5)"  # the one reader
 
 
 def test_custom_robot_from_report(tmp_path: Path) -> None:

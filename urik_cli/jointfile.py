@@ -1,4 +1,6 @@
-"""Read the joint trajectory `urik solve` writes: ``joints.csv`` and ``report.json`` beside it."""
+"""The ``joints.csv`` format of an output folder: its header and event kinds (defined here
+only), and its reader (with ``report.json`` beside it). The writer is
+`report.joints_csv_chunks` / `report.joints_csv_rows`."""
 
 from __future__ import annotations
 
@@ -18,11 +20,9 @@ __all__ = ["HEADER", "EVENT_KINDS", "JointFile", "read_joint_file", "read_report
 #: The exact header line of ``joints.csv``.
 HEADER = "step,t,q1,q2,q3,q4,q5,q6,i,j,k,P1,P2,P3,event"
 COLUMNS = tuple(HEADER.split(","))
-#: Event kinds a row may carry (``|``-joined in the ``event`` column).
-EVENT_KINDS = frozenset({
-    "singular_enter", "singular_leave", "branch_switch", "fourbar", "unreachable", "jump",
-    "speed_limit", "joint_limit",
-})
+#: Event kinds a row may carry, in the order a cell lists them (``|``-joined ``event`` column).
+EVENT_KINDS = ("singular_enter", "singular_leave", "branch_switch", "fourbar", "unreachable",
+               "jump", "speed_limit", "joint_limit")
 _N_NUM = 14  # step .. P3
 
 
@@ -31,7 +31,8 @@ class JointFile:
     """One joint trajectory sampled at the control rate.
 
     q: joint targets [rad], shape (N, 6). t: time [s], shape (N,). indices: branch (i, j, k)
-    per row, shape (N, 3), entries in {-1, 1}. events: the ``event`` text per row ("" or
+    per row, shape (N, 3), entries in {-1, 1}. P: factors P1..P3 per row, shape (N, 3) (empty
+    when not read from a file). events: the ``event`` text per row ("" or
     ``|``-joined kinds), length N. steps: the ``step`` column, shape (N,) (kept through
     decimation so that messages name the original row). report: ``report.json`` or None.
     path: the ``joints.csv`` read (or a label for an in-memory trajectory).
@@ -44,6 +45,7 @@ class JointFile:
     report: dict[str, Any] | None
     path: Path
     steps: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    P: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
 
     def __post_init__(self) -> None:
         n = self.q.shape[0]
@@ -137,15 +139,16 @@ def read_joint_file(path: str | Path) -> JointFile:
             num, ev = _parse_block(p, lines, n + 2)
             _check_rows(p, num, ev, n, t_prev)
             parts.append((num[:, 1].copy(), num[:, 2:8].copy(), num[:, 8:11].astype(np.int64),
-                          num[:, 0].astype(np.int64)))
+                          num[:, 0].astype(np.int64), num[:, 11:14].copy()))
             events += ev
             n += num.shape[0]
             t_prev = float(num[-1, 1])
     if not parts:
         raise InputError("no joint rows after the header", where=f"{p}:2")
-    t, q, ind, steps = (np.concatenate(c) for c in zip(*parts, strict=True))
+    t, q, ind, steps, P = (np.concatenate(c) for c in zip(*parts, strict=True))
     report = read_report(p.parent / "report.json")
-    return JointFile(q=q, t=t, indices=ind, events=events, report=report, path=p, steps=steps)
+    return JointFile(q=q, t=t, indices=ind, events=events, report=report, path=p, steps=steps,
+                     P=P)
 
 
 _BLOCK_BYTES = 4 << 20  # lines per block of `read_joint_file`: ~20,000 joints.csv rows

@@ -23,13 +23,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import InputError, OptionError, OutputError
-from .jointfile import read_report
+from .jointfile import read_joint_file, read_report
 from .robots import BUILTIN, Robot, get_robot
 
 __all__ = [
     "FigureInfo",
     "PlotData",
-    "JOINTS_HEADER",
     "MAX_POINTS",
     "load_plot_data",
     "singular_runs",
@@ -40,8 +39,6 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 
-#: Header of ``joints.csv`` as `urik solve` writes it.
-JOINTS_HEADER = "step,t,q1,q2,q3,q4,q5,q6,i,j,k,P1,P2,P3,event"
 #: At most this many points (plus kept event samples) are drawn per line.
 MAX_POINTS = 5000
 
@@ -202,67 +199,6 @@ def _tool_from_report(doc: Mapping[str, Any], where: str) -> FloatArray | None:
     return T
 
 
-def _first_bad_cell(path: Path) -> str:
-    """``file:line:column`` of the first cell of joints.csv that is not a number (error path
-    only: a plain line-by-line scan)."""
-    with path.open(encoding="utf-8", errors="replace") as f:
-        next(f, None)
-        for line_no, line in enumerate(f, start=2):
-            if not line.strip():
-                continue
-            cells = line.rstrip("\r\n").split(",")
-            if len(cells) != 15:
-                return f"{path}:{line_no}: {len(cells)} columns, expected 15"
-            for col, cell in enumerate(cells[:14], start=1):
-                try:
-                    float(cell)
-                except ValueError:
-                    return f"{path}:{line_no}:{col}: {cell[:20]!r} is not a number"
-    return str(path)
-
-
-def _read_joints(path: Path) -> tuple[FloatArray, list[str]]:
-    """Columns t..P3 (N, 13) and the event column (N strings) of joints.csv.
-
-    Numbers go through ``np.loadtxt`` on the file (1,000,000 rows in a few seconds); events
-    are found without a per-line Python loop: only lines not ending in ``,`` carry one."""
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise InputError("joints.csv is missing", where=str(path),
-                         fix="plot the folder given to `urik solve ... --out DIR`") from None
-    except OSError as e:
-        raise InputError(f"cannot read joints.csv: {e.strerror}", where=str(path)) from None
-    head, _, _ = raw.partition(b"\n")
-    if head.rstrip(b"\r") != JOINTS_HEADER.encode():
-        got = head[:80].decode("utf-8", "replace") if raw else "(empty file)"
-        raise InputError(f"unexpected header {got!r}", where=f"{path}:1",
-                         fix=f"joints.csv must start with {JOINTS_HEADER}")
-    body = raw[len(head) + 1:].rstrip(b"\r\n \t")
-    if not body:
-        raise InputError("joints.csv has no rows", where=str(path),
-                         fix="the solve produced no poses; check the path file")
-    byt = np.frombuffer(body, dtype=np.uint8)
-    ends = np.append(np.flatnonzero(byt == 10), byt.size)  # one past each line's last byte
-    last = ends - 1
-    last = np.where(byt[np.maximum(last, 0)] == 13, last - 1, last)  # CRLF
-    events = [""] * ends.size
-    starts = np.concatenate([[0], ends[:-1] + 1])
-    for r in np.flatnonzero(byt[np.maximum(last, 0)] != ord(",")):
-        line = body[starts[r]:last[r] + 1].decode("utf-8", "replace")
-        events[r] = line[line.rfind(",") + 1:].strip()
-    try:
-        num = np.loadtxt(path, delimiter=",", skiprows=1, usecols=range(1, 14), comments=None,
-                         dtype=float, ndmin=2)
-    except ValueError:
-        raise InputError("a row of joints.csv is malformed", where=_first_bad_cell(path),
-                         fix="re-run `urik solve` to rewrite joints.csv") from None
-    if num.shape[0] != len(events):
-        raise InputError(f"{num.shape[0]} numeric rows but {len(events)} lines (blank line?)",
-                         where=str(path), fix="re-run `urik solve` to rewrite joints.csv")
-    return num, events
-
-
 def _source_label(doc: Mapping[str, Any], out_dir: Path) -> str:
     for key in ("input", "path_file", "source", "path"):
         v = doc.get(key)
@@ -282,13 +218,13 @@ def load_plot_data(out_dir: str | Path) -> PlotData:
     robot = _robot_from_report(doc, where)
     eps = _eps_from_report(doc, where)
     tool = _tool_from_report(doc, where)
-    num, events = _read_joints(out_dir / "joints.csv")
+    jf = read_joint_file(out_dir / "joints.csv")
     return PlotData(
-        t=np.ascontiguousarray(num[:, 0]),
-        q=np.ascontiguousarray(num[:, 1:7]),
-        ijk=num[:, 7:10].astype(np.int64),
-        P=np.ascontiguousarray(num[:, 10:13]),
-        events=tuple(events),
+        t=jf.t,
+        q=jf.q,
+        ijk=jf.indices,
+        P=jf.P,
+        events=tuple(jf.events),
         robot=robot,
         strategy=str(doc.get("strategy", "?")),
         eps=eps,

@@ -15,6 +15,8 @@ from numpy.typing import NDArray
 
 from . import __version__
 from .errors import SafetyError
+from .jointfile import EVENT_KINDS
+from .jointfile import HEADER as JOINTS_HEADER
 from .kinematics import (
     BRANCHES,
     REASON_OK,
@@ -33,11 +35,8 @@ from .solver import Trajectory
 from .tolerances import STEP_MARGIN, Tolerances
 
 __all__ = ["EVENT_KINDS", "Analysis", "analyse", "event_masks", "event_cells", "build_report",
-           "joints_csv_text", "joints_csv_chunks", "joints_csv_rows", "JOINTS_HEADER", "runs"]
+           "joints_csv_chunks", "joints_csv_rows", "JOINTS_HEADER", "runs"]
 
-EVENT_KINDS = ("singular_enter", "singular_leave", "branch_switch", "fourbar", "unreachable",
-               "jump", "speed_limit", "joint_limit")
-JOINTS_HEADER = "step,t,q1,q2,q3,q4,q5,q6,i,j,k,P1,P2,P3,event"
 _FACTOR_OF_INDEX = ("P3", "P2", "P1")  # i <-> P3, j <-> P2, k <-> P1 (Sec. II-B)
 _JOINT = ("q1", "q2", "q3", "q4", "q5", "q6")
 
@@ -451,8 +450,3 @@ def joints_csv_chunks(t: NDArray[np.float64], traj: Trajectory, row_events: list
     for a in range(0, N, chunk):
         b = min(a + chunk, N)
         yield joints_csv_rows(a, t[a:b], q[a:b], traj.indices[a:b], P[a:b], row_events[a:b])
-
-
-def joints_csv_text(t: NDArray[np.float64], traj: Trajectory, row_events: list[str]) -> str:
-    """The whole ``joints.csv`` as one string (see `joints_csv_chunks`)."""
-    return "".join(joints_csv_chunks(t, traj, row_events))
