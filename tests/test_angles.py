@@ -108,3 +108,4 @@ def test_every_angle_ik_returns_is_in_range(name: str, rng):
     assert _in_range(ik_all(robot, T)[0])
     assert _in_range(ik_branch(robot, T, 1, -1, 1)[0])
     assert _in_range(ik(robot, fk(robot, np.array([0.0, 2 * PI, 0.0, 0.0, 0.0, 0.0]))).q)
+

@@ -17,7 +17,7 @@ from urik_cli.errors import InputError  # noqa: E402
 from urik_cli.jointfile import HEADER as JOINTS_HEADER  # noqa: E402
 from urik_cli.kinematics import classify, factors  # noqa: E402
 from urik_cli.plots import (  # noqa: E402
-    decimate,
+    draw_indices,
     load_plot_data,
     plot_compare,
     plot_outputs,
@@ -249,7 +249,7 @@ def test_decimate_keeps_peaks_and_events() -> None:
     y[123_457, 0] = 5.0  # a one-sample spike
     y[987_653, 1] = -3.0
     keep = np.array([17, 500_001])
-    idx = decimate(y, max_points=5000, keep=keep)
+    idx = draw_indices(y, max_points=5000, keep=keep)
     for c in range(2):
         assert len(idx[c]) <= 5000 + 4 + len(keep) + n % 2500
         assert np.all(np.diff(idx[c]) > 0)

@@ -21,9 +21,6 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 
-_STATE = {"debug": False}
-
-
 def _version(value: bool) -> None:
     if value:
         typer.echo(f"urik {__version__}")
@@ -36,7 +33,7 @@ def _root(
                                                     is_eager=True, help="Show the version.")] = None,
     debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks (for bug reports).")] = False,
 ) -> None:
-    _STATE["debug"] = debug
+    """(--debug is read by `main`, which decides whether a UrikError shows its traceback.)"""
 
 
 # ---------------------------------------------------------------- option parsing helpers
@@ -423,9 +420,7 @@ def main(argv: list[str] | None = None) -> None:
     except UrikError as e:
         if debug:
             raise
-        from rich.markup import escape
-
-        _console(stderr=True).print(f"[bold red]error:[/] {escape(e.render())}")
+        _error_line(e)
         sys.exit(e.exit_code)
     except typer.Exit as e:
         sys.exit(e.exit_code)

@@ -42,7 +42,6 @@ __all__ = [
     "fk",
     "fk_components",
     "pose_components",
-    "fk_chain",
     "ik",
     "ik_branch",
     "ik_one",
@@ -110,40 +109,6 @@ def tool_matrix(offset: ArrayLike | None) -> FloatArray | None:
     raise ValueError(f"tool offset must be (3,), (6,) or (4,4), got shape {a.shape}")
 
 
-def _dh(q: FloatArray, a: float, d: float, alpha: float) -> FloatArray:
-    """Distal DH transform Rz(q) Tz(d) Tx(a) Rx(alpha), shape q.shape + (4, 4)."""
-    c, s = np.cos(q), np.sin(q)
-    ca, sa = math.cos(alpha), math.sin(alpha)
-    if abs(ca) < 1e-15:
-        ca = 0.0
-    if abs(sa) < 1e-15:
-        sa = 0.0
-    T = np.zeros(q.shape + (4, 4))
-    T[..., 0, 0] = c
-    T[..., 0, 1] = -s * ca
-    T[..., 0, 2] = s * sa
-    T[..., 0, 3] = a * c
-    T[..., 1, 0] = s
-    T[..., 1, 1] = c * ca
-    T[..., 1, 2] = -c * sa
-    T[..., 1, 3] = a * s
-    T[..., 2, 1] = sa
-    T[..., 2, 2] = ca
-    T[..., 2, 3] = d
-    T[..., 3, 3] = 1.0
-    return T
-
-
-def fk_chain(robot: Robot, q: ArrayLike) -> FloatArray:
-    """T06 as the literal product of the six DH transforms of Table I (reference for `fk`)."""
-    q = np.asarray(q, dtype=float)
-    a, d, al = robot.dh_a, robot.dh_d, robot.dh_alpha
-    T = _dh(q[..., 0], a[0], d[0], al[0])
-    for t in range(1, 6):
-        T = T @ _dh(q[..., t], a[t], d[t], al[t])
-    return T
-
-
 def _cos_sin(x: FloatArray) -> tuple[FloatArray, FloatArray]:
     """cos x, sin x from t = tan(x/2): cos = (1 - t^2)/(1 + t^2), sin = 2t/(1 + t^2). numpy's
     float64 tan is SIMD and sin/cos are not: ~5x cheaper for the pair, within 3 ulp (2.2e-16
@@ -168,8 +133,9 @@ def fk_components(robot: Robot, q: ArrayLike, tool: ArrayLike | None = None) -> 
     """`fk` as the entries of the top 3 rows of T06 (or of ``T06 @ tool``), (3, 4, ...)
     contiguous, the layout of `pose_components`.
 
-    Closed form of the Table I chain (equal to `fk_chain` to rounding): in frame 1 the arm is
-    the planar 3R (q2, q3, q4) plus d4 along z1; frames 4..6 follow from q234, q5, q6."""
+    Closed form of the Table I chain (equal to the product of the six DH transforms to
+    rounding, tests/conftest.py `reference_frames`): in frame 1 the arm is the planar 3R
+    (q2, q3, q4) plus d4 along z1; frames 4..6 follow from q234, q5, q6."""
     q = np.asarray(q, dtype=float)
     if q.shape[-1] != 6:
         raise ValueError(f"q must have 6 joints in its last axis, got shape {q.shape}")

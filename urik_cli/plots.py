@@ -32,7 +32,7 @@ __all__ = [
     "MAX_POINTS",
     "load_plot_data",
     "singular_runs",
-    "decimate",
+    "draw_indices",
     "plot_outputs",
     "plot_compare",
 ]
@@ -251,7 +251,7 @@ def singular_runs(P: FloatArray, eps: FloatArray) -> list[NDArray[np.intp]]:
     return out
 
 
-def decimate(y: FloatArray, max_points: int = MAX_POINTS,
+def draw_indices(y: FloatArray, max_points: int = MAX_POINTS,
              keep: NDArray[np.intp] | None = None) -> list[NDArray[np.intp]]:
     """Row indices to draw for each column of y (N, m): min and max of each of
     ``max_points // 2`` buckets (peaks and jumps survive), first and last row, and ``keep``.
@@ -406,7 +406,7 @@ def _plot_joints(data: PlotData, path: Path, dpi: int, keep: NDArray[np.intp],
     fb = np.flatnonzero(data.has_event("fourbar"))
     fig = _new_figure((10.0, 11.0))
     axes = fig.subplots(6, 1, sharex=True)
-    idx = decimate(deg, keep=keep)
+    idx = draw_indices(deg, keep=keep)
     lo_lim, hi_lim = np.degrees(data.robot.lower), np.degrees(data.robot.upper)
     for h, ax in enumerate(axes):
         ax.plot(t[idx[h]], deg[idx[h], h], color=_JOINT_COLOURS[h], linewidth=1.2,
@@ -447,7 +447,7 @@ def _plot_factors(data: PlotData, path: Path, dpi: int, keep: NDArray[np.intp],
     sw = data.has_event("branch_switch")
     fig = _new_figure((10.0, 9.0))
     axes = fig.subplots(6, 1, sharex=True, height_ratios=[3, 3, 3, 1, 1, 1])
-    idx = decimate(P, keep=keep)
+    idx = draw_indices(P, keep=keep)
     for n in range(3):
         ax = axes[n]
         e = float(eps[n])
@@ -466,7 +466,7 @@ def _plot_factors(data: PlotData, path: Path, dpi: int, keep: NDArray[np.intp],
         ax.legend(loc="upper right", fontsize="small")
         ax.grid(True, alpha=0.3)
     names = ("i (shoulder)", "j (wrist)", "k (elbow)")
-    didx = decimate(data.ijk.astype(float), keep=keep)
+    didx = draw_indices(data.ijk.astype(float), keep=keep)
     for c in range(3):
         ax = axes[3 + c]
         ax.step(t[didx[c]], data.ijk[didx[c], c], where="post", color="black", linewidth=1.2)
@@ -502,7 +502,7 @@ def _plot_speeds(data: PlotData, path: Path, dpi: int, keep: NDArray[np.intp]) -
         tm = 0.5 * (t[1:] + t[:-1])
         kk = np.unique(np.clip(np.concatenate([keep - 1, keep]), 0, data.n - 2))
         use = 100.0 * np.abs(qd) / lim
-        idx = decimate(use, keep=kk)
+        idx = draw_indices(use, keep=kk)
         peak = np.where(np.isnan(use), -np.inf, use).max(axis=0)
         worst = int(np.argmax(peak))
         note = (f"peak {peak[worst]:.0f} % of q̇max (q{worst + 1})"
@@ -525,7 +525,7 @@ def _plot_speeds(data: PlotData, path: Path, dpi: int, keep: NDArray[np.intp]) -
         axes[0].text(0.5, 0.5, note, transform=axes[0].transAxes, ha="center", va="center")
     axes[0].set_ylabel("|q̇|/q̇max [%]")
     axes[0].grid(True, alpha=0.3)
-    sidx = decimate(qd, keep=kk) if data.n >= 2 else []
+    sidx = draw_indices(qd, keep=kk) if data.n >= 2 else []
     for h in range(6):
         ax = axes[h + 1]
         L = float(lim[h])
@@ -582,7 +582,7 @@ def _plot_tcp(data: PlotData, path: Path, dpi: int, keep: NDArray[np.intp]) -> F
     if rows.size:
         p_all = fk(data.robot, q[rows], data.tool)[:, :3, 3]
         kpos = np.searchsorted(rows, keep[np.isin(keep, rows)])
-        sel = np.unique(np.concatenate(decimate(p_all, keep=kpos)))
+        sel = np.unique(np.concatenate(draw_indices(p_all, keep=kpos)))
         p = p_all[sel]
         with np.errstate(divide="ignore", invalid="ignore"):
             near = np.min(np.abs(data.P[rows[sel]]) / np.where(data.eps > 0, data.eps, np.nan),
@@ -680,7 +680,7 @@ def plot_compare(results: dict[str, tuple[np.ndarray, np.ndarray]], out: str | P
             raise InputError(f"t has {t.shape[0]} samples but q has {q.shape[0]} rows",
                              where=f"strategy '{name}'")
         deg = np.degrees(q)
-        idx = decimate(deg)
+        idx = draw_indices(deg)
         for h in range(6):
             ax.plot(t[idx[h]], deg[idx[h], h], color=_JOINT_COLOURS[h], linewidth=1.2,
                     label=f"q{h + 1}")

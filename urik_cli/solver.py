@@ -150,7 +150,7 @@ def choose_start(robot: Robot, T0: NDArray[np.float64], opts: SolveOptions
 _BRANCH_TUPLES = [tuple(int(v) for v in b) for b in BRANCHES]
 
 
-def _row(ind: tuple[int, int, int]) -> int:
+def _branch_row(ind: tuple[int, int, int]) -> int:
     """`branch_index` of one index triplet, in plain ints."""
     return 4 * (ind[0] < 0) + 2 * (ind[1] < 0) + (ind[2] < 0)
 
@@ -162,7 +162,7 @@ def _candidate_set(ind: tuple[int, int, int], P8: NDArray[np.float64], eps: NDAr
     crossed in the same step, the current branch's q_init may be near only one of them, while
     the candidate across it is near the other.) Unreachable poses (clamped) are handled the same
     way: the factor that vanishes at the clamp frees its index; if none does, all 8 compete."""
-    start = _row(ind)
+    start = _branch_row(ind)
     seen = {start}
     todo = [start]
     # row bit for each factor: P1 <-> k (bit 0), P2 <-> j (bit 1), P3 <-> i (bit 2)
@@ -183,7 +183,7 @@ def _rows_for(ind: tuple[int, int, int], P8: NDArray[np.float64], r8: NDArray[np
     """`_candidate_set`, widened to every branch when none of its candidates reaches the pose
     while another branch does (a crossing next to a second singular set can leave the current
     branch out of reach one step before its own factor enters its window)."""
-    b = _row(ind)
+    b = _branch_row(ind)
     rows = _candidate_set(ind, P8, eps, bool(r8[b] == REASON_OK))
     if not any(r8[c] == REASON_OK for c in rows) and any(v == REASON_OK for v in r8):
         return list(range(8))
@@ -320,7 +320,7 @@ def window_step(walker: _Walker, n: int, T06: np.ndarray, cur: tuple[int, int, i
     `stream.OnlineSolver` all run; ``walker.q_out[:n]`` holds the previous rows."""
     if P8l is None:
         P8l, r8l = P8.tolist(), r8.tolist()
-    b = _row(cur)
+    b = _branch_row(cur)
     Pi = P8l[b]
     e1, e2, e3 = walker.eps_l
     if r8l[b] == REASON_OK and abs(Pi[0]) >= e1 and abs(Pi[1]) >= e2 and abs(Pi[2]) >= e3:

@@ -41,8 +41,8 @@ from .report import JOINTS_HEADER, event_cells, event_masks, joints_csv_rows
 from .robots import Robot
 from .solver import (
     SolveOptions,
+    _branch_row,
     _regular_mask,
-    _row,
     _Walker,
     choose_start,
     flange_poses,
@@ -152,7 +152,7 @@ class OnlineSolver:
         q8, P8, r8 = ik_all(self.robot, T06[None])
         out = window_step(self._walker, min(n, self._K), T06, cur, q8[0], P8[0], r8[0])
         if out is None:  # (ik_all is bit-equal to ik_branch: does not happen)
-            b = _row(cur)
+            b = _branch_row(cur)
             out = (q8[0, b], P8[0, b], int(r8[0, b]), cur, False)
         return out
 
@@ -225,7 +225,7 @@ class Streamer:
             self.delim, self.header, self._idx, self._form = _parse_header(
                 s, f"{self.source}:{self.line_no}")
             return JOINTS_HEADER
-        return self._row(s)
+        return self._branch_row(s)
 
     def finish(self) -> None:
         """End of input: raise if there was no header, or no data row."""
@@ -254,7 +254,7 @@ class Streamer:
             t = self.rows / self.fc
         return t, flange_poses(pp.T, self._tool)[0]
 
-    def _row(self, s: str) -> str:
+    def _branch_row(self, s: str) -> str:
         t, T06 = self._pose(s)
         n = self.rows
         qw, P, reason, ind, fb = self.solver.step(T06)
