@@ -28,6 +28,7 @@ from urik_cli.kinematics import (
     ik,
     ik_branch,
     ik_one,
+    ik_reference,
     pose_components,
     posture_names,
     tool_matrix,
@@ -517,3 +518,28 @@ def test_ik_one_is_ik_branch_in_plain_floats(rng):
                 np.testing.assert_allclose(one[0], qn, rtol=0, atol=1e-12)
                 np.testing.assert_allclose(one[1], Pn, rtol=0, atol=1e-12)
     assert answered > 2000 and declined > 200
+
+
+@pytest.mark.parametrize("name", ["ur5e", "ur10e", "ur3", "ur30"])
+def test_ik_branch_equals_the_equations_as_printed(name: str, rng):
+    """`ik_reference` is eqs. (1)-(12) as the paper prints them (acos forms); the fast IK
+    gives the same joints on every branch of poses away from the singular sets (where acos
+    near +-1 loses digits), and the reference's joints reproduce the pose."""
+    r = get_robot(name)
+    n = 0
+    for q in rng.uniform(-PI, PI, (60, 6)):
+        T = fk(r, q)
+        for i, j, k in BRANCHES.tolist():
+            qb, Pb, rb = ik_branch(r, T, i, j, k)
+            if rb != REASON_OK or np.abs(Pb).min() < 0.05:
+                continue
+            qr = ik_reference(r, T, i, j, k)
+            assert np.all((qr > -PI) & (qr <= PI))
+            assert angle_diff(qr, qb).max() < 1e-9
+            assert_pose_close(fk(r, qr), T, 1e-9, 1e-9)
+            n += 1
+    assert n > 200
+    far = fk(r, np.zeros(6))
+    far[:3, 3] = [5.0, 0.0, 0.0]
+    with pytest.raises(ValueError):
+        ik_reference(r, far, 1, 1, 1)

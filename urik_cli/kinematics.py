@@ -45,6 +45,7 @@ __all__ = [
     "ik",
     "ik_branch",
     "ik_one",
+    "ik_reference",
     "ik_all",
     "ik_all_terms",
     "factors",
@@ -543,3 +544,47 @@ def posture_names(i: int, j: int, k: int) -> tuple[str, str, str]:
     wr = {1: "right", -1: "left"}.get(int(j), "undefined")
     el = "undefined" if i * k == 0 else ("up" if i * k > 0 else "down")
     return sh, wr, el
+
+
+def _rz(q: float) -> FloatArray:
+    c, s = math.cos(q), math.sin(q)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _rx(a: float) -> FloatArray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def ik_reference(robot: Robot, T06: ArrayLike, i: int, j: int, k: int) -> FloatArray:
+    """Eqs. (1)-(12) of the paper as printed, acos forms and all, for one reachable flange
+    pose T06 (4, 4) on branch (i, j, k): joints (6,) [rad] in (-pi, pi]. The plain statement
+    `ik_branch` (atan2 forms, clamping, vectorised) is tested against; raises ValueError
+    where an acos argument leaves [-1, 1] (the pose is out of reach of that branch)."""
+    T = np.asarray(T06, dtype=float)
+    R06, p06 = T[:3, :3], T[:3, 3]
+    a2, a3, d1, d4, d5, d6 = robot.a2, robot.a3, robot.d1, robot.d4, robot.d5, robot.d6
+    al = robot.dh_alpha
+    p05 = p06 - R06 @ np.array([0.0, 0.0, d6])  # (1)
+    beta1 = math.atan2(p05[1], p05[0])  # (3)
+    beta2 = math.acos(d4 / math.hypot(p05[0], p05[1]))
+    q1 = beta1 + i * beta2 + math.pi / 2  # (2)
+    s1, c1 = math.sin(q1), math.cos(q1)
+    q5 = j * math.acos((p06[0] * s1 - p06[1] * c1 - d4) / d6)  # (6)
+    R01 = _rz(q1) @ _rx(al[0])
+    R16 = R01.T @ R06
+    sg = math.copysign(1.0, math.sin(q5))
+    q6 = math.atan2(-R16[2, 1] * sg, R16[2, 0] * sg)  # (7), (8)
+    R15 = R16 @ (_rz(q6) @ _rx(al[5])).T
+    p13 = (np.array([0.0, 0.0, -d4]) + R15 @ np.array([0.0, d5, 0.0])  # (9)
+           + R16 @ np.array([0.0, 0.0, -d6]) + R01.T @ p06 + R01.T @ np.array([0.0, 0.0, -d1]))
+    q3 = k * math.acos((p13 @ p13 - a2 * a2 - a3 * a3) / (2.0 * a2 * a3))  # (10)
+    s3, c3 = math.sin(q3), math.cos(q3)
+    den = a2 * a2 + a3 * a3 + 2.0 * a2 * a3 * c3
+    q2 = math.atan2((-a3 * s3 * p13[0] + (a2 + a3 * c3) * p13[1]) / den,  # (11)
+                    ((a2 + a3 * c3) * p13[0] + a3 * s3 * p13[1]) / den)
+    R03 = R01 @ _rz(q2) @ _rx(al[1]) @ _rz(q3) @ _rx(al[2])
+    R46 = _rz(q5) @ _rx(al[4]) @ _rz(q6) @ _rx(al[5])
+    R34 = R03.T @ R06 @ R46.T
+    q4 = math.atan2(R34[1, 0], R34[0, 0])  # (12)
+    return wrap_to_pi(np.array([q1, q2, q3, q4, q5, q6]))
