@@ -313,22 +313,26 @@ class _Sink:
 
 def measure_latency(lines: list[str], **kw: Any) -> NDArray[np.float64]:
     """Per-pose latency [µs] of the stream, from line read to line written (written into an
-    in-memory sink and flushed), one value per data row, in input order. ``lines`` are the CSV
-    lines (header first); ``kw`` are `Streamer`'s options (``robot`` required)."""
+    in-memory sink and flushed), one value per data row written, in input order (a stream the
+    gate stops ends there: the rows before the stop). ``lines`` are the CSV lines (header
+    first); ``kw`` are `Streamer`'s options (``robot`` required)."""
     st = Streamer(**kw)
     sink = _Sink()
     feed, write, flush = st.feed, sink.write, sink.flush
     clock = time.perf_counter_ns
     out = []
-    for line in lines:
-        before = st.rows
-        t0 = clock()
-        text = feed(line)
-        if text is not None:
-            write(text + "\n")
-            flush()
-            t1 = clock()
-            if st.rows > before:
-                out.append(t1 - t0)
-    st.finish()
+    try:
+        for line in lines:
+            before = st.rows
+            t0 = clock()
+            text = feed(line)
+            if text is not None:
+                write(text + "\n")
+                flush()
+                t1 = clock()
+                if st.rows > before:
+                    out.append(t1 - t0)
+        st.finish()
+    except StreamStopped:
+        pass
     return np.asarray(out, dtype=float) * 1e-3
