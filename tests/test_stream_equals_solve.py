@@ -10,7 +10,7 @@ violation (unreachable, jump, speed or joint limit), and the rows before it are 
 
 from __future__ import annotations
 
-import dataclasses
+import copy
 import io
 import math
 from pathlib import Path
@@ -46,7 +46,9 @@ _GATE_KINDS = ("unreachable", "jump", "speed_limit", "joint_limit")
 
 def free_accel(robot):
     """``robot`` with an acceleration limit no path here reaches (the gate's accel rule off)."""
-    return dataclasses.replace(robot, qddot_max=(1e12,) * 6)
+    r = copy.copy(robot)  # (a limit no robot file may give: set past the model's own checks)
+    object.__setattr__(r, "qddot_max", (1e12,) * 6)
+    return r
 
 
 def _stream_rows(text: str, robot, **kw):

@@ -13,7 +13,14 @@ import numpy as np
 from .errors import InputError, OptionError
 from .kinematics import tool_matrix
 from .outputs import ensure_dir, write_files
-from .report import Analysis, analyse, build_report, joints_csv_chunks, report_json_text
+from .report import (
+    Analysis,
+    analyse,
+    build_report,
+    joints_csv_chunks,
+    joints_csv_digest,
+    report_json_text,
+)
 from .robots import Robot, get_robot, load_robot_file
 from .solver import SolveOptions, Trajectory, solve
 from .tolerances import Tolerances, epsilon
@@ -33,6 +40,7 @@ class SolveRequest:
     robot_file: Path | None = None
     fc: float | None = None
     qdot_max: tuple[float, ...] | None = None
+    qddot_max: tuple[float, ...] | None = None
     eps: tuple[float, float, float] | None = None
     eps_wrist: float | None = None
     start_indices: tuple[int, int, int] | None = None
@@ -96,7 +104,7 @@ def solve_path(path: str | Path, req: SolveRequest,
     robot, how = resolve_robot(req.robot, req.robot_file, pp.robot)
     notes.append(f"robot {robot.name} {how}")
     fc = req.fc if req.fc is not None else (pp.fc if pp.fc is not None else 500.0)
-    tol = epsilon(robot, fc, req.qdot_max, req.eps, req.eps_wrist)
+    tol = epsilon(robot, fc, req.qdot_max, req.eps, req.eps_wrist, req.qddot_max)
     if req.tool is not None:
         tool = tool_matrix(np.asarray(req.tool, dtype=float))
     else:
@@ -119,7 +127,7 @@ def solve_path(path: str | Path, req: SolveRequest,
     an = analyse(robot, T, t, traj, tol, tool)
     stage("analysed")
     report = build_report(robot, traj, an, tol, source=str(path), t=t, tool=tool,
-                          notes=tuple(notes))
+                          notes=tuple(notes), joints=joints_csv_digest(t, traj, an.row_events))
     return SolveRun(path, robot, tol, T, t, tool, traj, an, report, tuple(notes))
 
 

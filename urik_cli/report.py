@@ -1,5 +1,6 @@
 """What a solved trajectory does: events (singular windows, branch switches, 4-bar steps,
-unreachable ranges, jumps, speed and joint-limit violations), continuity and accuracy figures,
+unreachable ranges, jumps, speed, acceleration and joint-limit violations), continuity and
+accuracy figures,
 and the ``report.json`` / ``joints.csv`` outputs."""
 
 from __future__ import annotations
@@ -35,8 +36,9 @@ from .solver import Trajectory
 from .tolerances import STEP_MARGIN, Tolerances
 
 __all__ = ["EVENT_KINDS", "Analysis", "analyse", "event_masks", "event_cells", "build_report",
-           "joints_csv_chunks", "joints_csv_rows", "JOINTS_HEADER", "runs"]
+           "joints_csv_chunks", "joints_csv_rows", "joints_csv_digest", "JOINTS_HEADER", "runs"]
 
+_COL = {k: n for n, k in enumerate(EVENT_KINDS)}  # column of each kind in `event_masks`
 _FACTOR_OF_INDEX = ("P3", "P2", "P1")  # i <-> P3, j <-> P2, k <-> P1 (Sec. II-B)
 _JOINT = ("q1", "q2", "q3", "q4", "q5", "q6")
 
@@ -69,6 +71,12 @@ class Analysis:
     midpoint: dict[str, Any]
     violations: list[str]
     warnings: list[str] = field(default_factory=list)
+    #: per joint: the largest |acceleration| [rad/s^2] and |jerk| [rad/s^3] at f_c (rest before
+    #: row 0 and after the last row included), the limit applied, and the worst row.
+    max_joint_accel: NDArray[np.float64] = field(default_factory=lambda: np.zeros(6))
+    max_joint_jerk: NDArray[np.float64] = field(default_factory=lambda: np.zeros(6))
+    accel_limit: NDArray[np.float64] = field(default_factory=lambda: np.zeros(6))
+    worst_accel: dict[str, Any] = field(default_factory=dict)
 
     @property
     def ok(self) -> bool:
@@ -181,38 +189,43 @@ def _starts(m: NDArray[np.bool_], before: bool | NDArray[np.bool_] = False
 def event_masks(P: NDArray[np.float64], ind: NDArray, reason: NDArray, fourbar: NDArray,
                 q: NDArray[np.float64], eps: NDArray[np.float64], bound: NDArray[np.float64],
                 lower: NDArray[np.float64], upper: NDArray[np.float64],
-                steps: tuple[NDArray[np.bool_], NDArray[np.bool_]] | None = None
-                ) -> NDArray[np.bool_]:
+                steps: tuple[NDArray[np.bool_], NDArray[np.bool_]] | None = None,
+                accel: NDArray[np.bool_] | None = None) -> NDArray[np.bool_]:
     """The ``event`` column's rules, (N, len(EVENT_KINDS)) booleans, for rows 0..N-1 of a
     trajectory starting at row 0: ``singular_enter`` / ``singular_leave`` on the first row in /
     back outside a window |Pn| < eps_n; ``branch_switch`` where (i, j, k) changes;
     ``fourbar``; ``unreachable`` on every unreached row; ``jump`` on the first step of a run of
     steps over the bound whose velocity change alone is over it; ``speed_limit`` on every other
-    step over the bound; ``joint_limit`` on the first row of a run outside the limits.
+    step over the bound; ``accel_limit`` on every row whose acceleration is over qddot_max
+    (``accel``: `_accel_checks`' (N, 6) ``over``; None: not judged); ``joint_limit`` on the
+    first row of a run outside the limits.
 
-    Row n depends on rows n-3..n only: the online stream applies this to its last four rows
-    (then rows 0..2 of that window are not meaningful). ``steps``: `_step_checks`' (over,
+    Row n depends on rows n-3..n only (and on row n+1 for its acceleration): the online stream
+    applies this to its last four rows without ``accel`` (then rows 0..2 of that window are not
+    meaningful; its gate checks accelerations itself). ``steps``: `_step_checks`' (over,
     is_jump) if already computed."""
     N = q.shape[0]
     out = np.zeros((N, len(EVENT_KINDS)), dtype=bool)
     sing = np.abs(P) < eps
     prev = np.zeros_like(sing)
     prev[1:] = sing[:-1]
-    out[:, 0] = (sing & ~prev).any(axis=1)
-    out[1:, 1] = (prev[1:] & ~sing[1:]).any(axis=1)
+    out[:, _COL["singular_enter"]] = (sing & ~prev).any(axis=1)
+    out[1:, _COL["singular_leave"]] = (prev[1:] & ~sing[1:]).any(axis=1)
     if N > 1:
-        out[1:, 2] = (ind[1:] != ind[:-1]).any(axis=1)
-    out[:, 3] = fourbar
-    out[:, 4] = reason != REASON_OK
+        out[1:, _COL["branch_switch"]] = (ind[1:] != ind[:-1]).any(axis=1)
+    out[:, _COL["fourbar"]] = fourbar
+    out[:, _COL["unreachable"]] = reason != REASON_OK
     if N > 1:
         if steps is None:
             over, is_jump = np.empty((N - 1, 6), dtype=bool), np.empty((N - 1, 6), dtype=bool)
             _over_jump(q[1:] - q[:-1], np.zeros(6), bound, over, is_jump)
         else:
             over, is_jump = steps
-        out[1:, 5] = _starts(is_jump).any(axis=1)
-        out[1:, 6] = (over & ~is_jump).any(axis=1)
-    out[:, 7] = _starts((q < lower) | (q > upper)).any(axis=1)
+        out[1:, _COL["jump"]] = _starts(is_jump).any(axis=1)
+        out[1:, _COL["speed_limit"]] = (over & ~is_jump).any(axis=1)
+    if accel is not None:
+        out[:, _COL["accel_limit"]] = accel.any(axis=1)
+    out[:, _COL["joint_limit"]] = _starts((q < lower) | (q > upper)).any(axis=1)
     return out
 
 
@@ -224,6 +237,43 @@ def event_cells(masks: NDArray[np.bool_]) -> list[str]:
     return cells
 
 
+def _accel_checks(q: NDArray[np.float64], fc: float, bound: NDArray[np.float64]
+                  ) -> tuple[NDArray[np.bool_], NDArray[np.float64], NDArray[np.intp],
+                             NDArray[np.float64]]:
+    """Acceleration of each row n, a_n = (q[n+1] - 2 q[n] + q[n-1]) f_c^2, with the arm at rest
+    before row 0 and after the last (q[-1] = q[0], q[N] = q[N-1]): a_0 is the start from rest,
+    a_{N-1} the stop into the final hold. Returns ``over`` (N, 6) (|a| > bound), the largest
+    |a| per joint, the first row where it occurs, and the largest |jerk| (a_n - a_{n-1}) f_c
+    per joint (a_{-1} = a_N = 0). In blocks of rows: bounded memory."""
+    N = q.shape[0]
+    f2 = fc * fc
+    over = np.empty((N, 6), dtype=bool)
+    max_a = np.zeros(6)
+    rows = np.zeros(6, dtype=np.intp)
+    max_j = np.zeros(6)
+    a_prev = np.zeros(6)  # acceleration of the row before the block (0: at rest)
+    for a in range(0, N, _BLOCK):
+        b = min(a + _BLOCK, N)
+        seg = q[max(a - 1, 0):min(b + 1, N)]
+        if a == 0:
+            seg = np.vstack([q[:1], seg])
+        if b == N:
+            seg = np.vstack([seg, q[-1:]])
+        dq = np.diff(seg, axis=0)  # rows a-1..b: steps into a..b
+        acc = np.diff(dq, axis=0) * f2  # rows a..b-1
+        jerk = np.abs(np.diff(np.vstack([a_prev, acc]), axis=0)) * fc
+        max_j = np.maximum(max_j, jerk.max(axis=0))
+        a_prev = acc[-1].copy()
+        np.abs(acc, out=acc)
+        np.greater(acc, bound, out=over[a:b])
+        r = acc.argmax(axis=0)
+        m = acc[r, np.arange(6)]
+        better = m > max_a
+        max_a[better], rows[better] = m[better], r[better] + a
+    max_j = np.maximum(max_j, np.abs(a_prev) * fc)  # into the hold: a_N = 0
+    return over, max_a, rows, max_j
+
+
 def analyse(robot: Robot, T_req: NDArray[np.float64], t: NDArray[np.float64], traj: Trajectory,
             tol: Tolerances, tool=None) -> Analysis:
     """Events and figures of a trajectory against the requested TCP poses ``T_req`` (N, 4, 4).
@@ -232,6 +282,8 @@ def analyse(robot: Robot, T_req: NDArray[np.float64], t: NDArray[np.float64], tr
     does), so the bound per step is qdot_max / f_c * (1 + STEP_MARGIN) per joint. A step over
     the bound is a ``jump`` when the one-step change of velocity alone exceeds the bound (a
     discontinuity), otherwise a ``speed_limit`` (a continuous path asking for too much speed).
+    Every row's acceleration (second difference times f_c^2, the arm at rest before row 0 and
+    after the last) over qddot_max * (1 + STEP_MARGIN) is an ``accel_limit``.
     """
     q, P, ind = traj.q, traj.P, traj.indices
     N = q.shape[0]
@@ -324,6 +376,33 @@ def analyse(robot: Robot, T_req: NDArray[np.float64], t: NDArray[np.float64], tr
     else:
         max_step = np.zeros(6)
         worst = {"step": 0, "joint": "q1", "value": 0.0, "limit": float(bound[0])}
+    qdd = np.asarray(tol.qddot_max if tol.qddot_max else robot.qddot_max, dtype=float)
+    a_bound = qdd * (1.0 + STEP_MARGIN)
+    a_over, max_acc, a_rows, max_jerk = _accel_checks(q, fc, a_bound)
+
+    def acc_max(a: int, b: int, h: int) -> float:  # max |a| over rows a..b of joint h
+        seg = q[max(a - 1, 0):b + 2, h]
+        seg = np.concatenate([q[:1, h], seg] if a == 0 else [seg])
+        if b == N - 1:
+            seg = np.concatenate([seg, q[-1:, h]])
+        return float(np.abs(np.diff(seg, 2)).max() * fc * fc)
+
+    for h in range(6):
+        for a, b in runs(a_over[:, h]):
+            ev(a, "accel_limit", joint=_JOINT[h], end=b, value=acc_max(a, b, h),
+               limit=float(qdd[h]))
+    ha = int(np.argmax(max_acc / a_bound))
+    worst_acc = {"step": int(a_rows[ha]), "joint": _JOINT[ha], "value": float(max_acc[ha]),
+                 "limit": float(qdd[ha])}
+    if a_over.any():
+        bad_rows = np.flatnonzero(a_over.any(axis=1))
+        where = ("the start from rest" if bad_rows[0] == 0 else
+                 "the stop into the final hold" if bad_rows[0] == N - 1 else
+                 f"step {int(bad_rows[0])}")
+        violations.append(
+            f"{bad_rows.size} row(s) over the joint acceleration limit (worst "
+            f"{worst_acc['value']:.4g} rad/s^2 on {worst_acc['joint']} at step "
+            f"{worst_acc['step']}, limit {worst_acc['limit']:.4g}); first at {where}")
     lo, hi = robot.lower, robot.upper
     outside = (q < lo) | (q > hi)
     for h in range(6):
@@ -339,25 +418,46 @@ def analyse(robot: Robot, T_req: NDArray[np.float64], t: NDArray[np.float64], tr
     mid = _midpoint_deviation(robot, q, T_req, tool, unreach)
     events.sort(key=lambda e: (e["step"], EVENT_KINDS.index(e["kind"])))
     row_events = event_cells(event_masks(P, ind, traj.reason, traj.fourbar, q, eps, bound, lo,
-                                         hi, (over, is_jump) if N > 1 else None))
+                                         hi, (over, is_jump) if N > 1 else None, a_over))
     return Analysis(events, row_events, unreachable, max_step, max_step * fc, bound, worst,
-                    fk_pos, fk_rot, fb_res, mid, violations, warnings)
+                    fk_pos, fk_rot, fb_res, mid, violations, warnings,
+                    max_joint_accel=max_acc, max_joint_jerk=max_jerk, accel_limit=qdd,
+                    worst_accel=worst_acc)
+
+
+def joints_csv_digest(t: NDArray[np.float64], traj: Trajectory, row_events: list[str]
+                      ) -> dict[str, Any]:
+    """``{"rows": N, "sha256": ...}`` of the ``joints.csv`` bytes `joints_csv_chunks` yields:
+    what binds report.json to its joints.csv (`urik export-urscript` recomputes both)."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for chunk in joints_csv_chunks(t, traj, row_events):
+        h.update(chunk.encode("ascii"))
+    return {"rows": int(traj.q.shape[0]), "sha256": h.hexdigest()}
 
 
 def build_report(robot: Robot, traj: Trajectory, an: Analysis, tol: Tolerances, *,
                  source: str, t: NDArray[np.float64], tool=None,
-                 notes: tuple[str, ...] = ()) -> dict[str, Any]:
-    """The ``report.json`` document (schema: schemas/report.schema.json)."""
+                 notes: tuple[str, ...] = (), joints: dict[str, Any] | None = None
+                 ) -> dict[str, Any]:
+    """The ``report.json`` document (schema: schemas/report.schema.json). ``joints``: the
+    `joints_csv_digest` of the joints.csv written beside it (computed here when None)."""
     N = traj.q.shape[0]
     fc = tol.fc
+    if joints is None:
+        joints = joints_csv_digest(t, traj, an.row_events)
     return {
         "urik_version": __version__,
         "source": source,
+        "joints_csv": joints,
         "robot": robot.name,
+        "robot_model": robot.model(),
         "robot_dh": {k: getattr(robot, k) for k in ("d1", "a2", "a3", "d4", "d5", "d6")},
         "q_min": list(robot.q_min),
         "q_max": list(robot.q_max),
         "qdot_max": list(tol.qdot_max),
+        "qddot_max": list(an.accel_limit.tolist()),
         "tool": None if tool is None else np.asarray(tool).tolist(),
         "strategy": traj.strategy,
         "select": traj.select,
@@ -379,6 +479,10 @@ def build_report(robot: Robot, traj: Trajectory, an: Analysis, tol: Tolerances, 
         "worst_step": an.worst_step,
         "max_joint_speed": an.max_joint_speed.tolist(),
         "joint_speed_limit": list(tol.qdot_max),
+        "max_joint_accel": an.max_joint_accel.tolist(),
+        "joint_accel_limit": an.accel_limit.tolist(),
+        "worst_accel": an.worst_accel,
+        "max_joint_jerk": an.max_joint_jerk.tolist(),
         "max_fk_error": {"position": an.fk_position, "orientation": an.fk_orientation},
         "fourbar_fk_error": an.fourbar_residual,
         "midpoint_deviation": an.midpoint,
