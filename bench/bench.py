@@ -12,6 +12,8 @@ disturbed run):
   * ``urik stream`` latency per pose (`stream.measure_latency`: line in -> row out, in process),
     median and 99th percentile, plus the round trip through a real ``urik stream`` pipe;
   * ``urik --help`` and ``urik solve samples/pick_and_place.yaml`` wall time, start-up included;
+  * what ``--retime`` (with ``--max-deviation`` on the printed Pick&Place) adds to the plain
+    solve, in process, same run;
   * marginal end-to-end cost of ``urik solve`` (CSV in, joints.csv + report.json out): slope of
     the wall time between a small and a large CSV;
   * the 1,000,000-pose path (bench/make_long_path.py): solve per strategy and ``urik solve`` end
@@ -67,6 +69,8 @@ TARGETS: dict[str, tuple[float, str, str]] = {
     "stream_p99": (100.0, "us", "<="),
     "long_time": (5.0, "s", "<="),
     "long_mem": (500.0, "MB", "<="),
+    "calibrated_ratio": (3.0, "x", "<="),
+    "retime_cost": (1.0, "s", "<="),
 }
 
 
@@ -237,6 +241,67 @@ def bench_samples(repeat: int) -> dict[str, dict[str, float]]:
     return res
 
 
+def _ur3_wrist_path() -> tuple[Robot, np.ndarray, dict, object]:
+    """The UR3 of samples/calibration: TCP poses of its calibrated FK along a smooth joint path
+    through its wrist singular set (q5 from 0.25 to -0.25 rad in 2 s at 500 Hz)."""
+    from urik_cli import calibrated
+    from urik_cli.calibration import read_calibration
+
+    robot = get_robot("ur3")
+    cal = read_calibration(SAMPLES / "calibration" / "ur3_2017332424.conf", robot)
+    s = np.linspace(0.0, 1.0, 1001)
+    q = np.stack([0.4 + 0.3 * s, -1.3 + 0.2 * s, 1.4 - 0.3 * s, -1.2 + 0.4 * s, 0.25 - 0.5 * s,
+                  0.2 + 0.6 * s], axis=1)
+    kw = {"tol": epsilon(robot, 500.0), "start_q": tuple(q[0])}
+    return robot, calibrated.fk(cal, q), kw, cal
+
+
+def bench_calibrated(repeat: int) -> None:
+    """`switch` with --calibration (nominal Algorithm 1 + every row refined on the calibrated
+    FK, `calibrated_path.refine_trajectory`) against nominal `switch`, same poses, same run.
+    The samples are UR5e paths; the UR3 calibration's deltas stand in for a UR5e's (no public
+    UR5e calibration here): the paths crossing the nominal wrist singularity exactly are
+    inadmissible on that arm (the singularity unfolds) and go through the row-by-row repair."""
+    from urik_cli.calibrated_path import refine_trajectory
+    from urik_cli.calibration import read_calibration
+
+    section(f"switch with a calibration vs nominal switch, per pose, best of {repeat}")
+    cases = []
+    for y in sorted(SAMPLES.glob("*.yaml")):
+        robot, pp, kw = sample_setup(y)
+        cal = read_calibration(SAMPLES / "calibration" / "ur3_2017332424.conf", robot)
+        cases.append((y.name, robot, pp.T, kw, pp.tool, cal))
+    robot, T, kw, cal = _ur3_wrist_path()
+    cases.append(("UR3 calibrated wrist crossing (admissible)", robot, T, kw, None, cal))
+    for name, robot, T, kw, tool, cal in cases:
+        opts = SolveOptions(strategy="switch", **kw)
+        n = T.shape[0]
+
+        def nominal(r=robot, T=T, o=opts, tool=tool) -> float:
+            t0 = time.perf_counter()
+            solve(r, T, o, tool)
+            return time.perf_counter() - t0
+
+        def calibrated(r=robot, T=T, o=opts, tool=tool, c=cal) -> float:
+            t0 = time.perf_counter()
+            traj = solve(r, T, o, tool)
+            refine_trajectory(c, T, traj, o.tol, tool, o)
+            return time.perf_counter() - t0
+
+        nominal()
+        calibrated()
+        a = best(nominal, repeat) / n * 1e6
+        b = best(calibrated, repeat) / n * 1e6
+        traj = solve(robot, T, opts, tool)
+        cp = refine_trajectory(cal, T, traj, opts.tol, tool, opts)
+        print(f"  {name} ({n} poses): {cp.not_refined.size} row(s) not refined, "
+              f"{cp.restarts} restart(s), nominal TCP error "
+              f"{cp.nominal_tcp_error['position'] * 1e3:.2f} mm")
+        line("    nominal switch", a, "us/pose")
+        line("    calibrated switch", b, "us/pose")
+        line("    ratio calibrated / nominal", b / a, "x", "calibrated_ratio")
+
+
 def bench_stream(repeat: int) -> None:
     from urik_cli import stream
 
@@ -301,6 +366,37 @@ def bench_startup(repeat: int) -> None:
     line("urik solve samples/pick_and_place.yaml", w, "s", "solve_yaml",
          f"exit {results[0][2]} (the printed path has unreachable poses), "
          f"peak {max(r[1] for r in results):.0f} MB")
+
+
+def bench_retime(repeat: int) -> None:
+    """What --retime (and --max-deviation) adds to `urik solve`'s library call (read, solve,
+    analyse, report; nothing written), best of ``repeat``, same run."""
+    from urik_cli.pipeline import SolveRequest, solve_path
+
+    section(f"--retime: cost beyond the plain solve (pipeline.solve_path in process), "
+            f"best of {repeat}")
+    cases = [("pick_and_place.yaml", {"max_deviation": 0.5e-3}),
+             ("pick_and_place_corrected.yaml", {})]
+    for name, extra in cases:
+        f = SAMPLES / name
+        times, cpu = {}, {}
+        for label, req in (("plain", SolveRequest(**extra)),
+                           ("retime", SolveRequest(retime="requested", **extra))):
+            def one(req=req, f=f, clock=time.perf_counter) -> float:
+                t0 = clock()
+                solve_path(f, req)
+                return clock() - t0
+            times[label] = best(one, repeat)
+            cpu[label] = best(lambda one=one: one(clock=time.process_time), repeat)
+        run = solve_path(f, SolveRequest(retime="requested", **extra))
+        rt = run.report["retime"]
+        flags = " --max-deviation 0.5e-3" if extra else ""
+        line(f"{name}{flags}: plain", times["plain"], "s")
+        line(f"{name}{flags} --retime: cost", times["retime"] - times["plain"], "s",
+             "retime_cost", f"{rt['requested_duration']:g} s requested -> {rt['duration']:g} s, "
+             f"ok {run.report['ok']}, end {run.report['end_indices']}")
+        line("  the same in CPU time (what a loaded machine does not inflate)",
+             cpu["retime"] - cpu["plain"], "s")
 
 
 def bench_marginal(repeat: int, n_small: int, n_large: int, tmp: Path) -> None:
@@ -556,7 +652,7 @@ def bench_peers(repeat: int, n_poses: int) -> None:
 
 
 # --------------------------------------------------------------------------- main
-SECTIONS = ("samples", "stream", "startup", "marginal", "long", "peers")
+SECTIONS = ("samples", "calibrated", "stream", "startup", "retime", "marginal", "long", "peers")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -579,11 +675,15 @@ def main(argv: list[str] | None = None) -> int:
     machine()
     if "samples" in only:
         bench_samples(a.repeat)
+    if "calibrated" in only:
+        bench_calibrated(a.repeat)
     if "stream" in only:
         bench_stream(a.repeat)
         bench_stream_pipe()
     if "startup" in only:
         bench_startup(a.repeat)
+    if "retime" in only:
+        bench_retime(a.repeat)
     with tempfile.TemporaryDirectory(prefix="urik-bench-") as d:
         tmp = Path(d)
         if "marginal" in only:

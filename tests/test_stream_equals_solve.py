@@ -28,8 +28,10 @@ from urik_cli.stream import StreamStopped, run_stream
 from urik_cli.tolerances import epsilon
 
 try:  # the property tests' generators (package or rootdir-style test layout)
+    from .test_double_singularity import _linear_path
     from .test_properties import FC, Case, build_path, cases, scaled_robot
 except ImportError:  # pragma: no cover - rootdir layout
+    from test_double_singularity import _linear_path
     from test_properties import FC, Case, build_path, cases, scaled_robot
 
 SAMPLES = Path(__file__).resolve().parents[1] / "samples"
@@ -158,3 +160,30 @@ def test_shoulder_crossing_next_to_the_wrist_set_streams_like_solve():
     idx = tuple(int(v) for v in classify(robot, q[:1])[0])
     traj, events = assert_stream_equals_solve(_csv(fk(robot, q)), robot, start_indices=idx)
     assert not any("unreachable" in e for e in events)
+
+
+@pytest.mark.parametrize("name", ["ur3", "ur10e"])
+@pytest.mark.parametrize("combo", ["ws", "we", "se", "wse"])
+@pytest.mark.parametrize("d", [0.0, 1e-9, 1e-6])
+def test_linear_paths_through_double_and_triple_points_stream_like_solve(name, combo, d):
+    """tests/test_double_singularity.py's linear joint paths passing d from the wrist +
+    shoulder, wrist + elbow, shoulder + elbow and triple points (where `ik_branch` refits q1
+    or q6 after the closed form, the fold-widened eps' and the 4-bar step on both signs of j
+    apply): the stream's rows are solve's."""
+    robot = get_robot(name)
+    rng = np.random.default_rng(["ws", "we", "se", "wse"].index(combo) + 10 * (name == "ur3"))
+    q = _linear_path(robot, combo, d, rng)
+    idx = tuple(int(v) for v in classify(robot, q[:1])[0])
+    assert_stream_equals_solve(_csv(fk(robot, q)), robot, start_indices=idx)
+
+
+@pytest.mark.parametrize("name", ["ur3", "ur10e"])
+def test_a_sample_exactly_at_the_triple_point_streams_like_solve(name):
+    """A sample exactly at q5 = q3 = P3 = 0 (the 4-bar step takes the q6 that closes the 2R)."""
+    robot = scaled_robot(name, (1.0,) * 6)
+    q, _ = build_path(robot, 300, 75, 0.0, "123", q0=[0.0] * 6, vfrac=[0.0] * 6,
+                      afrac=[0.0] * 5 + [1.0], w=[1.0] * 5 + [2.0], phase=[0.0] * 6,
+                      rate=[-1.0] * 6)
+    idx = tuple(int(v) for v in classify(robot, q[:1])[0])
+    traj, _ = assert_stream_equals_solve(_csv(fk(robot, q)), robot, start_indices=idx)
+    assert traj.fourbar[75]

@@ -50,6 +50,9 @@ __all__ = [
     "ik_all_terms",
     "factors",
     "det_jacobian",
+    "s5_fold_error",
+    "fold_width",
+    "free_q6_bound",
     "classify",
     "posture_names",
     "tool_matrix",
@@ -77,10 +80,20 @@ REASON_TEXT: Final = {
 #: clamped solution then reproduces it to 1e-8 m, far below any arm's repeatability.
 #: (Rounding near the double singularity q3 ~ 0, q5 ~ 0 moves O4 by a few 1e-9 m.)
 _REACH_TOL_M = 1e-8
-#: |s5| below which q6 of eq. (8) is rounding noise: the exact wrist singularity.
-_S5_EXACT = 1e-13
-_Q6_GRID = np.linspace(-math.pi, math.pi, 24, endpoint=False)
-_TWO_PI = 2.0 * math.pi
+#: Orientation counterpart of `_REACH_TOL_M` [rad]: where |s5| <= _REACH_TOL_RAD / 2, every q6
+#: reproduces the rotation within it (the third row of R16, [s5 c6, -s5 s6, c5], moves by at most
+#: 2|s5|), so the wrist counts as singular and q6 as free (the 4-bar family of Sec. III-B).
+_REACH_TOL_RAD = 1e-10
+_EPS = float(np.finfo(float).eps)
+#: Relative rounding bound of h2 = |p5_xy|^2 - d4^2 (eq. 3) in units of eps x its scale
+#: (a few roundings in p5 = p - d6 z6, two squares, two sums; see `_h2_noise`).
+_H2_ROUNDINGS = 8.0
+#: fold_width above which Solve4Bar fits q1 to the imposed q6 inside the fold band (`_fit_q1`)
+FOLD_FIT: Final = 64.0 * _EPS
+#: |s5| up to which `_near_q6` may move q6 to close a clamped 2R (|dq6| up to 1e-6 rad)
+_NEAR_Q6_S5: Final = 1e-6
+_FOLD_GRID = np.linspace(0.0, 1.0, 33)  # points of the fold band tried by `_fold_q1`
+_Q6_GRID = np.linspace(-math.pi, math.pi, 360, endpoint=False)
 
 
 def branch_index(i: ArrayLike, j: ArrayLike, k: ArrayLike) -> NDArray[np.intp]:
@@ -185,12 +198,16 @@ class IKSolution:
     Shapes: ``q`` (N, B, 6) [rad] wrapped to (-pi, pi]; ``P`` (N, B, 3) = (P1, P2, P3) of eq. (14);
     ``reason`` (N, B) int (``REASON_*``: 0 = reachable); ``indices`` (B, 3) = (i, j, k) per branch.
     Unreachable branches hold the clamped (nearest reachable) configuration, never NaN.
+    ``free_q6`` (N, B) bool: the wrist is singular within what the pose determines (|s5| below
+    the shoulder fold's error of s5, `s5_fold_error`, plus _REACH_TOL_RAD / 2): q6 is free
+    along the 4-bar family of Sec. III-B and ``q`` is one member of it.
     """
 
     q: FloatArray
     P: FloatArray
     reason: NDArray[np.int8]
     indices: NDArray[np.int8]
+    free_q6: NDArray[np.bool_] | None = None
 
     @property
     def valid(self) -> NDArray[np.bool_]:
@@ -237,6 +254,14 @@ def ik_branch(
             _free_q6(robot, T, i, j, k, q, P, reason, fix)
         else:
             fix = None
+        refit = _refine_clamped(robot, T, i, j, k, q, P, reason, e, fix)
+        if refit is not None:
+            fix = refit if fix is None else fix | refit
+    else:  # Solve4Bar at the shoulder fold: q1 fitted to q6 (`_fit_q1`); the 2R may still clamp
+        refit = _fold_rows(e, reason, None)
+        if refit.any():
+            _fold_q1(robot, T, i, j, k, q, P, reason, refit, q6, e["rot_err"])
+            fix = refit
     if not trig:
         return q, P, reason
     # cos and sin of the six joints (..., 12) from what the solve already has
@@ -263,6 +288,8 @@ class _ScalarMath:
     cos = staticmethod(math.cos)
     abs = staticmethod(abs)
     maximum = staticmethod(max)
+    minimum = staticmethod(min)
+    hypot = staticmethod(math.hypot)
     all = staticmethod(bool)
 
     @staticmethod
@@ -287,16 +314,32 @@ def ik_one(robot: Robot, T06: FloatArray, i: int, j: int, k: int, near: float = 
     evaluated in plain floats: ``(q (6,) wrapped, (P1, P2, P3), reason)``, equal to
     `ik_branch`'s to rounding. None where that equality cannot be promised to 1e-12 (some
     |Pn| < ``near``: joints ill-conditioned, and math's and numpy's sin/atan2 may differ by an
-    ulp; or an inf): the caller then runs `ik_branch`."""
+    ulp; an inf; or a pose `ik_branch` re-solves after the closed form, `_refit_rows`: free
+    q6, or a clamped 2R at the shoulder fold or at |s5| <= _NEAR_Q6_S5): the caller then runs
+    `ik_branch`."""
     try:
         e = _ik_terms(robot, T06[:3].tolist(), float(i), float(j), float(k), None, False,
-                      _SCALAR)
+                      xp=_SCALAR)
     except (ValueError, OverflowError):
         return None
     P = e["P"]
     if not min(abs(P[0]), abs(P[1]), abs(P[2])) >= near:
         return None
-    return [wrap_angle(x) for x in e["q"]], P, int(_reason(e, _SCALAR))
+    reason = int(_reason(e, _SCALAR))
+    if _refit_rows(e, reason):
+        return None
+    return [wrap_angle(x) for x in e["q"]], P, reason
+
+
+def _refit_rows(e: dict, reason) -> NDArray[np.bool_]:
+    """Where `ik_branch` / `ik_all` may replace `_ik_terms`' closed-form answer (arrays, or
+    one bool for `ik_one`'s floats): `_free_q6` (q6 free and the 2R out of reach), `_fold_q1`
+    (`_fold_rows` without ``done``) and `_near_q6` (2R clamped, |s5| <= _NEAR_Q6_S5), as a
+    superset."""
+    return ((e["exact_wrist"] & (reason == REASON_ELBOW))
+            | ((e["fold"] > FOLD_FIT) & (e["el_margin"] < 0.0)
+               & ((reason == REASON_OK) | (reason == REASON_ELBOW)))
+            | ((e["el_margin"] < 0.0) & (e["h"] <= _NEAR_Q6_S5) & (reason != REASON_SHOULDER)))
 
 
 def pose_components(T: FloatArray) -> FloatArray:
@@ -306,7 +349,76 @@ def pose_components(T: FloatArray) -> FloatArray:
     return np.ascontiguousarray(np.moveaxis(T[..., :3, :], (-2, -1), (0, 1)))
 
 
-def _ik_terms(robot: Robot, E: FloatArray, i, j, k, q6, trig: bool = True, xp=np) -> dict:
+def _h2_noise(robot: Robot, r):
+    """Bound on the rounding error of h2 = |p5_xy|^2 - d4^2 (eq. 3) [m^2] at |p5_xy| = r: each
+    product and sum of p5 = p - d6 z6 (|p| bounded by the arm's reach) and of the squares
+    rounds once (relative eps)."""
+    d4 = abs(robot.d4)
+    reach = abs(robot.a2) + abs(robot.a3) + abs(robot.d1) + d4 + abs(robot.d5)
+    return _H2_ROUNDINGS * _EPS * (2.0 * r * (reach + 2.0 * abs(robot.d6)) + r * r + d4 * d4)
+
+
+def _beta_band(h2, sig, d4: float, xp=np):
+    """beta2 = acos(d4 / r) of eq. (3) at h2 - sig and h2 + sig: the interval the rounding of
+    h2 leaves q1 in (width ~sqrt(sig)/|d4| at the fold h2 = 0, sig / (2 sqrt(h2) |d4|) away)."""
+    lo = xp.arctan2(xp.sqrt(xp.maximum(h2 - sig, 0.0)), d4)
+    hi = xp.arctan2(xp.sqrt(xp.maximum(h2 + sig, 0.0)), d4)
+    return lo, hi
+
+
+def fold_width(robot: Robot, r2, h2, xp=np):
+    """Width [rad] of the q1 band the rounding of h2 leaves (eq. 3), at |p5_xy|^2 = ``r2`` and
+    h2 = r2 - d4^2 as `_ik_terms` computes them (arrays, or floats with ``xp`` = `_SCALAR`):
+    ~sqrt(eps) at the shoulder fold, ~eps away."""
+    lo, hi = _beta_band(h2, _h2_noise(robot, xp.sqrt(r2)), robot.d4, xp)
+    return xp.abs(hi - lo)
+
+
+def free_q6_bound(fold):
+    """|s5| at or below which q6 of eq. (8) counts as free (the fallback of `_free_q6` may
+    replace it): within twice the fold's error of s5 (``fold`` from `fold_width`) or so small
+    that other q6 reproduce the rotation within _REACH_TOL_RAD."""
+    return 2.0 * (fold + 8.0 * _EPS) + _REACH_TOL_RAD
+
+
+def s5_fold_error(robot: Robot, P3: ArrayLike) -> FloatArray:
+    """Bound on the error of the computed s5 = P2 that the shoulder fold of eq. (3) leaves, for
+    a pose whose shoulder factor is P3 (eq. 14): q1 is known only within the beta2 band of
+    `_beta_band` (h2 = (P3 a2)^2 rounded to ~eps x (reach)^2), and z1, hence (A, B) of eqs.
+    (5)-(8), turns with q1. ~sqrt(eps) = 1.5e-8 at P3 = 0, ~eps / |P3| away from it; plus the
+    rounding of s5 itself. The wrist counts as singular below it (q6 of eq. 8 is noise)."""
+    P3 = np.asarray(P3, dtype=float)
+    d4 = abs(robot.d4)
+    h2 = (P3 * robot.a2) ** 2  # |x1 . p15|^2 = r^2 - d4^2
+    lo, hi = _beta_band(h2, _h2_noise(robot, np.sqrt(h2 + d4 * d4)), d4)
+    return (hi - lo) + 8.0 * _EPS
+
+
+def _fit_q1(q1, lo, hi, gx, gy, zx, zy, xx, xy, yx, yy, j, s6, c6):
+    """q1 within [lo, hi] (the fold band of eq. 3) for an imposed q6 (Solve4Bar): the one that
+    makes the rotation's third row [A, B] of eqs. (5)-(8) parallel to (j c6, -j s6) (z1 normal
+    to g = s6 x6 + c6 y6), or the one nearest z1 = +-z6 (smallest |s5|), whichever leaves the
+    smaller rotation residual |(A, B) - |s5| (j c6, -j s6)|."""
+    best_q, best_err = None, None
+    for tx, ty in ((gy, gx), (zx, -zy)):
+        d = np.arctan2(tx, ty) - q1
+        d = d - math.pi * np.round(d / math.pi)  # nearest root mod pi
+        qc = np.clip(q1 + d, lo, hi)
+        s1, c1 = np.sin(qc), np.cos(qc)
+        A = s1 * xx - c1 * xy
+        B = s1 * yx - c1 * yy
+        h = np.sqrt(A * A + B * B)
+        err = np.hypot(A - j * h * c6, B + j * h * s6)
+        if best_q is None:
+            best_q, best_err = qc, err
+        else:
+            take = err < best_err
+            best_q, best_err = np.where(take, qc, best_q), np.minimum(err, best_err)
+    return best_q
+
+
+def _ik_terms(robot: Robot, E: FloatArray, i, j, k, q6, trig: bool = True, q1_in=None,
+              xp=np) -> dict:
     """The closed form of `ik_branch` (eqs. 1-12) on pose entries ``E`` (3, 4, ...) (see
     `pose_components`), nothing stacked: joints q1..q6 (q1, q4 not wrapped), their cos and sin
     (with ``trig``), P1..P3 and the reason masks, each in its own broadcast shape. With
@@ -324,7 +436,23 @@ def _ik_terms(robot: Robot, E: FloatArray, i, j, k, q6, trig: bool = True, xp=np
     h2 = r2 - d4 * d4
     bad_sh = h2 < -2.0 * abs(d4) * _REACH_TOL_M
     beta2 = xp.arctan2(xp.sqrt(xp.maximum(h2, 0.0)), d4)
-    q1 = xp.arctan2(p5y, p5x) + i * beta2 + 0.5 * math.pi
+    az = xp.arctan2(p5y, p5x)
+    q1 = az + i * beta2 + 0.5 * math.pi  # eq. (2) (this order of sums)
+    blo, bhi = _beta_band(h2, _h2_noise(robot, xp.sqrt(r2)), d4, xp)
+    fold = xp.abs(bhi - blo)  # = fold_width(robot, r2, h2)
+    if q1_in is not None:  # imposed (`_fold_q1`: a q1 of the fold band that closes the 2R)
+        q1 = np.asarray(q1_in, dtype=float) + 0.0 * q1
+    elif q6 is not None:  # (numpy only: `ik_one` imposes neither q1 nor q6)
+        q6 = np.asarray(q6, dtype=float)
+        near = fold > FOLD_FIT  # Solve4Bar next to the shoulder fold: fit q1 to q6
+        if np.any(near):
+            s6i, c6i = np.sin(q6), np.cos(q6)
+            gx, gy = s6i * xx + c6i * yx, s6i * xy + c6i * yy
+            base = az + 0.5 * math.pi
+            lo = np.minimum(base + i * blo, base + i * bhi)
+            hi = np.maximum(base + i * blo, base + i * bhi)
+            q1 = np.where(near, _fit_q1(q1, lo, hi, gx, gy, zx, zy, xx, xy, yx, yy, j, s6i,
+                                        c6i), q1)
     s1, c1 = xp.sin(q1), xp.cos(q1)
 
     # eqs. (5)-(8): z1 = [s1, -c1, 0]; R16 third row = [s5 c6, -s5 s6, c5]
@@ -341,7 +469,10 @@ def _ik_terms(robot: Robot, E: FloatArray, i, j, k, q6, trig: bool = True, xp=np
     exact_wrist = None
     if q6 is None:
         q6 = xp.arctan2(-j * B, j * A)  # eq. (8), sgn(s5) = j
-        exact_wrist = h < _S5_EXACT
+        # q6 may be replaced (`_free_q6`) where |s5| is within the fold's error of s5
+        # (`s5_fold_error`) or so small that other q6 reproduce the rotation within
+        # _REACH_TOL_RAD (all of them below half of it: the family flag of `ik`)
+        exact_wrist = h <= free_q6_bound(fold)
         hs = xp.where(h > 0.0, h, 1.0)
         s6, c6 = -j * B / hs, j * A / hs
         if not xp.all(h > 0.0):  # exactly singular: the unit vector of the q6 atan2 chose
@@ -393,7 +524,9 @@ def _ik_terms(robot: Robot, E: FloatArray, i, j, k, q6, trig: bool = True, xp=np
     c23 = c2 * c3 - s2 * s3
     P3 = (a2 * c2 + a3 * c23 + d5 * s234) / abs(a2)
     e = {"q": (q1, q2, q3, q4, q5, q6), "P": (s3, s5, P3), "bad_sh": bad_sh,
-         "bad_wr": bad_wr, "bad_el": bad_el, "exact_wrist": exact_wrist}
+         "bad_wr": bad_wr, "bad_el": bad_el, "exact_wrist": exact_wrist, "fold": fold,
+         "el_margin": xp.minimum(one_minus_c3, one_plus_c3), "h": h,
+         "rot_err": xp.hypot(A - s5 * c6, B + s5 * s6)}
     if trig:
         s23 = s2 * c3 + c2 * s3
         c4 = c234 * c23 + s234 * s23
@@ -403,24 +536,145 @@ def _ik_terms(robot: Robot, E: FloatArray, i, j, k, q6, trig: bool = True, xp=np
 
 
 def _free_q6(robot: Robot, T, i, j, k, q, P, reason, fix) -> None:
-    """At q5 = 0 exactly q6 is free (4-bar, Sec. III-B) and eq. (8) returns noise; where that
-    noise leaves the planar 2R out of reach, take the q6 of a fixed grid that reaches the pose
-    with the widest elbow margin (in place)."""
+    """Where q6 is free (|s5| within the fold's error of s5 or below _REACH_TOL_RAD / 2: the 4-bar
+    of Sec. III-B) and eq. (8)'s q6 leaves the planar 2R out of reach, take the q6 of a fixed
+    grid (q1 fitted to it within the fold band, see `_fit_q1`) that reaches the pose with the
+    widest elbow margin and reproduces the rotation within _REACH_TOL_RAD (in place)."""
     shape = reason.shape
     Tb = np.broadcast_to(T, shape + (4, 4))[fix]
     ib, jb, kb = (np.broadcast_to(x, shape)[fix] for x in (i, j, k))
     n = Tb.shape[0]
-    g = _Q6_GRID[None, :]
-    qg, Pg, rg = ik_branch(robot, Tb[:, None], ib[:, None], jb[:, None], kb[:, None],
-                           q6=np.broadcast_to(g, (n, g.shape[1])))
-    margin = np.minimum(np.abs(Pg[..., 0]), 2.0) * (rg == REASON_OK) - (rg != REASON_OK)
+    g = np.broadcast_to(_Q6_GRID[None, :], (n, _Q6_GRID.size))
+    e = _ik_terms(robot, pose_components(Tb[:, None]), ib[:, None].astype(float),
+                  jb[:, None].astype(float), kb[:, None].astype(float), g, False)
+    qg = wrap_to_pi(np.stack(np.broadcast_arrays(*e["q"]), axis=-1))
+    Pg = np.stack(np.broadcast_arrays(*e["P"]), axis=-1)
+    good = (np.broadcast_to(_reason(e), g.shape) == REASON_OK) & (e["rot_err"] <= _REACH_TOL_RAD)
+    margin = np.minimum(np.abs(Pg[..., 0]), 2.0) * good - (~good)
     best = np.argmax(margin, axis=1)
     rows = np.arange(n)
-    ok = rg[rows, best] == REASON_OK
+    ok = good[rows, best]
     sel_q, sel_P = qg[rows, best], Pg[rows, best]
     qf, Pf, rf = q[fix], P[fix], reason[fix]
     qf[ok], Pf[ok], rf[ok] = sel_q[ok], sel_P[ok], REASON_OK
     q[fix], P[fix], reason[fix] = qf, Pf, rf
+
+
+def _fold_q1(robot: Robot, T, i, j, k, q, P, reason, fix, q6=None, rot=None) -> None:
+    """Where the shoulder fold leaves q1 uncertain (`fold_width` > FOLD_FIT) and the planar 2R
+    of eq. (10) came out clamped (at or past full stretch / fold), re-solve with q1 on a grid
+    of the fold band (every member is the pose's q1 within the rounding of h2): an error
+    delta of q1 moves the 2R's target by ~d4 delta (~1e-9 m), which no elbow at its own fold
+    absorbs. Keep the grid q1 nearest the current one that closes the 2R unclamped, if one
+    does (in place). With ``q6`` imposed (Solve4Bar, per row), a grid q1 must also keep the
+    rotation residual within 1e-12 of the current one, ``rot``."""
+    shape = reason.shape
+    Tb = np.broadcast_to(T, shape + (4, 4))[fix]
+    ib, jb, kb = (np.broadcast_to(x, shape)[fix].astype(float)[:, None] for x in (i, j, k))
+    E = pose_components(Tb[:, None])
+    zx, px, zy, py = E[0][2], E[0][3], E[1][2], E[1][3]
+    p5x, p5y = px - robot.d6 * zx, py - robot.d6 * zy
+    r2 = p5x * p5x + p5y * p5y
+    h2 = r2 - robot.d4 * robot.d4
+    blo, bhi = _beta_band(h2, _h2_noise(robot, np.sqrt(r2)), robot.d4)
+    # at the fold itself (h2 - sig <= 0) the sign of beta2 is rounding too: both branches of
+    # q1 meet there, and the band is [-bhi, bhi]
+    blo = np.where(blo > 0.0, blo, -bhi)
+    g = np.arctan2(p5y, p5x) + 0.5 * math.pi + ib * (blo + _FOLD_GRID[None, :] * (bhi - blo))
+    q6b = None if q6 is None else np.broadcast_to(q6, shape)[fix][:, None]
+    e = _ik_terms(robot, E, ib, jb, kb, q6b, False, q1_in=g)
+    rg = np.broadcast_to(_reason(e), g.shape)
+    m = np.broadcast_to(e["el_margin"], g.shape)
+    qg = wrap_to_pi(np.stack(np.broadcast_arrays(*e["q"]), axis=-1))
+    Pg = np.stack(np.broadcast_arrays(*e["P"]), axis=-1)
+    closed = (rg == REASON_OK) & (m >= 0.0)
+    if rot is not None:
+        rot0 = np.broadcast_to(rot, shape)[fix][:, None]
+        closed &= np.broadcast_to(e["rot_err"], g.shape) <= rot0 + 1e-12
+    qf, Pf, rf = q[fix], P[fix], reason[fix]
+    best = np.argmin(np.where(closed, np.abs(wrap_to_pi(g - qf[:, :1])), np.inf), axis=1)
+    rows = np.arange(Tb.shape[0])
+    ok = closed[rows, best]
+    qf[ok], Pf[ok], rf[ok] = qg[rows, best][ok], Pg[rows, best][ok], REASON_OK
+    q[fix], P[fix], reason[fix] = qf, Pf, rf
+
+
+def _closing_q6(robot: Robot, T06: np.ndarray, q1: float, q6_est: float) -> float | None:
+    """At q5 = 0 the wrist point O4 = O5 + d5 (s6 x6 + c6 y6) moves on a circle as q6 turns;
+    the planar 2R of eq. (10) closes while |O4 - O1|^2 - d4^2 lies in [(a2-a3)^2, (a2+a3)^2].
+    Return the q6 nearest ``q6_est`` on the boundary that was crossed (alpha s6 + beta c6 =
+    gamma, solved in closed form), or None."""
+    x6, y6, z6, p = T06[:3, 0], T06[:3, 1], T06[:3, 2], T06[:3, 3]
+    c = p - robot.d6 * z6 - np.array([0.0, 0.0, robot.d1])
+    d5, d4 = robot.d5, robot.d4
+    al, be = float(c @ x6), float(c @ y6)
+    rho = math.hypot(al, be)
+    if rho < 1e-15:
+        return None
+    base = float(c @ c) + d5 * d5 - d4 * d4
+    best = None
+    for L in (abs(robot.a2 + robot.a3), abs(robot.a2 - robot.a3)):
+        g = (L * L - base) / (2.0 * d5)
+        ratio = max(-1.0, min(1.0, g / rho))
+        phi = math.atan2(al, be)
+        for sgn in (1.0, -1.0):
+            cand = phi + sgn * math.acos(ratio)
+            d = abs(wrap_angle(cand - q6_est))
+            if best is None or d < best[0]:
+                best = (d, cand)
+    return None if best is None else float(wrap_to_pi(best[1]))
+
+
+def _near_q6(robot: Robot, T, i, j, k, q, P, reason, fix, h) -> None:
+    """Where |s5| = ``h`` is small and the planar 2R still came out clamped at its fold, q6 of
+    eq. (8) errs by ~eps / |s5|, and O4 = O5 + d5 (s6 x6 + c6 y6) turns with q6: an error that
+    pushes O4 past full stretch. Take instead the q6 nearest eq. (8)'s at which O4 is exactly
+    at the 2R's reach boundary (`_closing_q6`, closed form), if the rotation moves by at most
+    1e-12 there (|s5| |dq6| <= 1e-12) and the 2R closes to within 1e-14 (in place)."""
+    shape = reason.shape
+    Tb = np.broadcast_to(T, shape + (4, 4))[fix]
+    ib, jb, kb = (np.broadcast_to(x, shape)[fix].astype(float) for x in (i, j, k))
+    qf, Pf, rf = q[fix], P[fix], reason[fix]
+    hb = np.broadcast_to(h, shape)[fix]
+    for n in range(Tb.shape[0]):
+        q6c = _closing_q6(robot, Tb[n], float(qf[n, 0]), float(qf[n, 5]))
+        if q6c is None or hb[n] * abs(wrap_angle(q6c - qf[n, 5])) > 1e-12:
+            continue
+        e = _ik_terms(robot, pose_components(Tb[n]), ib[n], jb[n], kb[n], q6c, False)
+        if int(_reason(e)) != REASON_OK or float(e["el_margin"]) < -1e-14 \
+                or float(e["rot_err"]) > 1e-12:
+            continue
+        qf[n] = wrap_to_pi(np.array([float(x) for x in e["q"]]))
+        Pf[n] = [float(x) for x in e["P"]]
+        rf[n] = REASON_OK
+    q[fix], P[fix], reason[fix] = qf, Pf, rf
+
+
+def _refine_clamped(robot: Robot, T, i, j, k, q, P, reason, e: dict, done):
+    """Re-solve, in place, the rows whose planar 2R came out clamped because an ill-conditioned
+    q1 (shoulder fold: `_fold_q1`) or q6 (|s5| <= _NEAR_Q6_S5: `_near_q6`) put its target past
+    full stretch; rows ``done`` (`_free_q6`) excepted. Returns the mask re-solved, or None."""
+    refit = _fold_rows(e, reason, done)
+    if refit.any():
+        _fold_q1(robot, T, i, j, k, q, P, reason, refit)
+    near = (np.broadcast_to(e["el_margin"] < 0.0, reason.shape)
+            & np.broadcast_to(e["h"] <= _NEAR_Q6_S5, reason.shape)
+            & ((reason == REASON_OK) | (reason == REASON_ELBOW)) & (P[..., 0] == 0.0))
+    if done is not None:
+        near &= ~done
+    if near.any():
+        _near_q6(robot, T, i, j, k, q, P, reason, near, e["h"])
+        refit = refit | near
+    return refit if refit.any() else None
+
+
+def _fold_rows(e: dict, reason, done) -> NDArray[np.bool_]:
+    """Rows for `_fold_q1`: q1 uncertain at the shoulder fold, the 2R clamped, reachable or
+    out of the elbow's reach only, not re-solved by `_free_q6` (``done``)."""
+    m = (np.broadcast_to(e["fold"] > FOLD_FIT, reason.shape)
+         & np.broadcast_to(e["el_margin"] < 0.0, reason.shape)
+         & ((reason == REASON_OK) | (reason == REASON_ELBOW)))
+    return m if done is None else m & ~done
 
 
 def ik(robot: Robot, T06: ArrayLike, tool: ArrayLike | None = None,
@@ -436,10 +690,16 @@ def ik(robot: Robot, T06: ArrayLike, tool: ArrayLike | None = None,
         T = T @ np.linalg.inv(Tt)
     if branches is None:
         q, P, reason = ik_all(robot, T)
-        return IKSolution(q=q, P=P, reason=reason, indices=BRANCHES)
-    br = np.asarray(branches, dtype=np.int8).reshape(-1, 3)
-    q, P, reason = ik_branch(robot, T[:, None], br[:, 0], br[:, 1], br[:, 2])
-    return IKSolution(q=q, P=P, reason=reason, indices=br)
+        br = BRANCHES
+    else:
+        br = np.asarray(branches, dtype=np.int8).reshape(-1, 3)
+        q, P, reason = ik_branch(robot, T[:, None], br[:, 0], br[:, 1], br[:, 2])
+    # the free-q6 rule of `_ik_terms`, on the returned members (q1 is the same per pose)
+    p5 = T[:, :2, 3] - robot.d6 * T[:, :2, 2]
+    r2 = np.einsum("ni,ni->n", p5, p5)
+    lo, hi = _beta_band(r2 - robot.d4 ** 2, _h2_noise(robot, np.sqrt(r2)), robot.d4)
+    free = np.abs(P[..., 1]) <= (np.abs(hi - lo) + 8.0 * _EPS + 0.5 * _REACH_TOL_RAD)[:, None]
+    return IKSolution(q=q, P=P, reason=reason, indices=br, free_q6=free)
 
 
 # branch axes first, poses last (contiguous inner loops): i (2,1,1,1), j (1,2,1,1), k (1,1,2,1)
@@ -477,6 +737,12 @@ def ik_all(robot: Robot, T06: ArrayLike, trig: bool = False) -> tuple:
     if fix.any():
         _free_q6(robot, T[:, None], BRANCHES[:, 0], BRANCHES[:, 1], BRANCHES[:, 2], q, P, reason,
                  fix)
+    fe = {x: np.broadcast_to(e[x], (2, 2, 2, N)).reshape(8, N).T
+          for x in ("fold", "el_margin", "h")}
+    refit = _refine_clamped(robot, T[:, None], BRANCHES[:, 0], BRANCHES[:, 1], BRANCHES[:, 2],
+                            q, P, reason, fe, fix)
+    if refit is not None:
+        fix = fix | refit
     if not trig:
         return q, P, reason
     CS = _stacked(e["c"] + e["s"], N)
@@ -495,7 +761,7 @@ def ik_all_terms(robot: Robot, T06: ArrayLike) -> dict:
     T = _as_poses(T06)
     N = T.shape[0]
     e = _all_terms(robot, T, True)
-    if (e["exact_wrist"] & (e["reason"] == REASON_ELBOW)).any():
+    if _refit_rows(e, e["reason"]).any():
         shape = (2, 2, 2, N)
         q, P, reason, CS = ik_all(robot, T, trig=True)
         cols = [a.transpose(2, 1, 0).reshape((a.shape[-1],) + shape) for a in (q, P, CS)]

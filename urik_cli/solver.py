@@ -21,11 +21,14 @@ from .errors import OptionError
 from .kinematics import (
     BRANCHES,
     REASON_OK,
+    _closing_q6,
     branch_index,
     classify,
+    fk,
     ik_all,
     ik_all_terms,
     ik_branch,
+    s5_fold_error,
     tool_matrix,
 )
 from .robots import HOME_Q, Robot
@@ -50,7 +53,9 @@ _TWO_PI = 2.0 * math.pi
 _CHUNK = 8192  # poses per vectorised pass (bounds memory on long paths)
 _BLOCK = 64  # poses per all-branch block inside a singular window
 _TIE = 1e-12  # chordal distances this close count as equal (nearest, Algorithm 2)
-_WRIST_EPS_SHOULDER = 1e-7  # eps' next to the shoulder singularity (see _Walker.wrist_eps)
+#: Largest error of q6 from eq. (8), as a fraction of one step's joint budget qdot_max / f_c,
+#: that the regular solve may leave; beyond it the 4-bar step takes over (`fourbar_eps`).
+_Q6_STEP_FRACTION = 1e-2
 
 
 @dataclass(frozen=True)
@@ -203,6 +208,16 @@ def _extrapolate(hist: NDArray[np.float64]) -> NDArray[np.float64]:
     return wrap_to_pi(np.tensordot(coef, h, axes=1))
 
 
+def fourbar_eps(robot: Robot, eps_w: float, P3: float, step: float) -> float:
+    """eps' of Alg. 1 line 10 at a pose with shoulder factor P3: the larger of the user's eps'
+    and the |s5| below which q6 of eq. (8) is uncertain by more than _Q6_STEP_FRACTION of a
+    step's budget ``step`` = qdot_max / f_c [rad]. q6 errs by ~e / |s5| where e is the error the
+    shoulder fold of eq. (3) leaves in s5 (`kinematics.s5_fold_error`: ~sqrt(machine eps) at
+    P3 = 0, ~eps / |P3| away); far from the fold e ~ 1e-15 and eps' is the user's."""
+    e = float(s5_fold_error(robot, P3))
+    return max(eps_w, e / (_Q6_STEP_FRACTION * step))
+
+
 class _Walker:
     """Sequential state of Algorithm 1 / Algorithm 2 selection (wrapped joint space)."""
 
@@ -214,13 +229,14 @@ class _Walker:
         self.eps_w = float(opts.tol.eps_wrist)
         self.q_out = q_out
         self.predicted = opts.select == "predicted"
+        self.step = float(np.min(opts.tol.qdot_max)) / float(opts.tol.fc)
 
     def wrist_eps(self, P: np.ndarray) -> float:
         """eps' of Alg. 1 line 10. Where P3 is in its window too, q1 is ill-conditioned
-        (beta2 = acos(d4/r) at r ~ d4 is the square root of a rounding error) and s5 carries an
-        error of ~sqrt(machine eps): the wrist counts as exactly singular below 1e-7 there."""
+        (beta2 = acos(d4/r) at r ~ d4 is the square root of a rounding error) and so is q6 of
+        eq. (8): eps' from the conditioning there (`fourbar_eps`)."""
         if abs(P[2]) < self.eps[2]:
-            return max(self.eps_w, _WRIST_EPS_SHOULDER)
+            return fourbar_eps(self.robot, self.eps_w, P[2], self.step)
         return self.eps_w
 
     def reference(self, n: int) -> np.ndarray | None:
@@ -255,56 +271,43 @@ class _Walker:
         return best
 
     def fourbar(self, n: int, T06: np.ndarray, ind: tuple[int, int, int]
-                ) -> tuple[np.ndarray | None, np.ndarray | None, int]:
+                ) -> tuple[np.ndarray | None, np.ndarray | None, tuple[int, int, int]]:
         """Alg. 1 lines 10-13: q6 extrapolated from the last M samples, q2, q3, q4 from the
-        closure of the 4-bar (both elbow solutions), the one nearest the reference kept."""
+        closure of the 4-bar (both elbow solutions), the one nearest the reference kept.
+        q5 keeps the pose's |s5| (up to eps', which the shoulder fold widens, `fourbar_eps`),
+        on both signs j: the sign whose rotation residual is least (within 1e-12) is kept, so
+        a pose whose s5 changed sign is not reproduced with q5 of the wrong sign (an error of
+        2 |s5|). Returns (q, P, (i, j, k)) or (None, None, ind)."""
         M = self.opts.history
         if n < 2:
-            return None, None, -1  # no history: fall back to the regular candidates
+            return None, None, ind  # no history: fall back to the regular candidates
         m = min(M, n)
         q6 = _extrapolate(self.q_out[n - m:n, 5])
         i, j, _ = ind
-        ks = np.array([1.0, -1.0])
-        q, P, r = ik_branch(self.robot, T06[None], i, j, ks, q6=q6)
-        if not (r == REASON_OK).any():
-            # the linkage does not close for this q6: take the nearest q6 that closes it
+        js = np.array([j, j, -j, -j], dtype=float)
+        ks = np.array([1.0, -1.0, 1.0, -1.0])
+        q, P, r = ik_branch(self.robot, T06[None], i, js, ks, q6=q6)
+        if not ((r == REASON_OK) & (P[:, 0] != 0.0)).any():
+            # the linkage does not close for this q6 (or only clamped at the elbow's fold,
+            # P1 = 0, within the reach tolerance: a residual up to 1e-8 m): take the nearest
+            # q6 that closes it
             q6c = _closing_q6(self.robot, T06, q[0, 0], float(q6))
-            if q6c is None:
-                return None, None, -1
-            q, P, r = ik_branch(self.robot, T06[None], i, j, ks, q6=q6c)
-            if not (r == REASON_OK).any():
-                return None, None, -1
+            qc, Pc, rc = (None, None, None) if q6c is None else ik_branch(
+                self.robot, T06[None], i, js, ks, q6=q6c)
+            if qc is not None and (rc == REASON_OK).any():
+                q, P, r = qc, Pc, rc
+            elif not (r == REASON_OK).any():
+                return None, None, ind
+        ok = r == REASON_OK
+        if ok.any():
+            rot = np.abs(fk(self.robot, q)[:, :3, :3] - T06[:3, :3]).max(axis=(1, 2))
+            ok &= rot <= rot[ok].min() + 1e-12
+        else:
+            ok = np.ones_like(ok)
         ref = self.reference(n)
-        d = np.linalg.norm(wrap_to_pi(q - ref), axis=1)
-        d = np.where(r == REASON_OK, d, np.inf) if (r == REASON_OK).any() else d
+        d = np.where(ok, np.linalg.norm(wrap_to_pi(q - ref), axis=1), np.inf)
         b = int(np.argmin(d))
-        return q[b], P[b], int(ks[b])
-
-
-def _closing_q6(robot: Robot, T06: np.ndarray, q1: float, q6_est: float) -> float | None:
-    """At q5 = 0 the wrist point O4 = O5 + d5 (s6 x6 + c6 y6) moves on a circle as q6 turns;
-    the planar 2R of eq. (10) closes while |O4 - O1|^2 - d4^2 lies in [(a2-a3)^2, (a2+a3)^2].
-    Return the q6 nearest ``q6_est`` on the boundary that was crossed (alpha s6 + beta c6 =
-    gamma, solved in closed form), or None."""
-    x6, y6, z6, p = T06[:3, 0], T06[:3, 1], T06[:3, 2], T06[:3, 3]
-    c = p - robot.d6 * z6 - np.array([0.0, 0.0, robot.d1])
-    d5, d4 = robot.d5, robot.d4
-    al, be = float(c @ x6), float(c @ y6)
-    rho = math.hypot(al, be)
-    if rho < 1e-15:
-        return None
-    base = float(c @ c) + d5 * d5 - d4 * d4
-    best = None
-    for L in (abs(robot.a2 + robot.a3), abs(robot.a2 - robot.a3)):
-        g = (L * L - base) / (2.0 * d5)
-        ratio = max(-1.0, min(1.0, g / rho))
-        phi = math.atan2(al, be)
-        for sgn in (1.0, -1.0):
-            cand = phi + sgn * math.acos(ratio)
-            d = abs(wrap_angle(cand - q6_est))
-            if best is None or d < best[0]:
-                best = (d, cand)
-    return None if best is None else float(wrap_to_pi(best[1]))
+        return q[b], P[b], (i, int(js[b]), int(ks[b]))
 
 
 def window_step(walker: _Walker, n: int, T06: np.ndarray, cur: tuple[int, int, int],
@@ -326,9 +329,9 @@ def window_step(walker: _Walker, n: int, T06: np.ndarray, cur: tuple[int, int, i
     if r8l[b] == REASON_OK and abs(Pi[0]) >= e1 and abs(Pi[1]) >= e2 and abs(Pi[2]) >= e3:
         return None
     if abs(Pi[1]) < walker.wrist_eps(Pi):
-        qf, Pf, kf = walker.fourbar(n, T06, cur)
+        qf, Pf, ind4 = walker.fourbar(n, T06, cur)
         if qf is not None:
-            return qf, Pf, REASON_OK, (cur[0], cur[1], kf), True
+            return qf, Pf, REASON_OK, ind4, True
     rows = _rows_for(cur, P8l, r8l, walker.eps)
     best = walker.pick(n, rows, q8, r8l)
     return q8[best], P8[best], r8[best], _BRANCH_TUPLES[best], False
