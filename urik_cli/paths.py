@@ -30,6 +30,7 @@ from .rotations import (
     quat_to_matrix,
     rotation_angle,
     rotvec_to_matrix,
+    rotvec_to_rows,
     rpy_to_matrix,
     zyz_to_matrix,
 )
@@ -538,6 +539,26 @@ def _build_path(data: F, names: list[str], idx: dict[str, int], form: str, lines
         T[a:b, :3, 3] = positions(a, b)
         T[a:b, :3, :3] = R[a:b] if R is not None else conv(data[a:b, ocols] * ang)
     return PosePath(T=T, t=t, source=source, t_given=t_given, notes=tuple(notes))
+
+
+def pose_of_cells(vals: list[float], idx: dict[str, int], form: str, units: str,
+                  angles: str) -> list[list[float]] | None:
+    """`_build_path`'s pose (4, 4) of one parsed data row, in plain floats, bit for bit (the
+    same `rotations._rodrigues`; the online stream's per-row form), for a rotation-vector row
+    clearly inside `_build_path`'s checks (finite cells, norm well below MAX_ROTVEC, position
+    well inside FAR_LIMIT). None otherwise: then `_build_path` decides (and raises)."""
+    if form != "rotvec" or not all(map(math.isfinite, vals)):
+        return None
+    ang = math.pi / 180.0 if angles == "deg" else 1.0
+    rx, ry, rz = (vals[idx[k]] * ang for k in ORIENTATION_COLUMNS[form])
+    px, py, pz = (vals[idx[k]] for k in _POSITION)
+    if units == "mm":
+        px, py, pz = px * 1e-3, py * 1e-3, pz * 1e-3
+    if not (rx * rx + ry * ry + rz * rz < (0.5 * MAX_ROTVEC) ** 2
+            and px * px + py * py + pz * pz < (0.5 * FAR_LIMIT) ** 2):
+        return None  # (near a refusal: `_build_path` applies the rule)
+    R = rotvec_to_rows(rx, ry, rz)
+    return [[*R[0], px], [*R[1], py], [*R[2], pz], [0.0, 0.0, 0.0, 1.0]]
 
 
 def _quat(q: F, lines: _Lines, source: str, notes: list[str]) -> F:

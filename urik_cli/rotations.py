@@ -6,11 +6,14 @@ against scipy.spatial.transform.Rotation."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
     "rotvec_to_matrix",
+    "rotvec_to_rows",
     "matrix_to_rotvec",
     "quat_to_matrix",
     "matrix_to_quat",
@@ -56,28 +59,59 @@ def rot_z(a: ArrayLike) -> F:
     return _axis(a, 2)
 
 
+def _rodrigues(x, y, z, xp=np) -> tuple:
+    """Rodrigues' formula on the components of rotation vectors (axis * angle [rad]): the nine
+    entries of R, row-major, each in the components' shape (arrays, or floats with ``xp`` =
+    `_FLOATS`)."""
+    th2 = x * x + y * y + z * z
+    th = xp.sqrt(th2)
+    small = th2 < 1e-12
+    safe = xp.where(small, 1.0, th)
+    # sin(th)/th and (1-cos th)/th^2 with Taylor series near 0
+    A = xp.where(small, 1.0 - th2 / 6.0, xp.sin(th) / safe)
+    Bc = xp.where(small, 0.5 - th2 / 24.0, (1.0 - xp.cos(th)) / (safe * safe))
+    return (1.0 - Bc * (y * y + z * z), Bc * x * y - A * z, Bc * x * z + A * y,
+            Bc * x * y + A * z, 1.0 - Bc * (x * x + z * z), Bc * y * z - A * x,
+            Bc * x * z - A * y, Bc * y * z + A * x, 1.0 - Bc * (x * x + y * y))
+
+
+class _Floats:
+    """The numpy functions `_rodrigues` calls, on plain floats: numpy's own sin and cos (so
+    that one pose's entries are the batch's bit for bit), sqrt (correctly rounded in both)."""
+
+    sqrt = staticmethod(math.sqrt)
+
+    @staticmethod
+    def sin(x: float) -> float:
+        return float(np.sin(x))
+
+    @staticmethod
+    def cos(x: float) -> float:
+        return float(np.cos(x))
+
+    @staticmethod
+    def where(c, a, b):
+        return a if c else b
+
+
+_FLOATS = _Floats()
+
+
 def rotvec_to_matrix(v: ArrayLike) -> F:
     """Rodrigues: rotation vector (..., 3) (axis * angle [rad]) -> (..., 3, 3)."""
     v = np.asarray(v, dtype=float)
-    th2 = np.sum(v * v, axis=-1)
-    th = np.sqrt(th2)
-    small = th2 < 1e-12
-    safe = np.where(small, 1.0, th)
-    # sin(th)/th and (1-cos th)/th^2 with Taylor series near 0
-    A = np.where(small, 1.0 - th2 / 6.0, np.sin(th) / safe)
-    Bc = np.where(small, 0.5 - th2 / 24.0, (1.0 - np.cos(th)) / (safe * safe))
-    x, y, z = v[..., 0], v[..., 1], v[..., 2]
+    E = _rodrigues(v[..., 0], v[..., 1], v[..., 2])
     R = np.empty(v.shape[:-1] + (3, 3))
-    R[..., 0, 0] = 1.0 - Bc * (y * y + z * z)
-    R[..., 1, 1] = 1.0 - Bc * (x * x + z * z)
-    R[..., 2, 2] = 1.0 - Bc * (x * x + y * y)
-    R[..., 0, 1] = Bc * x * y - A * z
-    R[..., 1, 0] = Bc * x * y + A * z
-    R[..., 0, 2] = Bc * x * z + A * y
-    R[..., 2, 0] = Bc * x * z - A * y
-    R[..., 1, 2] = Bc * y * z - A * x
-    R[..., 2, 1] = Bc * y * z + A * x
+    for n, e in enumerate(E):
+        R[..., n // 3, n % 3] = e
     return R
+
+
+def rotvec_to_rows(x: float, y: float, z: float) -> list[list[float]]:
+    """`rotvec_to_matrix` of one rotation vector in plain floats, as three rows, bit-equal to
+    it (the same `_rodrigues`; the online stream's per-pose form)."""
+    E = _rodrigues(x, y, z, _FLOATS)
+    return [list(E[0:3]), list(E[3:6]), list(E[6:9])]
 
 
 def quat_to_matrix(qv: ArrayLike) -> F:

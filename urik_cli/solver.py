@@ -113,11 +113,17 @@ class Trajectory:
     notes: tuple[str, ...] = field(default=())
 
 
+def tool_inverse(tool: ArrayLike | None) -> NDArray[np.float64] | None:
+    """inv(T_tool) (4, 4) of a tool offset (see `kinematics.tool_matrix`), None without one."""
+    Tt = tool_matrix(tool)
+    return None if Tt is None else np.linalg.inv(Tt)
+
+
 def flange_poses(T: ArrayLike, tool: ArrayLike | None) -> NDArray[np.float64]:
     """TCP poses (N, 4, 4) -> flange poses T06 = T_tcp inv(T_tool)."""
     T = np.asarray(T, dtype=float)
-    Tt = tool_matrix(tool)
-    return T if Tt is None else T @ np.linalg.inv(Tt)
+    inv = tool_inverse(tool)
+    return T if inv is None else T @ inv
 
 
 def choose_start(robot: Robot, T0: NDArray[np.float64], opts: SolveOptions

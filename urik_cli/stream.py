@@ -36,7 +36,15 @@ from numpy.typing import NDArray
 from .angles import Unwrapper
 from .errors import PathFileError, SafetyError
 from .kinematics import REASON_OK, ik_all, ik_branch, ik_one, tool_matrix
-from .paths import _build_path, _check_options, _Lines, _parse_header, check_times, parse_cells
+from .paths import (
+    _build_path,
+    _check_options,
+    _Lines,
+    _parse_header,
+    check_times,
+    parse_cells,
+    pose_of_cells,
+)
 from .report import JOINTS_HEADER, event_cells, event_masks, joints_csv_rows
 from .robots import Robot
 from .solver import (
@@ -45,7 +53,7 @@ from .solver import (
     _regular_mask,
     _Walker,
     choose_start,
-    flange_poses,
+    tool_inverse,
     window_step,
 )
 from .tolerances import STEP_MARGIN, epsilon
@@ -201,6 +209,7 @@ class Streamer:
                                  start_indices=start_indices, start_q=sq)
         self.solver = OnlineSolver(robot, self.opts)
         self._tool = tool_matrix(None if tool is None else np.asarray(tool, dtype=float))
+        self._tool_inv = tool_inverse(self._tool)  # `solver.flange_poses`' T06 = T inv(T_tool)
         self._unwrap = Unwrapper(sq)
         self.gate = StreamGate(robot, self.fc, np.asarray(tol.qdot_max, dtype=float))
         self._bound = np.asarray(tol.qdot_max) / self.fc * (1.0 + STEP_MARGIN)
@@ -238,21 +247,26 @@ class Streamer:
 
     def _pose(self, s: str) -> tuple[float, NDArray[np.float64]]:
         """Time [s] and flange pose T06 (4, 4) of a data line, checked as `paths` checks a
-        file's rows."""
+        file's rows (`paths.pose_of_cells`: the same pose in plain floats, where it applies)."""
         ln, src = self.line_no, self.source
         vals = parse_cells(s, self.header, self.delim, f"{src}:{ln}")
-        pp = _build_path(np.array([vals]), self.header, self._idx, self._form,
-                         _Lines("", 0, ln, 1, [ln]), src, self.units, self.angles, self.fc,
-                         far_where=f"{src}:{ln}, column x,y,z")
-        if pp.t_given:
-            t = float(pp.t[0])
-            if self._t_prev is not None:
+        T = pose_of_cells(vals, self._idx, self._form, self.units, self.angles)
+        if T is None:
+            pp = _build_path(np.array([vals]), self.header, self._idx, self._form,
+                             _Lines("", 0, ln, 1, [ln]), src, self.units, self.angles, self.fc,
+                             far_where=f"{src}:{ln}, column x,y,z")
+            T = pp.T
+        else:
+            T = np.array([T])
+        if "t" in self._idx:
+            t = vals[self._idx["t"]]
+            if self._t_prev is not None and not t > self._t_prev[0]:
                 check_times(np.array([self._t_prev[0], t]),
                             _Lines("", 0, ln, 2, [self._t_prev[1], ln]), src)
             self._t_prev = (t, ln)
         else:
             t = self.rows / self.fc
-        return t, flange_poses(pp.T, self._tool)[0]
+        return t, (T if self._tool_inv is None else T @ self._tool_inv)[0]
 
     def _branch_row(self, s: str) -> str:
         t, T06 = self._pose(s)
