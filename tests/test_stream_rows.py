@@ -61,3 +61,33 @@ def test_pose_of_cells_defers_near_every_refusal():
             _batch(vals, header, "m", "rad")
     _, _, qidx, qform = _parse_header("x,y,z,qx,qy,qz,qw", "<t>:1")
     assert pose_of_cells([0.1, 0.2, 0.3, 0.0, 0.0, 0.0, 1.0], qidx, qform, "m", "rad") is None
+
+
+def test_event_row_is_event_masks_row_by_row():
+    """`report.EventRow` (the stream's per-row events) gives `event_masks`' cells on random
+    trajectories that enter and leave windows, switch branches, jump, run over the speed bound
+    and leave the joint limits."""
+    from urik_cli.report import EventRow, event_cells, event_masks
+
+    rng = np.random.default_rng(9)
+    eps = np.array([0.05, 0.04, 0.03])
+    bound = np.full(6, 0.02)
+    lower, upper = np.full(6, -2.0), np.full(6, 2.0)
+    seen = set()
+    for _ in range(40):
+        N = 200
+        steps = rng.normal(size=(N, 6)) * 0.01
+        steps[rng.random((N, 6)) < 0.03] *= rng.choice([3.0, 30.0])
+        q = np.cumsum(steps, axis=0) + rng.uniform(-1.9, 1.9, 6)
+        P = rng.uniform(-1, 1, (N, 3)) * rng.choice([0.04, 1.0], (N, 1))
+        ind = np.where(rng.random((N, 3)) < 0.02, -1, 1).astype(np.int8)
+        reason = np.where(rng.random(N) < 0.02, 3, 0)
+        fb = rng.random(N) < 0.05
+        cells = event_cells(event_masks(P, ind, reason, fb, q, eps, bound, lower, upper))
+        er = EventRow(eps, bound, lower, upper)
+        got = [er.push(q[n].tolist(), P[n].tolist(), tuple(int(v) for v in ind[n]),
+                       int(reason[n]), bool(fb[n])) for n in range(N)]
+        assert got == cells
+        seen.update(k for c in cells for k in c.split("|") if k)
+    assert seen == {"singular_enter", "singular_leave", "branch_switch", "fourbar",
+                    "unreachable", "jump", "speed_limit", "joint_limit"}

@@ -35,8 +35,9 @@ from .rotations import (
 from .solver import Trajectory
 from .tolerances import STEP_MARGIN, Tolerances
 
-__all__ = ["EVENT_KINDS", "Analysis", "analyse", "event_masks", "event_cells", "build_report",
-           "joints_csv_chunks", "joints_csv_rows", "joints_csv_digest", "JOINTS_HEADER", "runs"]
+__all__ = ["EVENT_KINDS", "Analysis", "analyse", "event_masks", "event_cells", "EventRow",
+           "build_report", "joints_csv_chunks", "joints_csv_rows", "joints_csv_digest",
+           "JOINTS_HEADER", "runs"]
 
 #: The kinds `analyse` decides (all but ``deviated``, which the pipeline adds with a deviation).
 ANALYSED_KINDS = tuple(k for k in EVENT_KINDS if k != "deviated")
@@ -143,17 +144,99 @@ def _midpoint_deviation(robot: Robot, q: NDArray[np.float64], T_req: NDArray[np.
     return {"position": best_p, "orientation": best_r, "step": best_s + 1}
 
 
+class _Arrays:
+    """The elementwise operations of the event rules on numpy arrays, per row (last axis)."""
+
+    abs = staticmethod(np.abs)
+    sub = staticmethod(np.subtract)
+    lt = staticmethod(np.less)
+    gt = staticmethod(np.greater)
+    and_ = staticmethod(np.logical_and)
+    or_ = staticmethod(np.logical_or)
+
+    @staticmethod
+    def any_and_not(a, b):
+        return (a & ~b).any(axis=-1)
+
+    @staticmethod
+    def any_ne(a, b):
+        return (a != b).any(axis=-1)
+
+
+class _Lists:
+    """The same operations on one row as plain lists (the online stream's per-row form)."""
+
+    @staticmethod
+    def abs(a):
+        return [abs(x) for x in a]
+
+    @staticmethod
+    def sub(a, b):
+        return [x - y for x, y in zip(a, b)]
+
+    @staticmethod
+    def lt(a, b):
+        return [x < y for x, y in zip(a, b)]
+
+    @staticmethod
+    def gt(a, b):
+        return [x > y for x, y in zip(a, b)]
+
+    @staticmethod
+    def and_(a, b):
+        return [x and y for x, y in zip(a, b)]
+
+    @staticmethod
+    def or_(a, b):
+        return [x or y for x, y in zip(a, b)]
+
+    @staticmethod
+    def any_and_not(a, b):
+        return any(x and not y for x, y in zip(a, b))
+
+    @staticmethod
+    def any_ne(a, b):
+        return any(x != y for x, y in zip(a, b))
+
+
+_ARRAYS, _LISTS = _Arrays(), _Lists()
+
+
+def _step_rule(dq, dq_prev, bound, xp=_ARRAYS):
+    """The continuity rule per step and joint: ``over`` where |dq| > bound, ``is_jump`` where
+    it is over and its one-step change of velocity |dq_n - dq_{n-1}| alone exceeds the bound
+    (``dq_prev``: the step before each)."""
+    over = xp.gt(xp.abs(dq), bound)
+    return over, xp.and_(over, xp.gt(xp.abs(xp.sub(dq, dq_prev)), bound))
+
+
+def _state_rule(P, q, eps, lower, upper, xp=_ARRAYS):
+    """Per row: factors in their singular window |Pn| < eps_n, joints outside their limits."""
+    return xp.lt(xp.abs(P), eps), xp.or_(xp.lt(q, lower), xp.gt(q, upper))
+
+
+def _kinds_rule(sing, sing_prev, ind, ind_prev, fourbar, unreachable, over, is_jump,
+                jump_prev, outside, outside_prev, xp=_ARRAYS) -> dict[str, Any]:
+    """The ``event`` kinds of a row from its state and the previous row's (all but
+    ``accel_limit``): see `event_masks`."""
+    return {"singular_enter": xp.any_and_not(sing, sing_prev),
+            "singular_leave": xp.any_and_not(sing_prev, sing),
+            "branch_switch": xp.any_ne(ind, ind_prev),
+            "fourbar": fourbar,
+            "unreachable": unreachable,
+            "jump": xp.any_and_not(is_jump, jump_prev),
+            "speed_limit": xp.any_and_not(over, is_jump),
+            "joint_limit": xp.any_and_not(outside, outside_prev)}
+
+
 def _over_jump(dq: NDArray[np.float64], before: NDArray[np.float64], bound: NDArray[np.float64],
                over: NDArray[np.bool_], is_jump: NDArray[np.bool_]) -> None:
-    """The continuity rule per step and joint, into ``over`` / ``is_jump`` (S, 6): a step is
-    over when |dq| > bound, a jump when it is over and its one-step change of velocity
-    |dq_n - dq_{n-1}| alone exceeds the bound (``before``: the step before ``dq[0]``)."""
-    acc = np.empty_like(dq)
-    acc[0] = dq[0] - before
-    np.subtract(dq[1:], dq[:-1], out=acc[1:])
-    np.abs(acc, out=acc)
-    np.greater(np.abs(dq), bound, out=over)
-    np.logical_and(over, acc > bound, out=is_jump)
+    """`_step_rule` of steps ``dq`` (S, 6) into ``over`` / ``is_jump`` (S, 6) (``before``: the
+    step before ``dq[0]``)."""
+    prev = np.empty_like(dq)
+    prev[0] = before
+    prev[1:] = dq[:-1]
+    over[...], is_jump[...] = _step_rule(dq, prev, bound)
 
 
 def _step_checks(q: NDArray[np.float64], bound: NDArray[np.float64]
@@ -182,15 +265,6 @@ def _step_checks(q: NDArray[np.float64], bound: NDArray[np.float64]
     return over, is_jump, max_step, rows
 
 
-def _starts(m: NDArray[np.bool_], before: bool | NDArray[np.bool_] = False
-            ) -> NDArray[np.bool_]:
-    """Rows where a run of ``m`` (N, ...) starts (``before``: the row before row 0)."""
-    prev = np.empty_like(m)
-    prev[:1] = before
-    prev[1:] = m[:-1]
-    return m & ~prev
-
-
 def event_masks(P: NDArray[np.float64], ind: NDArray, reason: NDArray, fourbar: NDArray,
                 q: NDArray[np.float64], eps: NDArray[np.float64], bound: NDArray[np.float64],
                 lower: NDArray[np.float64], upper: NDArray[np.float64],
@@ -205,33 +279,66 @@ def event_masks(P: NDArray[np.float64], ind: NDArray, reason: NDArray, fourbar: 
     (``accel``: `_accel_checks`' (N, 6) ``over``; None: not judged); ``joint_limit`` on the
     first row of a run outside the limits.
 
-    Row n depends on rows n-3..n only (and on row n+1 for its acceleration): the online stream
-    applies this to its last four rows without ``accel`` (then rows 0..2 of that window are not
-    meaningful; its gate checks accelerations itself). ``steps``: `_step_checks`' (over,
-    is_jump) if already computed."""
+    Row n depends on rows n-3..n only (and on row n+1 for its acceleration): `EventRow` is the
+    same rules row by row, for the online stream (without ``accel``: its gate checks
+    accelerations itself). ``steps``: `_step_checks`' (over, is_jump) if already computed."""
     N = q.shape[0]
     out = np.zeros((N, len(ANALYSED_KINDS)), dtype=bool)
-    sing = np.abs(P) < eps
-    prev = np.zeros_like(sing)
-    prev[1:] = sing[:-1]
-    out[:, _COL["singular_enter"]] = (sing & ~prev).any(axis=1)
-    out[1:, _COL["singular_leave"]] = (prev[1:] & ~sing[1:]).any(axis=1)
-    if N > 1:
-        out[1:, _COL["branch_switch"]] = (ind[1:] != ind[:-1]).any(axis=1)
-    out[:, _COL["fourbar"]] = fourbar
-    out[:, _COL["unreachable"]] = reason != REASON_OK
+    sing, outside = _state_rule(P, q, eps, lower, upper)
+    over = np.zeros((N, 6), dtype=bool)  # row n: the step n-1 -> n (none into row 0)
+    is_jump = np.zeros((N, 6), dtype=bool)
     if N > 1:
         if steps is None:
-            over, is_jump = np.empty((N - 1, 6), dtype=bool), np.empty((N - 1, 6), dtype=bool)
-            _over_jump(q[1:] - q[:-1], np.zeros(6), bound, over, is_jump)
+            _over_jump(q[1:] - q[:-1], np.zeros(6), bound, over[1:], is_jump[1:])
         else:
-            over, is_jump = steps
-        out[1:, _COL["jump"]] = _starts(is_jump).any(axis=1)
-        out[1:, _COL["speed_limit"]] = (over & ~is_jump).any(axis=1)
+            over[1:], is_jump[1:] = steps
+    ind_prev = np.empty_like(ind)
+    ind_prev[:1] = ind[:1]
+    ind_prev[1:] = ind[:-1]
+    kinds = _kinds_rule(sing, _shifted(sing), ind, ind_prev, fourbar, reason != REASON_OK, over,
+                        is_jump, _shifted(is_jump), outside, _shifted(outside))
+    for k, v in kinds.items():
+        out[:, _COL[k]] = v
     if accel is not None:
         out[:, _COL["accel_limit"]] = accel.any(axis=1)
-    out[:, _COL["joint_limit"]] = _starts((q < lower) | (q > upper)).any(axis=1)
     return out
+
+
+def _shifted(m: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """Row n holds row n-1 of ``m``; row 0 False (nothing before the first row)."""
+    prev = np.zeros_like(m)
+    prev[1:] = m[:-1]
+    return prev
+
+
+class EventRow:
+    """`event_masks` one row at a time in plain floats (the online stream): `push` takes row n
+    (continuous joints, factors, indices, reason, fourbar) and returns its ``event`` cell
+    (without ``accel_limit``), the same rules (`_state_rule`, `_step_rule`, `_kinds_rule`)
+    evaluated on lists."""
+
+    def __init__(self, eps, bound, lower, upper) -> None:
+        self.eps, self.bound = [float(v) for v in eps], [float(v) for v in bound]
+        self.lower, self.upper = [float(v) for v in lower], [float(v) for v in upper]
+        self._prev: tuple | None = None  # (q, dq, sing, ind, is_jump, outside) of row n-1
+
+    def push(self, q: list[float], P, ind, reason: int, fourbar: bool) -> str:
+        L = _LISTS
+        sing, outside = _state_rule(list(P), q, self.eps, self.lower, self.upper, L)
+        pv = self._prev
+        if pv is None:
+            no = [False] * 6
+            dq, over, is_jump = [0.0] * 6, no, no
+            pv = (None, dq, [False] * 3, tuple(ind), no, no)
+        else:
+            dq = L.sub(q, pv[0])
+            over, is_jump = _step_rule(dq, pv[1], self.bound, L)
+        kinds = _kinds_rule(sing, pv[2], tuple(ind), pv[3], bool(fourbar),
+                            reason != REASON_OK, over, is_jump, pv[4], outside, pv[5], L)
+        self._prev = (q, dq, sing, tuple(ind), is_jump, outside)
+        return "|".join(k for k in ANALYSED_KINDS if kinds.get(k))
+
+
 
 
 def event_cells(masks: NDArray[np.bool_]) -> list[str]:

@@ -5,9 +5,9 @@ runs: the line is parsed by `paths` (`parse_cells`, `_build_path`), the pose sol
 current branch by `kinematics.ik_branch`'s closed form (`ik_one`: the same lines in plain
 floats, well inside the regular set) and, outside the regular set, by the solver's
 per-pose step `solver.window_step` (candidate set, eps', 4-bar step, selection); joints are
-unwrapped by `angles.Unwrapper`, the ``event`` cell follows `report.event_masks` and the row is
-formatted by `report.joints_csv_rows`. Rows equal `solver.solve` (strategy ``switch``) row for
-row.
+unwrapped by `angles.Unwrapper`, the ``event`` cell follows `report.event_masks`' rules row by
+row (`report.EventRow`) and the row is formatted by `report.joints_csv_rows`. Rows equal
+`solver.solve` (strategy ``switch``) row for row.
 
 What differs from ``urik solve`` (it cannot be done online):
 
@@ -45,7 +45,7 @@ from .paths import (
     parse_cells,
     pose_of_cells,
 )
-from .report import JOINTS_HEADER, event_cells, event_masks, joints_csv_rows
+from .report import JOINTS_HEADER, EventRow, joints_csv_rows
 from .robots import Robot
 from .solver import (
     SolveOptions,
@@ -62,7 +62,6 @@ __all__ = ["OnlineSolver", "Streamer", "StreamGate", "StreamStopped", "run_strea
            "measure_latency", "STDIN_NAME"]
 
 STDIN_NAME = "<stdin>"
-_EVENT_ROWS = 4  # `report.event_masks` decides row n from rows n-3..n
 _JOINT = ("q1", "q2", "q3", "q4", "q5", "q6")
 
 
@@ -218,7 +217,7 @@ class Streamer:
         self.header: list[str] | None = None
         self.rows = 0
         self._t_prev: tuple[float, int] | None = None  # (t, line) of the previous row
-        self._last: list[tuple] = []  # the last rows (q, P, ind, reason, fourbar), for events
+        self._events = EventRow(tol.eps, self._bound, robot.lower, robot.upper)
 
     # ------------------------------------------------------------------ input
     def feed(self, line: str) -> str | None:
@@ -273,21 +272,14 @@ class Streamer:
         n = self.rows
         qw, P, reason, ind, fb = self.solver.step(T06)
         q = self._unwrap.push(qw.tolist())
-        last = self._last
-        last.append((q, P, ind, reason, fb))
-        if len(last) > _EVENT_ROWS:
-            del last[0]
-        cols = list(zip(*last))
-        ev = event_cells(event_masks(
-            np.array(cols[1]), np.array(cols[2]), np.array(cols[3]), np.array(cols[4]),
-            np.array(cols[0]), self._eps, self._bound, self.robot.lower, self.robot.upper)[-1:])
+        ev = self._events.push(q, P.tolist(), ind, reason, fb)
         row = np.array([q])
         if not (np.isfinite(row).all() and np.isfinite(P).all()):
             raise SafetyError("non-finite value in a trajectory row: refusing to write it",
                               fix="report this input with --debug: it is a urik bug")
-        self.gate.check(n, q, ev[0], reason, f"{self.source}:{self.line_no}")
+        self.gate.check(n, q, ev, reason, f"{self.source}:{self.line_no}")
         self.rows = n + 1
-        return joints_csv_rows(n, np.array([t]), row, np.array([ind]), P[None], ev)[:-1]
+        return joints_csv_rows(n, np.array([t]), row, np.array([ind]), P[None], [ev])[:-1]
 
 
 def run_stream(stdin: TextIO, stdout: TextIO, *, robot: Robot, fc: float,
