@@ -91,3 +91,18 @@ def test_event_row_is_event_masks_row_by_row():
         seen.update(k for c in cells for k in c.split("|") if k)
     assert seen == {"singular_enter", "singular_leave", "branch_switch", "fourbar",
                     "unreachable", "jump", "speed_limit", "joint_limit"}
+
+
+def test_joints_csv_row_is_joints_csv_rows():
+    from urik_cli.kinematics import BRANCHES
+    from urik_cli.report import joints_csv_row, joints_csv_rows
+
+    rng = np.random.default_rng(4)
+    for n in range(300):
+        t = float(rng.uniform(0, 100)) * 10.0 ** int(rng.integers(-3, 3))
+        q = (rng.normal(size=6) * 10.0 ** rng.integers(-17, 2, 6)).tolist()
+        P = (rng.normal(size=3) * 10.0 ** rng.integers(-17, 1, 3)).tolist()
+        ind = tuple(int(v) for v in BRANCHES[n % 8])
+        ev = ["", "fourbar", "singular_enter|branch_switch"][n % 3]
+        assert joints_csv_row(n, t, q, ind, P, ev) == joints_csv_rows(
+            n, np.array([t]), np.array([q]), np.array([ind]), np.array([P]), [ev])

@@ -36,7 +36,8 @@ from .solver import Trajectory
 from .tolerances import STEP_MARGIN, Tolerances
 
 __all__ = ["EVENT_KINDS", "Analysis", "analyse", "event_masks", "event_cells", "EventRow",
-           "build_report", "joints_csv_chunks", "joints_csv_rows", "joints_csv_digest",
+           "build_report", "joints_csv_chunks", "joints_csv_rows", "joints_csv_row",
+           "joints_csv_digest",
            "JOINTS_HEADER", "runs"]
 
 #: The kinds `analyse` decides (all but ``deviated``, which the pipeline adds with a deviation).
@@ -628,30 +629,46 @@ def report_json_text(report: dict[str, Any]) -> str:
     return json.dumps(clean(report), indent=2, allow_nan=False) + "\n"
 
 
-def _rows_text(block: NDArray) -> list[str]:
-    """Rows of a 2-D numeric block as comma-joined text (orjson: numpy in, shortest round-trip
-    floats out)."""
+def _rows_text(block) -> list[str]:
+    """Rows of a 2-D numeric block (an array, or a list of lists of floats: the same text) as
+    comma-joined text (orjson: shortest round-trip floats)."""
     import orjson
 
-    if block.shape[0] == 0:
+    if len(block) == 0:
         return []
-    text = orjson.dumps(np.ascontiguousarray(block), option=orjson.OPT_SERIALIZE_NUMPY)
+    if isinstance(block, np.ndarray):
+        text = orjson.dumps(np.ascontiguousarray(block), option=orjson.OPT_SERIALIZE_NUMPY)
+    else:
+        text = orjson.dumps(block)
     return text[2:-2].decode("ascii").split("],[")
 
 
 _IJK_TEXT = np.array([f"{i},{j},{k}" for i, j, k in BRANCHES], dtype=object)
+_IJK_OF = {tuple(int(v) for v in b): txt for b, txt in zip(BRANCHES, _IJK_TEXT.tolist())}
+
+
+def _line(n: int, tq: str, ijk: str, fac: str, event: str) -> str:
+    return f"{n},{tq},{ijk},{fac},{event}\n"
 
 
 def joints_csv_rows(a: int, t: NDArray[np.float64], q: NDArray[np.float64], ind: NDArray,
                     P: NDArray[np.float64], row_events: list[str]) -> str:
     """Rows a, a+1, ... of ``joints.csv`` (``t`` (n,), ``q`` (n, 6), ``ind`` (n, 3), ``P``
     (n, 3), the ``event`` cells), each line ending in a newline; floats as shortest
-    round-trip decimals (full precision). The one row format of `urik solve` and `urik stream`."""
+    round-trip decimals (full precision). The one row format of `urik solve` and `urik stream`
+    (`joints_csv_row`: one row from plain floats, the same text)."""
     tq = _rows_text(np.column_stack([t, q]))
     ijk = _IJK_TEXT[branch_index(*np.asarray(ind).T)].tolist()
     fac = _rows_text(np.asarray(P))
-    return "".join([f"{n},{h},{m},{f},{e}\n" for n, h, m, f, e in
+    return "".join([_line(n, h, m, f, e) for n, h, m, f, e in
                     zip(range(a, a + len(tq)), tq, ijk, fac, row_events)])
+
+
+def joints_csv_row(n: int, t: float, q: list[float], ind: tuple[int, int, int],
+                   P: list[float], event: str) -> str:
+    """`joints_csv_rows` of one row n from plain floats (the online stream)."""
+    tq, fac = _rows_text([[t, *q], P])
+    return _line(n, tq, _IJK_OF[ind], fac, event)
 
 
 def joints_csv_chunks(t: NDArray[np.float64], traj: Trajectory, row_events: list[str],

@@ -6,8 +6,8 @@ current branch by `kinematics.ik_branch`'s closed form (`ik_one`: the same lines
 floats, well inside the regular set) and, outside the regular set, by the solver's
 per-pose step `solver.window_step` (candidate set, eps', 4-bar step, selection); joints are
 unwrapped by `angles.Unwrapper`, the ``event`` cell follows `report.event_masks`' rules row by
-row (`report.EventRow`) and the row is formatted by `report.joints_csv_rows`. Rows equal
-`solver.solve` (strategy ``switch``) row for row.
+row (`report.EventRow`) and the row is formatted as `report.joints_csv_rows` does
+(`report.joints_csv_row`). Rows equal `solver.solve` (strategy ``switch``) row for row.
 
 What differs from ``urik solve`` (it cannot be done online):
 
@@ -26,6 +26,7 @@ What differs from ``urik solve`` (it cannot be done online):
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Iterable
 from typing import Any, TextIO
@@ -45,7 +46,7 @@ from .paths import (
     parse_cells,
     pose_of_cells,
 )
-from .report import JOINTS_HEADER, EventRow, joints_csv_rows
+from .report import JOINTS_HEADER, EventRow, joints_csv_row
 from .robots import Robot
 from .solver import (
     SolveOptions,
@@ -131,7 +132,7 @@ class OnlineSolver:
     its per-pose step `window_step` (lines 9-24) on the last ``history`` rows.
 
     `step` takes a flange pose T06 (4, 4) and returns
-    ``(q wrapped (6,), P (3,), reason, (i, j, k), fourbar)``.
+    ``(q wrapped (6,), P (3,), reason, (i, j, k), fourbar)`` (q and P as lists of floats).
     """
 
     def __init__(self, robot: Robot, opts: SolveOptions) -> None:
@@ -171,9 +172,10 @@ class OnlineSolver:
         cur = self._cur
         one = ik_one(self.robot, T06, *cur, near=self._near)  # plain floats, far from the sets
         if one is not None and one[2] == REASON_OK:
-            out = (np.array(one[0]), np.array(one[1]), REASON_OK, cur, False)
+            out = (one[0], list(one[1]), REASON_OK, cur, False)
         else:
-            out = self._numpy_step(n, T06, cur)
+            q, P, r, ind, fb = self._numpy_step(n, T06, cur)
+            out = (q.tolist(), P.tolist(), int(r), tuple(int(v) for v in ind), bool(fb))
         self._cur = out[3]
         buf = self._buf
         if n < K:
@@ -271,15 +273,14 @@ class Streamer:
         t, T06 = self._pose(s)
         n = self.rows
         qw, P, reason, ind, fb = self.solver.step(T06)
-        q = self._unwrap.push(qw.tolist())
-        ev = self._events.push(q, P.tolist(), ind, reason, fb)
-        row = np.array([q])
-        if not (np.isfinite(row).all() and np.isfinite(P).all()):
+        q = self._unwrap.push(qw)
+        ev = self._events.push(q, P, ind, reason, fb)
+        if not all(map(math.isfinite, q + P)):
             raise SafetyError("non-finite value in a trajectory row: refusing to write it",
                               fix="report this input with --debug: it is a urik bug")
         self.gate.check(n, q, ev, reason, f"{self.source}:{self.line_no}")
         self.rows = n + 1
-        return joints_csv_rows(n, np.array([t]), row, np.array([ind]), P[None], [ev])[:-1]
+        return joints_csv_row(n, t, q, ind, P, ev)[:-1]
 
 
 def run_stream(stdin: TextIO, stdout: TextIO, *, robot: Robot, fc: float,
