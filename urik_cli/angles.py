@@ -44,6 +44,8 @@ def wrap_to_pi(q: ArrayLike) -> F:
 
 def wrap_angle(x: float) -> float:
     """`wrap_to_pi` of one float, bit for bit (for the sequential steps of Algorithm 1)."""
+    if -_PI < x <= _PI and x != 0.0:  # inside: x itself (a zero comes out +0.0, as in numpy)
+        return x
     v = (x - _PI) * _INV_TWO_PI
     c = math.ceil(v)
     k = float(c) if c else math.copysign(0.0, v)  # np.ceil keeps the sign of a zero

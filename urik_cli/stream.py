@@ -108,8 +108,8 @@ class StreamGate:
                      "start from other joints (--start-q) or keep the path inside the limits")
         if self._q is not None:
             dq = [a - b for a, b in zip(q, self._q, strict=True)]
-            worst = max(range(6), key=lambda h: abs(dq[h]) / self.step_bound[h])
-            if abs(dq[worst]) > self.step_bound[worst]:
+            if not all(abs(d) <= b for d, b in zip(dq, self.step_bound)):  # (any over: the
+                worst = max(range(6), key=lambda h: abs(dq[h]) / self.step_bound[h])  # worst is)
                 kind = "jump" if "jump" in events else "step over the speed limit"
                 stop(f"{kind}: {_JOINT[worst]} moves {abs(dq[worst]):.6g} rad in one period, "
                      f"limit {self.step_bound[worst]:.6g} rad (qdot_max / f_c)",
@@ -118,8 +118,8 @@ class StreamGate:
             dq = [0.0] * 6
         f2 = self.fc * self.fc
         acc = [abs(a - b) * f2 for a, b in zip(dq, self._dq, strict=True)]
-        worst = max(range(6), key=lambda h: acc[h] / self.accel[h])
-        if acc[worst] > self.accel[worst]:
+        if not all(a <= b for a, b in zip(acc, self.accel)):
+            worst = max(range(6), key=lambda h: acc[h] / self.accel[h])
             stop(f"{_JOINT[worst]} accelerates at {acc[worst]:.6g} rad/s^2, limit "
                  f"{self.accel[worst]:.6g} rad/s^2 (qddot_max; the arm is at rest before row 0)",
                  "ramp the path's speed up and down more gently")
@@ -145,7 +145,8 @@ class OnlineSolver:
         # plain-float rounding cannot change the regular test or the joints beyond 1e-12
         self._near = max(0.05, 2.0 * float(self._eps.max()))
         self._K = max(opts.history, 2)
-        self._buf = np.zeros((self._K + 1, 6))  # the last K rows, oldest first
+        self._buf = np.zeros((self._K + 1, 6))  # the walker's rows (`_numpy_step` fills it)
+        self._past: list[list[float]] = []  # the last K rows, oldest first
         self._walker = _Walker(robot, opts, self._buf)
         self._cur: tuple[int, int, int] = (1, 1, 1)
         self.n = 0
@@ -154,6 +155,8 @@ class OnlineSolver:
                     ) -> tuple:
         """Lines 4-24 as `solver._solve_switch` runs them: `ik_branch` on the current branch,
         then, outside the regular set, `window_step` on `ik_all` of the pose."""
+        if self._past:  # the last K rows into the walker's buffer, oldest first
+            self._buf[:len(self._past)] = self._past
         q, P, r = ik_branch(self.robot, T06[None], *cur)
         if _regular_mask(P, r, self._eps)[0]:
             return q[0], P[0], int(r[0]), cur, False
@@ -177,12 +180,10 @@ class OnlineSolver:
             q, P, r, ind, fb = self._numpy_step(n, T06, cur)
             out = (q.tolist(), P.tolist(), int(r), tuple(int(v) for v in ind), bool(fb))
         self._cur = out[3]
-        buf = self._buf
-        if n < K:
-            buf[n] = out[0]
-        else:
-            buf[:K - 1] = buf[1:K]
-            buf[K - 1] = out[0]
+        past = self._past
+        past.append(out[0])
+        if len(past) > K:
+            del past[0]
         self.n = n + 1
         return out
 
