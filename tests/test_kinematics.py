@@ -495,9 +495,12 @@ def test_near_double_singular_poses_stay_reachable(rng):
 
 
 def test_ik_one_is_ik_branch_in_plain_floats(rng):
-    """The same closed form on one pose: equal to `ik_branch` to 1e-12 wherever it answers
-    (every |Pn| >= near), and it declines (None) near the singular sets."""
-    answered = declined = 0
+    """The same closed form on one pose: equal to `ik_branch` to 1e-12 where every
+    |Pn| >= near (libm's functions), bit for bit nearer the singular sets (numpy's own
+    functions on floats), reachable or not; it declines (None) only on poses `ik_branch` may
+    re-solve after the closed form (here: the 2R clamped with q1 uncertain, rows out of or at
+    the edge of the elbow's reach)."""
+    answered = near = declined = 0
     for name in ("ur5e", "ur10e", "ur3"):
         r = get_robot(name)
         q = rng.uniform(-PI, PI, (150, 6))
@@ -511,13 +514,15 @@ def test_ik_one_is_ik_branch_in_plain_floats(rng):
                 qn, Pn, rn = ik_branch(r, Tk, i, j, k)
                 if one is None:
                     declined += 1
-                    assert np.abs(Pn).min() < 0.05 + 1e-9
                     continue
                 answered += 1
                 assert one[2] == int(rn)
+                if np.abs(Pn).min() < 0.05:
+                    near += 1
+                    assert np.array_equal(one[0], qn) and np.array_equal(one[1], Pn)
                 np.testing.assert_allclose(one[0], qn, rtol=0, atol=1e-12)
                 np.testing.assert_allclose(one[1], Pn, rtol=0, atol=1e-12)
-    assert answered > 2000 and declined > 200
+    assert answered > 3000 and near > 200 and declined < answered / 10
 
 
 @pytest.mark.parametrize("name", ["ur5e", "ur10e", "ur3", "ur30"])

@@ -106,3 +106,86 @@ def test_joints_csv_row_is_joints_csv_rows():
         ev = ["", "fourbar", "singular_enter|branch_switch"][n % 3]
         assert joints_csv_row(n, t, q, ind, P, ev) == joints_csv_rows(
             n, np.array([t]), np.array([q]), np.array([ind]), np.array([P]), [ev])
+
+
+@pytest.mark.parametrize("name", ["ur3", "ur10e"])
+def test_ik_all_is_ik_branch_bit_for_bit_on_one_pose(name):
+    """The stream's numpy step takes the current branch's row of `ik_all` of the pose for the
+    regular test: it must be `ik_branch`'s (what solve tests) bit for bit, also at and next to
+    the double and triple singular points where both re-solve rows after the closed form."""
+    from urik_cli.kinematics import BRANCHES, fk, ik_all, ik_branch
+    from urik_cli.robots import get_robot
+
+    try:
+        from .test_double_singularity import singular_joints
+    except ImportError:  # pragma: no cover - rootdir layout
+        from test_double_singularity import singular_joints
+
+    robot = get_robot(name)
+    rng = np.random.default_rng(2)
+    qs = [rng.uniform(-math.pi, math.pi, 6) for _ in range(20)]
+    for combo in ("ws", "we", "se", "wse"):
+        for d in (0.0, 1e-12, 1e-9, 1e-6):
+            for _ in range(3):
+                u = rng.normal(size=6)
+                qs.append(singular_joints(robot, combo, rng) + d * u / np.linalg.norm(u))
+    for T in fk(robot, np.array(qs)):
+        q8, P8, r8 = ik_all(robot, T[None])
+        for b in range(8):
+            q, P, r = ik_branch(robot, T[None], *BRANCHES[b])
+            assert np.array_equal(q8[0, b], q[0]) and np.array_equal(P8[0, b], P[0])
+            assert r8[0, b] == r[0]
+
+
+@pytest.mark.parametrize("name", ["ur3", "ur5e", "ur10e"])
+def test_ik_one_is_ik_branch_next_to_the_singular_sets(name):
+    """`kinematics.ik_one` (the stream's plain-float IK): next to the singular sets (some
+    |Pn| < near) it evaluates with numpy's own functions on floats and must give
+    `ik_branch`'s joints and factors bit for bit; elsewhere (libm's) to 1e-13; it defers
+    (None) only where `ik_branch` re-solves the pose."""
+    from urik_cli.kinematics import BRANCHES, fk, ik_branch, ik_one
+    from urik_cli.robots import get_robot
+
+    try:
+        from .test_double_singularity import singular_joints
+    except ImportError:  # pragma: no cover - rootdir layout
+        from test_double_singularity import singular_joints
+
+    robot = get_robot(name)
+    rng = np.random.default_rng(8)
+    qs = [rng.uniform(-math.pi, math.pi, 6) for _ in range(100)]
+    for combo in ("w", "s", "e", "ws", "we", "se", "wse"):
+        for d in (0.0, 1e-12, 1e-9, 1e-6, 1e-3, 1e-2):
+            for _ in range(4):
+                q = singular_joints(robot, combo, rng) if len(combo) > 1 else \
+                    _on_one_set(robot, combo, rng)
+                u = rng.normal(size=6)
+                qs.append(q + d * u / np.linalg.norm(u))
+    near_seen = 0
+    for T in fk(robot, np.array(qs)):
+        for b in range(8):
+            one = ik_one(robot, T, *BRANCHES[b])
+            q, P, r = ik_branch(robot, T[None], *BRANCHES[b])
+            if one is None:
+                continue
+            assert one[2] == r[0]
+            if min(abs(v) for v in one[1]) < 0.05:
+                near_seen += 1
+                assert np.array_equal(one[0], q[0]) and np.array_equal(one[1], P[0])
+            else:
+                np.testing.assert_allclose(one[0], q[0], rtol=0, atol=1e-13)
+    assert near_seen > 200
+
+
+def _on_one_set(robot, combo, rng):
+    q = rng.uniform(-math.pi, math.pi, 6)
+    if combo == "w":
+        q[4] = 0.0
+    elif combo == "e":
+        q[2] = 0.0
+    else:  # P3 = 0: a2 c2 + a3 c23 + d5 s234 = 0, solved for q4
+        s = -(robot.a2 * math.cos(q[1]) + robot.a3 * math.cos(q[1] + q[2])) / robot.d5
+        if abs(s) > 1.0:
+            return _on_one_set(robot, combo, rng)
+        q[3] = math.asin(s) - q[1] - q[2]
+    return q

@@ -308,27 +308,61 @@ class _ScalarMath:
 _SCALAR = _ScalarMath()
 
 
+class _NumpyFloats(_ScalarMath):
+    """`_ScalarMath` with numpy's own atan2, sin, cos and hypot called on plain floats: each
+    value is the one numpy's kernel gives inside an array, bit for bit (the same kernel runs
+    for one element; tests/test_stream_rows.py), at ~0.3 us a call. For poses near the
+    singular sets, where an ulp of libm's atan2 (which differs from numpy's on ~7 % of
+    arguments) is amplified past 1e-12 in the joints."""
+
+    @staticmethod
+    def arctan2(y, x):
+        return float(_np_arctan2(y, x))
+
+    @staticmethod
+    def sin(x):
+        return float(_np_sin(x))
+
+    @staticmethod
+    def cos(x):
+        return float(_np_cos(x))
+
+    @staticmethod
+    def hypot(x, y):
+        return float(_np_hypot(x, y))
+
+
+_np_arctan2, _np_sin, _np_cos, _np_hypot = np.arctan2, np.sin, np.cos, np.hypot
+_NP_FLOATS = _NumpyFloats()
+
+
 def ik_one(robot: Robot, T06: FloatArray, i: int, j: int, k: int, near: float = 0.05
            ) -> tuple[list[float], tuple[float, float, float], int] | None:
     """`ik_branch` of one flange pose (4, 4) on branch (i, j, k), the same lines (`_ik_terms`)
-    evaluated in plain floats: ``(q (6,) wrapped, (P1, P2, P3), reason)``, equal to
-    `ik_branch`'s to rounding. None where that equality cannot be promised to 1e-12 (some
-    |Pn| < ``near``: joints ill-conditioned, and math's and numpy's sin/atan2 may differ by an
-    ulp; an inf; or a pose `ik_branch` re-solves after the closed form, `_refit_rows`: free
-    q6, or a clamped 2R at the shoulder fold or at |s5| <= _NEAR_Q6_S5): the caller then runs
+    evaluated in plain floats: ``(q (6,) wrapped, (P1, P2, P3), reason)``. Where every
+    |Pn| >= ``near`` by `math`'s functions (equal to `ik_branch`'s to 1e-13 there: the joints
+    are well conditioned), else by numpy's own on floats (`_NumpyFloats`: `ik_branch`'s values
+    bit for bit). None where `ik_branch` re-solves the pose after the closed form
+    (`_refit_rows`: free q6, or a clamped 2R at the shoulder fold or at |s5| <=
+    _NEAR_Q6_S5), or on a division by zero or a non-finite value: the caller then runs
     `ik_branch`."""
+    E = T06[:3].tolist()
+    fi, fj, fk = float(i), float(j), float(k)
     try:
-        e = _ik_terms(robot, T06[:3].tolist(), float(i), float(j), float(k), None, False,
-                      xp=_SCALAR)
-    except (ValueError, OverflowError):
-        return None
-    P = e["P"]
-    if not min(abs(P[0]), abs(P[1]), abs(P[2])) >= near:
+        e = _ik_terms(robot, E, fi, fj, fk, None, False, xp=_SCALAR)
+        P = e["P"]
+        if not min(abs(P[0]), abs(P[1]), abs(P[2])) >= near:
+            e = _ik_terms(robot, E, fi, fj, fk, None, False, xp=_NP_FLOATS)
+            P = e["P"]
+    except (ValueError, OverflowError, ZeroDivisionError):
         return None
     reason = int(_reason(e, _SCALAR))
     if _refit_rows(e, reason):
         return None
-    return [wrap_angle(x) for x in e["q"]], P, reason
+    q = [wrap_angle(x) for x in e["q"]]
+    if not all(map(math.isfinite, q + list(P))):
+        return None
+    return q, P, reason
 
 
 def _refit_rows(e: dict, reason) -> NDArray[np.bool_]:

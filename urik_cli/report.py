@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import math
+import operator
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any
@@ -169,35 +170,35 @@ class _Lists:
 
     @staticmethod
     def abs(a):
-        return [abs(x) for x in a]
+        return list(map(abs, a))
 
     @staticmethod
     def sub(a, b):
-        return [x - y for x, y in zip(a, b)]
+        return list(map(operator.sub, a, b))
 
     @staticmethod
     def lt(a, b):
-        return [x < y for x, y in zip(a, b)]
+        return list(map(operator.lt, a, b))
 
     @staticmethod
     def gt(a, b):
-        return [x > y for x, y in zip(a, b)]
+        return list(map(operator.gt, a, b))
 
     @staticmethod
     def and_(a, b):
-        return [x and y for x, y in zip(a, b)]
+        return list(map(operator.and_, a, b))
 
     @staticmethod
     def or_(a, b):
-        return [x or y for x, y in zip(a, b)]
+        return list(map(operator.or_, a, b))
 
     @staticmethod
-    def any_and_not(a, b):
-        return any(x and not y for x, y in zip(a, b))
+    def any_and_not(a, b):  # on bools, a and not b is a > b
+        return any(map(operator.gt, a, b))
 
     @staticmethod
     def any_ne(a, b):
-        return any(x != y for x, y in zip(a, b))
+        return any(map(operator.ne, a, b))
 
 
 _ARRAYS, _LISTS = _Arrays(), _Lists()

@@ -331,8 +331,7 @@ def window_step(walker: _Walker, n: int, T06: np.ndarray, cur: tuple[int, int, i
         P8l, r8l = P8.tolist(), r8.tolist()
     b = _branch_row(cur)
     Pi = P8l[b]
-    e1, e2, e3 = walker.eps_l
-    if r8l[b] == REASON_OK and abs(Pi[0]) >= e1 and abs(Pi[1]) >= e2 and abs(Pi[2]) >= e3:
+    if is_regular(Pi, r8l[b], walker.eps_l):
         return None
     if abs(Pi[1]) < walker.wrist_eps(Pi):
         qf, Pf, ind4 = walker.fourbar(n, T06, cur)
@@ -341,6 +340,13 @@ def window_step(walker: _Walker, n: int, T06: np.ndarray, cur: tuple[int, int, i
     rows = _rows_for(cur, P8l, r8l, walker.eps)
     best = walker.pick(n, rows, q8, r8l)
     return q8[best], P8[best], r8[best], _BRANCH_TUPLES[best], False
+
+
+def is_regular(P, reason: int, eps: tuple[float, float, float]) -> bool:
+    """Alg. 1 line 4 on one pose (plain floats): reachable and every |Pn| >= eps_n (the
+    regular set, where the current branch is kept); `_regular_mask` on arrays."""
+    return reason == REASON_OK and abs(P[0]) >= eps[0] and abs(P[1]) >= eps[1] \
+        and abs(P[2]) >= eps[2]
 
 
 def _regular_mask(P: np.ndarray, reason: np.ndarray, eps: np.ndarray) -> np.ndarray:

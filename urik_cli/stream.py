@@ -36,7 +36,7 @@ from numpy.typing import NDArray
 
 from .angles import Unwrapper
 from .errors import PathFileError, SafetyError
-from .kinematics import REASON_OK, ik_all, ik_branch, ik_one, tool_matrix
+from .kinematics import REASON_OK, ik_all, ik_one, tool_matrix
 from .paths import (
     _build_path,
     _check_options,
@@ -54,6 +54,7 @@ from .solver import (
     _regular_mask,
     _Walker,
     choose_start,
+    is_regular,
     tool_inverse,
     window_step,
 )
@@ -141,8 +142,9 @@ class OnlineSolver:
         self.start: tuple[int, int, int] | None = None
         self.start_note = ""
         self._eps = np.asarray(opts.tol.eps, dtype=float)
-        # `ik_one` answers only where every |Pn| >= near: well inside the regular set, where its
-        # plain-float rounding cannot change the regular test or the joints beyond 1e-12
+        self._eps_l = tuple(self._eps.tolist())
+        # `ik_one` uses math's functions where every |Pn| >= near (well inside the regular set,
+        # where their rounding cannot change the regular test or the joints beyond 1e-12)
         self._near = max(0.05, 2.0 * float(self._eps.max()))
         self._K = max(opts.history, 2)
         self._buf = np.zeros((self._K + 1, 6))  # the walker's rows (`_numpy_step` fills it)
@@ -153,17 +155,17 @@ class OnlineSolver:
 
     def _numpy_step(self, n: int, T06: NDArray[np.float64], cur: tuple[int, int, int]
                     ) -> tuple:
-        """Lines 4-24 as `solver._solve_switch` runs them: `ik_branch` on the current branch,
-        then, outside the regular set, `window_step` on `ik_all` of the pose."""
+        """Lines 4-24 as `solver._solve_switch` runs them, on `ik_all` of the pose (bit-equal to
+        `ik_branch` on each branch, tests/test_stream_rows.py; one numpy pass instead of two):
+        the current branch's row if regular, else `window_step`."""
         if self._past:  # the last K rows into the walker's buffer, oldest first
             self._buf[:len(self._past)] = self._past
-        q, P, r = ik_branch(self.robot, T06[None], *cur)
-        if _regular_mask(P, r, self._eps)[0]:
-            return q[0], P[0], int(r[0]), cur, False
         q8, P8, r8 = ik_all(self.robot, T06[None])
+        b = _branch_row(cur)
+        if _regular_mask(P8[0, b:b + 1], r8[0, b:b + 1], self._eps)[0]:
+            return q8[0, b], P8[0, b], int(r8[0, b]), cur, False
         out = window_step(self._walker, min(n, self._K), T06, cur, q8[0], P8[0], r8[0])
-        if out is None:  # (ik_all is bit-equal to ik_branch: does not happen)
-            b = _branch_row(cur)
+        if out is None:  # (the regular test above said otherwise: does not happen)
             out = (q8[0, b], P8[0, b], int(r8[0, b]), cur, False)
         return out
 
@@ -173,8 +175,8 @@ class OnlineSolver:
             self.start, self.start_note = choose_start(self.robot, T06, self.opts)
             self._cur = self.start
         cur = self._cur
-        one = ik_one(self.robot, T06, *cur, near=self._near)  # plain floats, far from the sets
-        if one is not None and one[2] == REASON_OK:
+        one = ik_one(self.robot, T06, *cur, near=self._near)  # plain floats
+        if one is not None and is_regular(one[1], one[2], self._eps_l):
             out = (one[0], list(one[1]), REASON_OK, cur, False)
         else:
             q, P, r, ind, fb = self._numpy_step(n, T06, cur)
