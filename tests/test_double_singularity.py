@@ -188,6 +188,22 @@ def test_fourbar_eps_follows_the_fold_conditioning():
     assert at_fold > 1e3 * away and away >= 1e-9
 
 
+def _check_plain_floats(robot, T, b, s):
+    """The stream's plain-float IK (`kinematics.ik_one`): where it answers, `ik_branch`'s
+    answer to 1e-12; on every branch `ik_branch` re-solves after the closed form (its 2R
+    closes only after the q1 / q6 refit) it defers (None) and the stream runs `ik_branch`."""
+    from urik_cli.kinematics import _ik_terms, ik_one, pose_components
+
+    one = ik_one(robot, T, *BRANCHES[b])
+    i, j, k = (float(v) for v in BRANCHES[b])
+    e = _ik_terms(robot, pose_components(T), i, j, k, None, False)
+    if s.reason[0, b] == 0 and float(e["el_margin"]) < 0.0 and s.P[0, b, 0] != 0.0:
+        assert one is None
+    if one is not None:
+        assert one[2] == s.reason[0, b]
+        np.testing.assert_allclose(one[0], s.q[0, b], rtol=0, atol=1e-12)
+
+
 @pytest.mark.parametrize("name", ["ur3", "ur5e", "ur10e", "ur20"])
 def test_shoulder_elbow_point_q1_is_fitted_inside_the_fold_band(name):
     """At and next to the shoulder + elbow point q1 of eq. (2) errs by up to the fold band
@@ -195,7 +211,6 @@ def test_shoulder_elbow_point_q1_is_fitted_inside_the_fold_band(name):
     re-chosen inside the band so that the 2R closes, and every such branch reproduces the pose
     within FK_TOL (not |d4| x sqrt(eps) ~ 1e-8 m). The stream's scalar IK takes the same q1."""
     from urik_cli.kinematics import _ik_terms, pose_components
-    from urik_cli.stream import ik_scalar
 
     robot = get_robot(name)
     rng = np.random.default_rng(7)
@@ -212,14 +227,7 @@ def test_shoulder_elbow_point_q1_is_fitted_inside_the_fold_band(name):
                 if s.reason[0, b] == 0 and float(e["el_margin"]) < 0.0 and s.P[0, b, 0] != 0.0:
                     refitted += 1  # eq. (2)'s q1 left the 2R clamped; the fitted one does not
                     assert fk_error(robot, s.q[0, b], T) <= FK_TOL
-                # the stream's scalar IK: same reason and FK; its joints differ from numpy's
-                # only by the elbow fold's conditioning (an ulp of sin/cos moves q3 by up
-                # to ~sqrt(eps) at q3 = 0)
-                qs, Ps, rs = ik_scalar(robot, T, *BRANCHES[b])
-                assert rs == s.reason[0, b]
-                np.testing.assert_allclose(qs, s.q[0, b], rtol=0, atol=1e-6)
-                if s.reason[0, b] == 0 and s.P[0, b, 0] != 0.0:
-                    assert fk_error(robot, np.array(qs), T) <= FK_TOL
+                _check_plain_floats(robot, T, b, s)
     assert refitted >= 10
 
 
@@ -245,7 +253,6 @@ def test_wrist_elbow_point_q6_is_moved_within_its_conditioning_to_close_the_2r(n
     within 1e-12 / |s5| (rotation residual <= 1e-12) to where the 2R closes, and every
     returned branch reproduces the pose within FK_TOL, clamped ones included."""
     from urik_cli.kinematics import _ik_terms, pose_components
-    from urik_cli.stream import ik_scalar
 
     robot = get_robot(name)
     rng = np.random.default_rng(11)
@@ -262,9 +269,7 @@ def test_wrist_elbow_point_q6_is_moved_within_its_conditioning_to_close_the_2r(n
             e = _ik_terms(robot, pose_components(T), i, j, k, None, False)
             moved += bool(s.reason[0, b] == 0 and float(e["el_margin"]) < 0.0
                           and s.P[0, b, 0] != 0.0)
-            qs, _, rs = ik_scalar(robot, T, *BRANCHES[b])
-            assert rs == s.reason[0, b]
-            np.testing.assert_allclose(qs, s.q[0, b], rtol=0, atol=1e-6)
+            _check_plain_floats(robot, T, b, s)
     assert moved >= 5
 
 

@@ -27,11 +27,11 @@ from urik_cli.kinematics import (
     fk_components,
     ik,
     ik_branch,
+    ik_one,
+    ik_reference,
     pose_components,
     posture_names,
     tool_matrix,
-    wrap_to_pi,
-    wrap_to_pi_inplace,
 )
 from urik_cli.robots import BUILTIN, get_robot
 
@@ -178,26 +178,6 @@ def test_fk_components_are_the_entries_of_fk(rng):
     Et = fk_components(r, q, tool)
     np.testing.assert_allclose(np.moveaxis(Et, (0, 1), (-2, -1)),
                                (fk(r, q) @ tool_matrix(tool))[..., :3, :], rtol=0, atol=1e-15)
-
-
-def test_wrap_to_pi_inplace_is_bit_equal_and_in_place(rng):
-    x = np.concatenate([[PI, -PI, 3 * PI, -1e-300, 0.0, 1e6], rng.normal(0, 20, 69996)])
-    x = x.reshape(-1, 6)
-    ref = wrap_to_pi(x)
-    y = x.copy()
-    out = wrap_to_pi_inplace(y, block=1000)
-    assert out is y
-    np.testing.assert_array_equal(y.view(np.int64), ref.view(np.int64))
-    with pytest.raises(ValueError, match="contiguous"):
-        wrap_to_pi_inplace(x[:, :3])
-
-
-def test_wrap_to_pi():
-    x = np.array([-3 * PI, -PI, -1e-17, 0.0, PI, PI + 1e-12, 2 * PI, 7.0, -7.0, 1e6])
-    w = wrap_to_pi(x)
-    assert np.all((w > -PI) & (w <= PI))
-    assert angle_diff(w, x).max() < 1e-9
-    assert wrap_to_pi(PI) == PI and wrap_to_pi(-PI) == PI
 
 
 # -- factors and det J (eqs. 13, 14) ----------------------------------------------------------
@@ -514,3 +494,59 @@ def test_near_double_singular_poses_stay_reachable(rng):
     q[:, 4] = rng.choice([-1.0, 1.0], len(q)) * 2e-6
     err, prod, mn, reason = _recovery(r, q)
     assert np.all(reason == REASON_OK)
+
+
+def test_ik_one_is_ik_branch_in_plain_floats(rng):
+    """The same closed form on one pose: equal to `ik_branch` to 1e-12 where every
+    |Pn| >= near (libm's functions), bit for bit nearer the singular sets (numpy's own
+    functions on floats), reachable or not; it declines (None) only on poses `ik_branch` may
+    re-solve after the closed form (here: the 2R clamped with q1 uncertain, rows out of or at
+    the edge of the elbow's reach)."""
+    answered = near = declined = 0
+    for name in ("ur5e", "ur10e", "ur3"):
+        r = get_robot(name)
+        q = rng.uniform(-PI, PI, (150, 6))
+        q[:20, 4] = rng.uniform(-0.01, 0.01, 20)  # near the wrist set
+        q[20:30, 4] = 0.0
+        T = fk(r, q)
+        T[30:60, :3, 3] = rng.uniform(-1.6, 1.6, (30, 3))  # many unreachable
+        for Tk in T:
+            for i, j, k in BRANCHES.tolist():
+                one = ik_one(r, Tk, i, j, k)
+                qn, Pn, rn = ik_branch(r, Tk, i, j, k)
+                if one is None:
+                    declined += 1
+                    continue
+                answered += 1
+                assert one[2] == int(rn)
+                if np.abs(Pn).min() < 0.05:
+                    near += 1
+                    assert np.array_equal(one[0], qn) and np.array_equal(one[1], Pn)
+                np.testing.assert_allclose(one[0], qn, rtol=0, atol=1e-12)
+                np.testing.assert_allclose(one[1], Pn, rtol=0, atol=1e-12)
+    assert answered > 3000 and near > 200 and declined < answered / 10
+
+
+@pytest.mark.parametrize("name", ["ur5e", "ur10e", "ur3", "ur30"])
+def test_ik_branch_equals_the_equations_as_printed(name: str, rng):
+    """`ik_reference` is eqs. (1)-(12) as the paper prints them (acos forms); the fast IK
+    gives the same joints on every branch of poses away from the singular sets (where acos
+    near +-1 loses digits), and the reference's joints reproduce the pose."""
+    r = get_robot(name)
+    n = 0
+    for q in rng.uniform(-PI, PI, (60, 6)):
+        T = fk(r, q)
+        for i, j, k in BRANCHES.tolist():
+            qb, Pb, rb = ik_branch(r, T, i, j, k)
+            if rb != REASON_OK or np.abs(Pb).min() < 0.05:
+                continue
+            qr = ik_reference(r, T, i, j, k)
+            assert np.all((qr > -PI) & (qr <= PI))
+            assert angle_diff(qr, qb).max() < 1e-9
+            assert_pose_close(fk(r, qr), T, 1e-9, 1e-9)
+            n += 1
+    assert n > 200
+    far = fk(r, np.zeros(6))
+    far[:3, 3] = [5.0, 0.0, 0.0]
+    with pytest.raises(ValueError):
+        ik_reference(r, far, 1, 1, 1)

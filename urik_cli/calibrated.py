@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import kinematics as nom
+from .angles import wrap_to_pi
 from .calibration import Calibration
 
 __all__ = [
@@ -441,7 +442,7 @@ def corrected_seed(cal: Calibration, T06: ArrayLike, q0: ArrayLike, i: ArrayLike
     C = _inv_rigid(nom.fk(cal.robot, q)) @ fk(cal, q)
     qn, _, reason = nom.ik_branch(cal.robot, T06 @ _inv_rigid(C), i, j, k)
     ok = reason == nom.REASON_OK
-    q[ok] = (q + nom.wrap_to_pi(qn - q))[ok]  # the closed form wraps: keep the seed's turn
+    q[ok] = (q + wrap_to_pi(qn - q))[ok]  # the closed form wraps: keep the seed's turn
     return q, ok
 
 
@@ -504,7 +505,7 @@ def ik(cal: Calibration, T: ArrayLike, tool: ArrayLike | None = None,
     if far.any():
         q[far], dp[far], dr[far], its[far] = refine(cal, Tb[far], seed[far], tol_m, tol_rad,
                                                     max_it=_FAR_IT)
-    q = nom.wrap_to_pi(q).reshape(N, 8, 6)
+    q = wrap_to_pi(q).reshape(N, 8, 6)
     P = factors(cal, q)
     got = classify(cal, q, eps)
     same = np.all((got == nom.BRANCHES[None]) | (got == 0), axis=-1)

@@ -10,8 +10,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import calibrated as C
+from .angles import wrap_to_pi
 from .calibration import Calibration
-from .kinematics import REASON_OK, pose_components, wrap_to_pi
+from .kinematics import REASON_OK, pose_components
 from .kinematics import factors as nominal_factors
 from .rotations import chordal_angle
 from .solver import SolveOptions, Trajectory, flange_poses, solve

@@ -44,7 +44,7 @@ def _root(
                                                     is_eager=True, help="Show the version.")] = None,
     debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks (for bug reports).")] = False,
 ) -> None:
-    _STATE["debug"] = debug
+    """(--debug is read by `main`, which decides whether a UrikError shows its traceback.)"""
 
 
 # ---------------------------------------------------------------- option parsing helpers

@@ -1,4 +1,6 @@
-"""Read the joint trajectory `urik solve` writes: ``joints.csv`` and ``report.json`` beside it."""
+"""The ``joints.csv`` format of an output folder: its header and event kinds (defined here
+only), and its reader (with ``report.json`` beside it). The writer is
+`report.joints_csv_chunks` / `report.joints_csv_rows`."""
 
 from __future__ import annotations
 
@@ -22,11 +24,10 @@ HEADER = "step,t,q1,q2,q3,q4,q5,q6,i,j,k,P1,P2,P3,event"
 COLUMNS = tuple(HEADER.split(","))
 #: The header with --retime: a column ``s`` (path position, input-row units) after ``t``.
 HEADER_S = HEADER.replace("step,t,", "step,t,s,", 1)
-#: Event kinds a row may carry (``|``-joined in the ``event`` column).
-EVENT_KINDS = frozenset({
-    "singular_enter", "singular_leave", "branch_switch", "fourbar", "unreachable", "jump",
-    "speed_limit", "accel_limit", "joint_limit", "deviated",
-})
+#: Event kinds a row may carry, in the order a cell lists them (``|``-joined ``event`` column);
+#: ``deviated`` is added by the pipeline (``--max-deviation``), the others by `report.analyse`.
+EVENT_KINDS = ("singular_enter", "singular_leave", "branch_switch", "fourbar", "unreachable",
+               "jump", "speed_limit", "accel_limit", "joint_limit", "deviated")
 _N_NUM = 14  # step .. P3
 
 
@@ -35,7 +36,8 @@ class JointFile:
     """One joint trajectory sampled at the control rate.
 
     q: joint targets [rad], shape (N, 6). t: time [s], shape (N,). indices: branch (i, j, k)
-    per row, shape (N, 3), entries in {-1, 1}. events: the ``event`` text per row ("" or
+    per row, shape (N, 3), entries in {-1, 1}. P: factors P1..P3 per row, shape (N, 3) (empty
+    when not read from a file). events: the ``event`` text per row ("" or
     ``|``-joined kinds), length N. steps: the ``step`` column, shape (N,) (kept through
     decimation so that messages name the original row). report: ``report.json`` or None.
     path: the ``joints.csv`` read (or a label for an in-memory trajectory).
@@ -48,6 +50,7 @@ class JointFile:
     report: dict[str, Any] | None
     path: Path
     steps: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    P: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     #: SHA-256 (hex) of the joints.csv bytes read ("" for an in-memory trajectory).
     sha256: str = ""
 
@@ -175,16 +178,16 @@ def read_joint_file(path: str | Path) -> JointFile:
             num, ev = _parse_block(p, lines, n + 2)
             _check_rows(p, num, ev, n, t_prev)
             parts.append((num[:, 1].copy(), num[:, 2:8].copy(), num[:, 8:11].astype(np.int64),
-                          num[:, 0].astype(np.int64)))
+                          num[:, 0].astype(np.int64), num[:, 11:14].copy()))
             events += ev
             n += num.shape[0]
             t_prev = float(num[-1, 1])
     if not parts:
         raise InputError("no joint rows after the header", where=f"{p}:2")
-    t, q, ind, steps = (np.concatenate(c) for c in zip(*parts, strict=True))
+    t, q, ind, steps, P = (np.concatenate(c) for c in zip(*parts, strict=True))
     report = read_report(p.parent / "report.json")
     return JointFile(q=q, t=t, indices=ind, events=events, report=report, path=p, steps=steps,
-                     sha256=digest.hexdigest())
+                     P=P, sha256=digest.hexdigest())
 
 
 _BLOCK_BYTES = 4 << 20  # bytes per block of `read_joint_file`: ~20,000 joints.csv rows

@@ -27,6 +27,7 @@ from typing import Final
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .angles import wrap_angle, wrap_to_pi
 from .robots import Robot
 
 __all__ = [
@@ -41,9 +42,10 @@ __all__ = [
     "fk",
     "fk_components",
     "pose_components",
-    "fk_chain",
     "ik",
     "ik_branch",
+    "ik_one",
+    "ik_reference",
     "ik_all",
     "ik_all_terms",
     "factors",
@@ -53,9 +55,6 @@ __all__ = [
     "free_q6_bound",
     "classify",
     "posture_names",
-    "wrap_angle",
-    "wrap_to_pi",
-    "wrap_to_pi_inplace",
     "tool_matrix",
 ]
 
@@ -95,44 +94,12 @@ FOLD_FIT: Final = 64.0 * _EPS
 _NEAR_Q6_S5: Final = 1e-6
 _FOLD_GRID = np.linspace(0.0, 1.0, 33)  # points of the fold band tried by `_fold_q1`
 _Q6_GRID = np.linspace(-math.pi, math.pi, 360, endpoint=False)
-_TWO_PI = 2.0 * math.pi
 
 
 def branch_index(i: ArrayLike, j: ArrayLike, k: ArrayLike) -> NDArray[np.intp]:
     """Row of `BRANCHES` for indices (i, j, k) (arrays broadcast)."""
     i, j, k = (np.asarray(x) for x in (i, j, k))
     return (4 * (i < 0) + 2 * (j < 0) + (k < 0)).astype(np.intp)
-
-
-def wrap_to_pi(q: ArrayLike) -> FloatArray:
-    """Map angles to (-pi, pi] (the paper's WrapToPi). Angles already inside come back
-    bit for bit (so tiny ones near a singularity keep their digits); ceil is ~3x cheaper than
-    np.mod."""
-    q = np.asarray(q, dtype=float)
-    return q - _TWO_PI * np.ceil((q - math.pi) * (1.0 / _TWO_PI))
-
-
-def wrap_angle(x: float) -> float:
-    """`wrap_to_pi` of one float, bit for bit (for the sequential steps of Algorithm 1)."""
-    return x - _TWO_PI * math.ceil((x - math.pi) * (1.0 / _TWO_PI))
-
-
-def wrap_to_pi_inplace(q: FloatArray, block: int = 32768) -> FloatArray:
-    """`wrap_to_pi` of a float array in place, bit for bit, through one small scratch buffer
-    (a long path's (N, 6) joints need no full-size temporaries). Returns ``q``."""
-    if not q.flags.c_contiguous:
-        raise ValueError("wrap_to_pi_inplace needs a C-contiguous array")
-    flat = q.reshape(-1)  # a view
-    tmp = np.empty(min(block, flat.size))
-    for a in range(0, flat.size, block):
-        x = flat[a:a + block]
-        t = tmp[:x.size]
-        np.subtract(x, math.pi, out=t)
-        t *= 1.0 / _TWO_PI
-        np.ceil(t, out=t)
-        t *= _TWO_PI
-        np.subtract(x, t, out=x)
-    return q
 
 
 def tool_matrix(offset: ArrayLike | None) -> FloatArray | None:
@@ -154,40 +121,6 @@ def tool_matrix(offset: ArrayLike | None) -> FloatArray | None:
         T[:3, 3] = a[:3]
         return T
     raise ValueError(f"tool offset must be (3,), (6,) or (4,4), got shape {a.shape}")
-
-
-def _dh(q: FloatArray, a: float, d: float, alpha: float) -> FloatArray:
-    """Distal DH transform Rz(q) Tz(d) Tx(a) Rx(alpha), shape q.shape + (4, 4)."""
-    c, s = np.cos(q), np.sin(q)
-    ca, sa = math.cos(alpha), math.sin(alpha)
-    if abs(ca) < 1e-15:
-        ca = 0.0
-    if abs(sa) < 1e-15:
-        sa = 0.0
-    T = np.zeros(q.shape + (4, 4))
-    T[..., 0, 0] = c
-    T[..., 0, 1] = -s * ca
-    T[..., 0, 2] = s * sa
-    T[..., 0, 3] = a * c
-    T[..., 1, 0] = s
-    T[..., 1, 1] = c * ca
-    T[..., 1, 2] = -c * sa
-    T[..., 1, 3] = a * s
-    T[..., 2, 1] = sa
-    T[..., 2, 2] = ca
-    T[..., 2, 3] = d
-    T[..., 3, 3] = 1.0
-    return T
-
-
-def fk_chain(robot: Robot, q: ArrayLike) -> FloatArray:
-    """T06 as the literal product of the six DH transforms of Table I (reference for `fk`)."""
-    q = np.asarray(q, dtype=float)
-    a, d, al = robot.dh_a, robot.dh_d, robot.dh_alpha
-    T = _dh(q[..., 0], a[0], d[0], al[0])
-    for t in range(1, 6):
-        T = T @ _dh(q[..., t], a[t], d[t], al[t])
-    return T
 
 
 def _cos_sin(x: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -214,8 +147,9 @@ def fk_components(robot: Robot, q: ArrayLike, tool: ArrayLike | None = None) -> 
     """`fk` as the entries of the top 3 rows of T06 (or of ``T06 @ tool``), (3, 4, ...)
     contiguous, the layout of `pose_components`.
 
-    Closed form of the Table I chain (equal to `fk_chain` to rounding): in frame 1 the arm is
-    the planar 3R (q2, q3, q4) plus d4 along z1; frames 4..6 follow from q234, q5, q6."""
+    Closed form of the Table I chain (equal to the product of the six DH transforms to
+    rounding, tests/conftest.py `reference_frames`): in frame 1 the arm is the planar 3R
+    (q2, q3, q4) plus d4 along z1; frames 4..6 follow from q234, q5, q6."""
     q = np.asarray(q, dtype=float)
     if q.shape[-1] != 6:
         raise ValueError(f"q must have 6 joints in its last axis, got shape {q.shape}")
@@ -337,11 +271,109 @@ def ik_branch(
     return q, P, reason, CS
 
 
-def _reason(e: dict) -> NDArray:
+def _reason(e: dict, xp=np) -> NDArray:
     """Reason code of `_ik_terms` results (broadcast shape, not yet int8)."""
-    return np.where(e["bad_sh"], REASON_SHOULDER,
-                    np.where(e["bad_wr"], REASON_WRIST,
-                             np.where(e["bad_el"], REASON_ELBOW, REASON_OK)))
+    return xp.where(e["bad_sh"], REASON_SHOULDER,
+                    xp.where(e["bad_wr"], REASON_WRIST,
+                             xp.where(e["bad_el"], REASON_ELBOW, REASON_OK)))
+
+
+class _ScalarMath:
+    """The numpy functions `_ik_terms` calls, on plain floats: the same closed form evaluated
+    for one pose and one branch by `math` (~20x cheaper than numpy on a single pose)."""
+
+    arctan2 = staticmethod(math.atan2)
+    sqrt = staticmethod(math.sqrt)
+    sin = staticmethod(math.sin)
+    cos = staticmethod(math.cos)
+    abs = staticmethod(abs)
+    maximum = staticmethod(max)
+    minimum = staticmethod(min)
+    hypot = staticmethod(math.hypot)
+    all = staticmethod(bool)
+
+    @staticmethod
+    def where(c, a, b):
+        return a if c else b
+
+    @staticmethod
+    def clip(x, lo, hi):
+        return lo if x < lo else (hi if x > hi else x)
+
+    @staticmethod
+    def asarray(x, dtype=None):
+        return float(x)
+
+
+_SCALAR = _ScalarMath()
+
+
+class _NumpyFloats(_ScalarMath):
+    """`_ScalarMath` with numpy's own atan2, sin, cos and hypot called on plain floats: each
+    value is the one numpy's kernel gives inside an array, bit for bit (the same kernel runs
+    for one element; tests/test_stream_rows.py), at ~0.3 us a call. For poses near the
+    singular sets, where an ulp of libm's atan2 (which differs from numpy's on ~7 % of
+    arguments) is amplified past 1e-12 in the joints."""
+
+    @staticmethod
+    def arctan2(y, x):
+        return float(_np_arctan2(y, x))
+
+    @staticmethod
+    def sin(x):
+        return float(_np_sin(x))
+
+    @staticmethod
+    def cos(x):
+        return float(_np_cos(x))
+
+    @staticmethod
+    def hypot(x, y):
+        return float(_np_hypot(x, y))
+
+
+_np_arctan2, _np_sin, _np_cos, _np_hypot = np.arctan2, np.sin, np.cos, np.hypot
+_NP_FLOATS = _NumpyFloats()
+
+
+def ik_one(robot: Robot, T06: FloatArray, i: int, j: int, k: int, near: float = 0.05
+           ) -> tuple[list[float], tuple[float, float, float], int] | None:
+    """`ik_branch` of one flange pose (4, 4) on branch (i, j, k), the same lines (`_ik_terms`)
+    evaluated in plain floats: ``(q (6,) wrapped, (P1, P2, P3), reason)``. Where every
+    |Pn| >= ``near`` by `math`'s functions (equal to `ik_branch`'s to 1e-13 there: the joints
+    are well conditioned), else by numpy's own on floats (`_NumpyFloats`: `ik_branch`'s values
+    bit for bit). None where `ik_branch` re-solves the pose after the closed form
+    (`_refit_rows`: free q6, or a clamped 2R at the shoulder fold or at |s5| <=
+    _NEAR_Q6_S5), or on a division by zero or a non-finite value: the caller then runs
+    `ik_branch`."""
+    E = T06[:3].tolist()
+    fi, fj, fk = float(i), float(j), float(k)
+    try:
+        e = _ik_terms(robot, E, fi, fj, fk, None, False, xp=_SCALAR)
+        P = e["P"]
+        if not min(abs(P[0]), abs(P[1]), abs(P[2])) >= near:
+            e = _ik_terms(robot, E, fi, fj, fk, None, False, xp=_NP_FLOATS)
+            P = e["P"]
+    except (ValueError, OverflowError, ZeroDivisionError):
+        return None
+    reason = int(_reason(e, _SCALAR))
+    if _refit_rows(e, reason):
+        return None
+    q = [wrap_angle(x) for x in e["q"]]
+    if not all(map(math.isfinite, q + list(P))):
+        return None
+    return q, P, reason
+
+
+def _refit_rows(e: dict, reason) -> NDArray[np.bool_]:
+    """Where `ik_branch` / `ik_all` may replace `_ik_terms`' closed-form answer (arrays, or
+    one bool for `ik_one`'s floats): `_free_q6` (q6 free and the 2R out of reach), `_fold_q1`
+    (`_fold_rows` without ``done``) and `_near_q6` (2R clamped, |s5| <= _NEAR_Q6_S5), as a
+    superset."""
+    return ((e["exact_wrist"] & (reason == REASON_ELBOW))
+            | ((e["fold"] > FOLD_FIT) & (e["el_margin"] < 0.0)
+               & ((reason == REASON_OK) | (reason == REASON_ELBOW)))
+            | ((e["el_margin"] < 0.0) & (e["h"] <= _NEAR_Q6_S5) & (reason != REASON_SHOULDER)))
 
 
 def pose_components(T: FloatArray) -> FloatArray:
@@ -360,20 +392,20 @@ def _h2_noise(robot: Robot, r):
     return _H2_ROUNDINGS * _EPS * (2.0 * r * (reach + 2.0 * abs(robot.d6)) + r * r + d4 * d4)
 
 
-def _beta_band(h2, sig, d4: float):
+def _beta_band(h2, sig, d4: float, xp=np):
     """beta2 = acos(d4 / r) of eq. (3) at h2 - sig and h2 + sig: the interval the rounding of
     h2 leaves q1 in (width ~sqrt(sig)/|d4| at the fold h2 = 0, sig / (2 sqrt(h2) |d4|) away)."""
-    lo = np.arctan2(np.sqrt(np.maximum(h2 - sig, 0.0)), d4)
-    hi = np.arctan2(np.sqrt(np.maximum(h2 + sig, 0.0)), d4)
+    lo = xp.arctan2(xp.sqrt(xp.maximum(h2 - sig, 0.0)), d4)
+    hi = xp.arctan2(xp.sqrt(xp.maximum(h2 + sig, 0.0)), d4)
     return lo, hi
 
 
-def fold_width(robot: Robot, r2, h2):
+def fold_width(robot: Robot, r2, h2, xp=np):
     """Width [rad] of the q1 band the rounding of h2 leaves (eq. 3), at |p5_xy|^2 = ``r2`` and
-    h2 = r2 - d4^2 as `_ik_terms` computes them (floats or arrays; `stream._ik1` calls it on
-    floats, so both take the same decisions): ~sqrt(eps) at the shoulder fold, ~eps away."""
-    lo, hi = _beta_band(h2, _h2_noise(robot, np.sqrt(r2)), robot.d4)
-    return np.abs(hi - lo)
+    h2 = r2 - d4^2 as `_ik_terms` computes them (arrays, or floats with ``xp`` = `_SCALAR`):
+    ~sqrt(eps) at the shoulder fold, ~eps away."""
+    lo, hi = _beta_band(h2, _h2_noise(robot, xp.sqrt(r2)), robot.d4, xp)
+    return xp.abs(hi - lo)
 
 
 def free_q6_bound(fold):
@@ -419,12 +451,14 @@ def _fit_q1(q1, lo, hi, gx, gy, zx, zy, xx, xy, yx, yy, j, s6, c6):
     return best_q
 
 
-def _ik_terms(robot: Robot, E: FloatArray, i, j, k, q6, trig: bool = True, q1_in=None) -> dict:
+def _ik_terms(robot: Robot, E: FloatArray, i, j, k, q6, trig: bool = True, q1_in=None,
+              xp=np) -> dict:
     """The closed form of `ik_branch` (eqs. 1-12) on pose entries ``E`` (3, 4, ...) (see
     `pose_components`), nothing stacked: joints q1..q6 (q1, q4 not wrapped), their cos and sin
     (with ``trig``), P1..P3 and the reason masks, each in its own broadcast shape. With
     i (2,1,1,1), j (1,2,1,1), k (1,1,2,1) against (N,) entries, q1 is solved on 2 branches,
-    q5, q6 and the elbow's reach on 4, and only q2, q3, q4 on all 8."""
+    q5, q6 and the elbow's reach on 4, and only q2, q3, q4 on all 8. ``xp``: numpy, or
+    `_SCALAR` to evaluate the same lines on one pose and branch in plain floats."""
     a2, a3, d1, d4, d5, d6 = robot.a2, robot.a3, robot.d1, robot.d4, robot.d5, robot.d6
     (xx, yx, zx, px), (xy, yy, zy, py), (xz, yz, zz, pz) = E
 
@@ -435,14 +469,14 @@ def _ik_terms(robot: Robot, E: FloatArray, i, j, k, q6, trig: bool = True, q1_in
     r2 = p5x * p5x + p5y * p5y
     h2 = r2 - d4 * d4
     bad_sh = h2 < -2.0 * abs(d4) * _REACH_TOL_M
-    beta2 = np.arctan2(np.sqrt(np.maximum(h2, 0.0)), d4)
-    az = np.arctan2(p5y, p5x)
-    q1 = az + i * beta2 + 0.5 * math.pi  # eq. (2) (this order of sums: `stream._ik1` mirrors it)
-    blo, bhi = _beta_band(h2, _h2_noise(robot, np.sqrt(r2)), d4)
-    fold = np.abs(bhi - blo)  # = fold_width(robot, r2, h2)
+    beta2 = xp.arctan2(xp.sqrt(xp.maximum(h2, 0.0)), d4)
+    az = xp.arctan2(p5y, p5x)
+    q1 = az + i * beta2 + 0.5 * math.pi  # eq. (2) (this order of sums)
+    blo, bhi = _beta_band(h2, _h2_noise(robot, xp.sqrt(r2)), d4, xp)
+    fold = xp.abs(bhi - blo)  # = fold_width(robot, r2, h2)
     if q1_in is not None:  # imposed (`_fold_q1`: a q1 of the fold band that closes the 2R)
         q1 = np.asarray(q1_in, dtype=float) + 0.0 * q1
-    elif q6 is not None:
+    elif q6 is not None:  # (numpy only: `ik_one` imposes neither q1 nor q6)
         q6 = np.asarray(q6, dtype=float)
         near = fold > FOLD_FIT  # Solve4Bar next to the shoulder fold: fit q1 to q6
         if np.any(near):
@@ -453,35 +487,35 @@ def _ik_terms(robot: Robot, E: FloatArray, i, j, k, q6, trig: bool = True, q1_in
             hi = np.maximum(base + i * blo, base + i * bhi)
             q1 = np.where(near, _fit_q1(q1, lo, hi, gx, gy, zx, zy, xx, xy, yx, yy, j, s6i,
                                         c6i), q1)
-    s1, c1 = np.sin(q1), np.cos(q1)
+    s1, c1 = xp.sin(q1), xp.cos(q1)
 
     # eqs. (5)-(8): z1 = [s1, -c1, 0]; R16 third row = [s5 c6, -s5 s6, c5]
     A = s1 * xx - c1 * xy
     B = s1 * yx - c1 * yy
     C = s1 * zx - c1 * zy
     w6 = (px * s1 - py * c1 - d4) / d6  # eq. (6) argument, checked only
-    bad_wr = np.abs(w6) > 1.0 + 1e-9
-    hh = A * A + B * B  # (sqrt of sums of squares: np.hypot costs ~20 ns per value)
-    h = np.sqrt(hh)
-    q5 = j * np.arctan2(h, C)
-    rho = np.sqrt(hh + C * C)  # = 1 up to rounding: (A, B, C) is a row of a rotation
+    bad_wr = xp.abs(w6) > 1.0 + 1e-9
+    hh = A * A + B * B  # (sqrt of sums of squares: xp.hypot costs ~20 ns per value)
+    h = xp.sqrt(hh)
+    q5 = j * xp.arctan2(h, C)
+    rho = xp.sqrt(hh + C * C)  # = 1 up to rounding: (A, B, C) is a row of a rotation
     s5, c5 = j * h / rho, C / rho  # sin, cos of q5 without evaluating them
     exact_wrist = None
     if q6 is None:
-        q6 = np.arctan2(-j * B, j * A)  # eq. (8), sgn(s5) = j
+        q6 = xp.arctan2(-j * B, j * A)  # eq. (8), sgn(s5) = j
         # q6 may be replaced (`_free_q6`) where |s5| is within the fold's error of s5
         # (`s5_fold_error`) or so small that other q6 reproduce the rotation within
         # _REACH_TOL_RAD (all of them below half of it: the family flag of `ik`)
         exact_wrist = h <= free_q6_bound(fold)
-        hs = np.where(h > 0.0, h, 1.0)
+        hs = xp.where(h > 0.0, h, 1.0)
         s6, c6 = -j * B / hs, j * A / hs
-        if not (h > 0.0).all():  # exactly singular: the unit vector of the q6 atan2 chose
-            flat = np.broadcast_to(h, np.broadcast_shapes(h.shape, q6.shape)) == 0.0
-            s6 = np.where(flat, np.sin(q6), s6)
-            c6 = np.where(flat, np.cos(q6), c6)
+        if not xp.all(h > 0.0):  # exactly singular: the unit vector of the q6 atan2 chose
+            flat = h == 0.0
+            s6 = xp.where(flat, xp.sin(q6), s6)
+            c6 = xp.where(flat, xp.cos(q6), c6)
     else:
-        q6 = np.asarray(q6, dtype=float) + 0.0 * q5
-        s6, c6 = np.sin(q6), np.cos(q6)
+        q6 = xp.asarray(q6, dtype=float) + 0.0 * q5
+        s6, c6 = xp.sin(q6), xp.cos(q6)
 
     # O4 = O5 - d5 z4, z4 = -(s6 x6 + c6 y6); x4 = c5 (c6 x6 - s6 y6) - s5 z6
     o4x = p5x + d5 * (s6 * xx + c6 * yx)
@@ -491,8 +525,8 @@ def _ik_terms(robot: Robot, E: FloatArray, i, j, k, q6, trig: bool = True, q1_in
     x4y = c5 * (c6 * xy - s6 * yy) - s5 * zy
     x4z = c5 * (c6 * xz - s6 * yz) - s5 * zz
     x4c = c1 * x4x + s1 * x4y
-    q234 = np.arctan2(x4z, x4c)
-    n234 = np.sqrt(x4z * x4z + x4c * x4c)
+    q234 = xp.arctan2(x4z, x4c)
+    n234 = xp.sqrt(x4z * x4z + x4c * x4c)
     s234, c234 = x4z / n234, x4c / n234
 
     # eq. (9): O3 in frame 1 (x1 = [c1, s1, 0], y1 = [0, 0, 1]); planar 2R of eqs. (10)-(11)
@@ -504,29 +538,29 @@ def _ik_terms(robot: Robot, E: FloatArray, i, j, k, q6, trig: bool = True, q1_in
     one_plus_c3 = (n2 - (a2 - a3) ** 2) / two_a2a3
     tol_el = _REACH_TOL_M * (abs(a2) + abs(a3)) / abs(a2 * a3)
     bad_el = (one_minus_c3 < -tol_el) | (one_plus_c3 < -tol_el)
-    omc = np.clip(one_minus_c3, 0.0, 2.0)
-    opc = np.clip(one_plus_c3, 0.0, 2.0)
+    omc = xp.clip(one_minus_c3, 0.0, 2.0)
+    opc = xp.clip(one_plus_c3, 0.0, 2.0)
     # eq. (10) in atan2 form: q3 = k * 2 atan2(sqrt(1 - c3), sqrt(1 + c3))
-    q3 = k * 2.0 * np.arctan2(np.sqrt(omc), np.sqrt(opc))
+    q3 = k * 2.0 * xp.arctan2(xp.sqrt(omc), xp.sqrt(opc))
     # sin, cos of q3 = 2 k atan2(sqrt(omc), sqrt(opc)) in closed form
     den = omc + opc
-    s3 = k * 2.0 * np.sqrt(omc * opc) / den
+    s3 = k * 2.0 * xp.sqrt(omc * opc) / den
     c3 = (opc - omc) / den
     m = a2 + a3 * c3
     Y = -a3 * s3 * u + m * v
     X = m * u + a3 * s3 * v
-    q2 = np.arctan2(Y, X)  # eq. (11)
+    q2 = xp.arctan2(Y, X)  # eq. (11)
     q4 = q234 - q2 - q3  # eq. (12)
 
-    n = np.sqrt(X * X + Y * Y)
-    ns = np.where(n > 0.0, n, 1.0)
-    c2, s2 = np.where(n > 0.0, X / ns, 1.0), Y / ns
+    n = xp.sqrt(X * X + Y * Y)
+    ns = xp.where(n > 0.0, n, 1.0)
+    c2, s2 = xp.where(n > 0.0, X / ns, 1.0), Y / ns
     c23 = c2 * c3 - s2 * s3
     P3 = (a2 * c2 + a3 * c23 + d5 * s234) / abs(a2)
     e = {"q": (q1, q2, q3, q4, q5, q6), "P": (s3, s5, P3), "bad_sh": bad_sh,
          "bad_wr": bad_wr, "bad_el": bad_el, "exact_wrist": exact_wrist, "fold": fold,
-         "el_margin": np.minimum(one_minus_c3, one_plus_c3), "h": h,
-         "rot_err": np.hypot(A - s5 * c6, B + s5 * s6)}
+         "el_margin": xp.minimum(one_minus_c3, one_plus_c3), "h": h,
+         "rot_err": xp.hypot(A - s5 * c6, B + s5 * s6)}
     if trig:
         s23 = s2 * c3 + c2 * s3
         c4 = c234 * c23 + s234 * s23
@@ -619,7 +653,7 @@ def _closing_q6(robot: Robot, T06: np.ndarray, q1: float, q6_est: float) -> floa
         phi = math.atan2(al, be)
         for sgn in (1.0, -1.0):
             cand = phi + sgn * math.acos(ratio)
-            d = abs(math.remainder(cand - q6_est, 2 * math.pi))
+            d = abs(wrap_angle(cand - q6_est))
             if best is None or d < best[0]:
                 best = (d, cand)
     return None if best is None else float(wrap_to_pi(best[1]))
@@ -638,7 +672,7 @@ def _near_q6(robot: Robot, T, i, j, k, q, P, reason, fix, h) -> None:
     hb = np.broadcast_to(h, shape)[fix]
     for n in range(Tb.shape[0]):
         q6c = _closing_q6(robot, Tb[n], float(qf[n, 0]), float(qf[n, 5]))
-        if q6c is None or hb[n] * abs(math.remainder(q6c - qf[n, 5], _TWO_PI)) > 1e-12:
+        if q6c is None or hb[n] * abs(wrap_angle(q6c - qf[n, 5])) > 1e-12:
             continue
         e = _ik_terms(robot, pose_components(Tb[n]), ib[n], jb[n], kb[n], q6c, False)
         if int(_reason(e)) != REASON_OK or float(e["el_margin"]) < -1e-14 \
@@ -666,11 +700,6 @@ def _refine_clamped(robot: Robot, T, i, j, k, q, P, reason, e: dict, done):
         _near_q6(robot, T, i, j, k, q, P, reason, near, e["h"])
         refit = refit | near
     return refit if refit.any() else None
-
-
-def _near_rows(e: dict) -> NDArray[np.bool_]:
-    """A superset of the rows `_near_q6` may re-solve (2R clamped, |s5| <= _NEAR_Q6_S5)."""
-    return (e["el_margin"] < 0.0) & (e["h"] <= _NEAR_Q6_S5) & (e["reason"] != REASON_SHOULDER)
 
 
 def _fold_rows(e: dict, reason, done) -> NDArray[np.bool_]:
@@ -766,8 +795,7 @@ def ik_all_terms(robot: Robot, T06: ArrayLike) -> dict:
     T = _as_poses(T06)
     N = T.shape[0]
     e = _all_terms(robot, T, True)
-    if (e["exact_wrist"] & (e["reason"] == REASON_ELBOW)).any() or _fold_rows(
-            e, e["reason"], None).any() or _near_rows(e).any():
+    if _refit_rows(e, e["reason"]).any():
         shape = (2, 2, 2, N)
         q, P, reason, CS = ik_all(robot, T, trig=True)
         cols = [a.transpose(2, 1, 0).reshape((a.shape[-1],) + shape) for a in (q, P, CS)]
@@ -816,3 +844,47 @@ def posture_names(i: int, j: int, k: int) -> tuple[str, str, str]:
     wr = {1: "right", -1: "left"}.get(int(j), "undefined")
     el = "undefined" if i * k == 0 else ("up" if i * k > 0 else "down")
     return sh, wr, el
+
+
+def _rz(q: float) -> FloatArray:
+    c, s = math.cos(q), math.sin(q)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _rx(a: float) -> FloatArray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def ik_reference(robot: Robot, T06: ArrayLike, i: int, j: int, k: int) -> FloatArray:
+    """Eqs. (1)-(12) of the paper as printed, acos forms and all, for one reachable flange
+    pose T06 (4, 4) on branch (i, j, k): joints (6,) [rad] in (-pi, pi]. The plain statement
+    `ik_branch` (atan2 forms, clamping, vectorised) is tested against; raises ValueError
+    where an acos argument leaves [-1, 1] (the pose is out of reach of that branch)."""
+    T = np.asarray(T06, dtype=float)
+    R06, p06 = T[:3, :3], T[:3, 3]
+    a2, a3, d1, d4, d5, d6 = robot.a2, robot.a3, robot.d1, robot.d4, robot.d5, robot.d6
+    al = robot.dh_alpha
+    p05 = p06 - R06 @ np.array([0.0, 0.0, d6])  # (1)
+    beta1 = math.atan2(p05[1], p05[0])  # (3)
+    beta2 = math.acos(d4 / math.hypot(p05[0], p05[1]))
+    q1 = beta1 + i * beta2 + math.pi / 2  # (2)
+    s1, c1 = math.sin(q1), math.cos(q1)
+    q5 = j * math.acos((p06[0] * s1 - p06[1] * c1 - d4) / d6)  # (6)
+    R01 = _rz(q1) @ _rx(al[0])
+    R16 = R01.T @ R06
+    sg = math.copysign(1.0, math.sin(q5))
+    q6 = math.atan2(-R16[2, 1] * sg, R16[2, 0] * sg)  # (7), (8)
+    R15 = R16 @ (_rz(q6) @ _rx(al[5])).T
+    p13 = (np.array([0.0, 0.0, -d4]) + R15 @ np.array([0.0, d5, 0.0])  # (9)
+           + R16 @ np.array([0.0, 0.0, -d6]) + R01.T @ p06 + R01.T @ np.array([0.0, 0.0, -d1]))
+    q3 = k * math.acos((p13 @ p13 - a2 * a2 - a3 * a3) / (2.0 * a2 * a3))  # (10)
+    s3, c3 = math.sin(q3), math.cos(q3)
+    den = a2 * a2 + a3 * a3 + 2.0 * a2 * a3 * c3
+    q2 = math.atan2((-a3 * s3 * p13[0] + (a2 + a3 * c3) * p13[1]) / den,  # (11)
+                    ((a2 + a3 * c3) * p13[0] + a3 * s3 * p13[1]) / den)
+    R03 = R01 @ _rz(q2) @ _rx(al[1]) @ _rz(q3) @ _rx(al[2])
+    R46 = _rz(q5) @ _rx(al[4]) @ _rz(q6) @ _rx(al[5])
+    R34 = R03.T @ R06 @ R46.T
+    q4 = math.atan2(R34[1, 0], R34[0, 0])  # (12)
+    return wrap_to_pi(np.array([q1, q2, q3, q4, q5, q6]))

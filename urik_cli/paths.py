@@ -31,6 +31,7 @@ from .rotations import (
     quat_to_matrix,
     rotation_angle,
     rotvec_to_matrix,
+    rotvec_to_rows,
     rpy_to_matrix,
     zyz_to_matrix,
 )
@@ -568,18 +569,22 @@ def _slow_scan(text: str, body_start: int, first_line: int, h: CsvHeader,
 
 
 def _check_cells(line: str, ln: int, h: CsvHeader, source: str) -> list[str]:
-    """The cells of ``line``; raise naming line ``ln`` and the column when it does not hold
-    one cell per header column, or a used column is not a number (`cells.is_number`: ASCII
-    decimal numbers only, as numpy's parser reads them)."""
-    names, delim = h.names, h.delim
+    return _cells_or_raise(line, h.names, h.delim, h.use, f"{source}:{ln}")
+
+
+def _cells_or_raise(line: str, names: tuple[str, ...] | list[str], delim: str | None,
+                    use: tuple[int, ...] | range, where: str) -> list[str]:
+    """The cells of ``line``; raise naming ``where`` (``source:LINE``) and the column when it
+    does not hold one cell per header column, or a used column is not a number
+    (`cells.is_number`: ASCII decimal numbers only, as numpy's parser reads them)."""
     ncol = len(names)
     cells = [c.strip() for c in line.split(delim)]
     if len(cells) != ncol:
         sep = "whitespace" if delim is None else f"'{delim}'"
         raise PathFileError(
-            f"{len(cells)} cells but the header has {ncol} columns", where=f"{source}:{ln}",
+            f"{len(cells)} cells but the header has {ncol} columns", where=where,
             fix=f"give one value per column ({(delim or ' ').join(names)}), separated by {sep}")
-    for c in h.use:
+    for c in use:
         cell = cells[c]
         if not is_number(cell.strip('"')):
             hint = "write a number with '.' as the decimal separator"
@@ -591,8 +596,35 @@ def _check_cells(line: str, ln: int, h: CsvHeader, source: str) -> list[str]:
                 what = f"{cell[:40]!r} is not a number"
                 if "_" in cell or not cell.isascii():
                     hint = "write plain ASCII digits, without '_' or other digit characters"
-            raise PathFileError(what, where=f"{source}:{ln}, column {names[c]}", fix=hint)
+            raise PathFileError(what, where=f"{where}, column {names[c]}", fix=hint)
     return cells
+
+
+def parse_cells(line: str, names: tuple[str, ...] | list[str], delim: str | None,
+                where: str) -> list[float]:
+    """The numbers of one CSV data line (comment stripped) with ``names`` columns; raises
+    `PathFileError` naming ``where`` (``source:LINE``) and the column of a bad cell (the
+    rules of `_cells_or_raise`: the online stream's per-line form of the file reader)."""
+    cells = line.split(delim)
+    if len(cells) == len(names) and "_" not in line and line.isascii():
+        try:
+            return [float(c.strip().strip('"')) for c in cells]
+        except ValueError:
+            pass
+    cells = _cells_or_raise(line, names, delim, range(len(names)), where)
+    return [float(c.strip('"')) for c in cells]
+
+
+def check_times(t: F, lines: _Lines, source: str) -> None:
+    """Refuse times ``t`` (n,) that are not strictly increasing, naming the line."""
+    dt = np.diff(t)
+    if (dt <= 0).any():
+        r = int(np.argmax(dt <= 0)) + 1
+        what = "duplicate" if dt[r - 1] == 0 else "decreasing"
+        raise PathFileError(
+            f"{what} time t = {float(t[r])!r} (previous row t = {float(t[r - 1])!r})",
+            where=f"{source}:{lines[r]}, column t",
+            fix="times must be strictly increasing")
 
 
 def _scan_file(path: Path, pos: int, first_line: int, h: CsvHeader, source: str) -> None:
@@ -779,9 +811,11 @@ def parse_csv_text(text: str, source: str, *, units: str = "m", angles: str = "r
 
 
 def _build_path(data: F, h: CsvHeader, lines: _Lines, source: str, units: str, angles: str,
-                fc: float, meta: dict[str, Any] | None = None) -> PosePath:
+                fc: float, meta: dict[str, Any] | None = None, far_where: str | None = None
+                ) -> PosePath:
     """Poses and times from the parsed table (finite cells, orientation, monotonic t).
-    ``data`` holds the file columns ``h.use``, in that order; ``meta``: the directives."""
+    ``data`` holds the file columns ``h.use``, in that order; ``meta``: the directives;
+    ``far_where``: where to place the "farther than 5 m" refusal (default: the source)."""
     col = {c: k for k, c in enumerate(h.use)}
     idx = {name: col[c] for name, c in h.idx.items()}
     names = [h.names[c] for c in h.use]
@@ -834,14 +868,7 @@ def _build_path(data: F, h: CsvHeader, lines: _Lines, source: str, units: str, a
             t = t - t[0]
         if h.t_scale != 1.0:
             t = t * h.t_scale
-        dt = np.diff(t)
-        if (dt <= 0).any():
-            r = int(np.argmax(dt <= 0)) + 1
-            what = "duplicate" if dt[r - 1] == 0 else "decreasing"
-            raise PathFileError(
-                f"{what} time t = {float(t[r])!r} (previous row t = {float(t[r - 1])!r})",
-                where=f"{source}:{lines[r]}, column t",
-                fix="times must be strictly increasing")
+        check_times(t, lines, source)
         t_given = True
     else:
         t = np.arange(N, dtype=float) / float(fc)
@@ -860,9 +887,10 @@ def _build_path(data: F, h: CsvHeader, lines: _Lines, source: str, units: str, a
                                 f"a robot arm reaches (|{name}| > {MAX_POSITION:g} m)",
                                 where=f"{source}:{lines[a + r]}, column {name}",
                                 fix="positions are metres (--units mm for millimetres)")
-    nearest = min((float(np.min(np.linalg.norm(positions(a, b), axis=1))) for a, b in blocks),
-                  default=0.0)
-    _refuse_mm(nearest, source, "--units mm")
+    with np.errstate(over="ignore"):  # a coordinate like 1e200: its norm is inf, refused below
+        nearest = min((float(np.min(np.linalg.norm(positions(a, b), axis=1)))
+                       for a, b in blocks), default=0.0)
+    _refuse_mm(nearest, far_where or source, "--units mm")
     conv = rotvec_to_matrix if form == "rotvec" else rpy_to_matrix
     T = np.empty((N, 4, 4))
     T[:, 3, :3] = 0.0
@@ -873,6 +901,26 @@ def _build_path(data: F, h: CsvHeader, lines: _Lines, source: str, units: str, a
     return PosePath(T=T, t=t, source=source, t_given=t_given, notes=tuple(notes),
                     robot=meta.get("robot"), tool=meta.get("tool"), start=meta.get("start"),
                     warnings=tuple(f"{source}: {w}" for w in h.warnings))
+
+
+def pose_of_cells(vals: list[float], idx: dict[str, int], form: str, units: str,
+                  angles: str) -> list[list[float]] | None:
+    """`_build_path`'s pose (4, 4) of one parsed data row, in plain floats, bit for bit (the
+    same `rotations._rodrigues`; the online stream's per-row form), for a rotation-vector row
+    clearly inside `_build_path`'s checks (finite cells, norm well below MAX_ROTVEC, position
+    well inside FAR_LIMIT). None otherwise: then `_build_path` decides (and raises)."""
+    if form != "rotvec" or not all(map(math.isfinite, vals)):
+        return None
+    ang = math.pi / 180.0 if angles == "deg" else 1.0
+    rx, ry, rz = (vals[idx[k]] * ang for k in ORIENTATION_COLUMNS[form])
+    px, py, pz = (vals[idx[k]] for k in _POSITION)
+    if units == "mm":
+        px, py, pz = px * 1e-3, py * 1e-3, pz * 1e-3
+    if not (rx * rx + ry * ry + rz * rz < (0.5 * MAX_ROTVEC) ** 2
+            and px * px + py * py + pz * pz < (0.5 * FAR_LIMIT) ** 2):
+        return None  # (near a refusal: `_build_path` applies the rule)
+    R = rotvec_to_rows(rx, ry, rz)
+    return [[*R[0], px], [*R[1], py], [*R[2], pz], [0.0, 0.0, 0.0, 1.0]]
 
 
 def _quat(q: F, lines: _Lines, source: str, notes: list[str]) -> F:

@@ -23,25 +23,22 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import InputError, OptionError, OutputError
-from .jointfile import read_report, robot_from_report
+from .jointfile import read_joint_file, read_report, robot_from_report
 from .robots import BUILTIN, Robot
 
 __all__ = [
     "FigureInfo",
     "PlotData",
-    "JOINTS_HEADER",
     "MAX_POINTS",
     "load_plot_data",
     "singular_runs",
-    "decimate",
+    "draw_indices",
     "plot_outputs",
     "plot_compare",
 ]
 
 FloatArray = NDArray[np.float64]
 
-#: Header of ``joints.csv`` as `urik solve` writes it.
-JOINTS_HEADER = "step,t,q1,q2,q3,q4,q5,q6,i,j,k,P1,P2,P3,event"
 #: At most this many points (plus kept event samples) are drawn per line.
 MAX_POINTS = 5000
 
@@ -188,67 +185,6 @@ def _tool_from_report(doc: Mapping[str, Any], where: str) -> FloatArray | None:
     return T
 
 
-def _first_bad_cell(path: Path) -> str:
-    """``file:line:column`` of the first cell of joints.csv that is not a number (error path
-    only: a plain line-by-line scan)."""
-    with path.open(encoding="utf-8", errors="replace") as f:
-        next(f, None)
-        for line_no, line in enumerate(f, start=2):
-            if not line.strip():
-                continue
-            cells = line.rstrip("\r\n").split(",")
-            if len(cells) != 15:
-                return f"{path}:{line_no}: {len(cells)} columns, expected 15"
-            for col, cell in enumerate(cells[:14], start=1):
-                try:
-                    float(cell)
-                except ValueError:
-                    return f"{path}:{line_no}:{col}: {cell[:20]!r} is not a number"
-    return str(path)
-
-
-def _read_joints(path: Path) -> tuple[FloatArray, list[str]]:
-    """Columns t..P3 (N, 13) and the event column (N strings) of joints.csv.
-
-    Numbers go through ``np.loadtxt`` on the file (1,000,000 rows in a few seconds); events
-    are found without a per-line Python loop: only lines not ending in ``,`` carry one."""
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise InputError("joints.csv is missing", where=str(path),
-                         fix="plot the folder given to `urik solve ... --out DIR`") from None
-    except OSError as e:
-        raise InputError(f"cannot read joints.csv: {e.strerror}", where=str(path)) from None
-    head, _, _ = raw.partition(b"\n")
-    if head.rstrip(b"\r") != JOINTS_HEADER.encode():
-        got = head[:80].decode("utf-8", "replace") if raw else "(empty file)"
-        raise InputError(f"unexpected header {got!r}", where=f"{path}:1",
-                         fix=f"joints.csv must start with {JOINTS_HEADER}")
-    body = raw[len(head) + 1:].rstrip(b"\r\n \t")
-    if not body:
-        raise InputError("joints.csv has no rows", where=str(path),
-                         fix="the solve produced no poses; check the path file")
-    byt = np.frombuffer(body, dtype=np.uint8)
-    ends = np.append(np.flatnonzero(byt == 10), byt.size)  # one past each line's last byte
-    last = ends - 1
-    last = np.where(byt[np.maximum(last, 0)] == 13, last - 1, last)  # CRLF
-    events = [""] * ends.size
-    starts = np.concatenate([[0], ends[:-1] + 1])
-    for r in np.flatnonzero(byt[np.maximum(last, 0)] != ord(",")):
-        line = body[starts[r]:last[r] + 1].decode("utf-8", "replace")
-        events[r] = line[line.rfind(",") + 1:].strip()
-    try:
-        num = np.loadtxt(path, delimiter=",", skiprows=1, usecols=range(1, 14), comments=None,
-                         dtype=float, ndmin=2)
-    except ValueError:
-        raise InputError("a row of joints.csv is malformed", where=_first_bad_cell(path),
-                         fix="re-run `urik solve` to rewrite joints.csv") from None
-    if num.shape[0] != len(events):
-        raise InputError(f"{num.shape[0]} numeric rows but {len(events)} lines (blank line?)",
-                         where=str(path), fix="re-run `urik solve` to rewrite joints.csv")
-    return num, events
-
-
 def _source_label(doc: Mapping[str, Any], out_dir: Path) -> str:
     for key in ("input", "path_file", "source", "path"):
         v = doc.get(key)
@@ -268,13 +204,13 @@ def load_plot_data(out_dir: str | Path) -> PlotData:
     robot = _robot_from_report(doc, where)
     eps = _eps_from_report(doc, where)
     tool = _tool_from_report(doc, where)
-    num, events = _read_joints(out_dir / "joints.csv")
+    jf = read_joint_file(out_dir / "joints.csv")
     return PlotData(
-        t=np.ascontiguousarray(num[:, 0]),
-        q=np.ascontiguousarray(num[:, 1:7]),
-        ijk=num[:, 7:10].astype(np.int64),
-        P=np.ascontiguousarray(num[:, 10:13]),
-        events=tuple(events),
+        t=jf.t,
+        q=jf.q,
+        ijk=jf.indices,
+        P=jf.P,
+        events=tuple(jf.events),
         robot=robot,
         strategy=str(doc.get("strategy", "?")),
         eps=eps,
@@ -301,7 +237,7 @@ def singular_runs(P: FloatArray, eps: FloatArray) -> list[NDArray[np.intp]]:
     return out
 
 
-def decimate(y: FloatArray, max_points: int = MAX_POINTS,
+def draw_indices(y: FloatArray, max_points: int = MAX_POINTS,
              keep: NDArray[np.intp] | None = None) -> list[NDArray[np.intp]]:
     """Row indices to draw for each column of y (N, m): min and max of each of
     ``max_points // 2`` buckets (peaks and jumps survive), first and last row, and ``keep``.
@@ -456,7 +392,7 @@ def _plot_joints(data: PlotData, path: Path, dpi: int, keep: NDArray[np.intp],
     fb = np.flatnonzero(data.has_event("fourbar"))
     fig = _new_figure((10.0, 11.0))
     axes = fig.subplots(6, 1, sharex=True)
-    idx = decimate(deg, keep=keep)
+    idx = draw_indices(deg, keep=keep)
     lo_lim, hi_lim = np.degrees(data.robot.lower), np.degrees(data.robot.upper)
     for h, ax in enumerate(axes):
         ax.plot(t[idx[h]], deg[idx[h], h], color=_JOINT_COLOURS[h], linewidth=1.2,
@@ -497,7 +433,7 @@ def _plot_factors(data: PlotData, path: Path, dpi: int, keep: NDArray[np.intp],
     sw = data.has_event("branch_switch")
     fig = _new_figure((10.0, 9.0))
     axes = fig.subplots(6, 1, sharex=True, height_ratios=[3, 3, 3, 1, 1, 1])
-    idx = decimate(P, keep=keep)
+    idx = draw_indices(P, keep=keep)
     for n in range(3):
         ax = axes[n]
         e = float(eps[n])
@@ -516,7 +452,7 @@ def _plot_factors(data: PlotData, path: Path, dpi: int, keep: NDArray[np.intp],
         ax.legend(loc="upper right", fontsize="small")
         ax.grid(True, alpha=0.3)
     names = ("i (shoulder)", "j (wrist)", "k (elbow)")
-    didx = decimate(data.ijk.astype(float), keep=keep)
+    didx = draw_indices(data.ijk.astype(float), keep=keep)
     for c in range(3):
         ax = axes[3 + c]
         ax.step(t[didx[c]], data.ijk[didx[c], c], where="post", color="black", linewidth=1.2)
@@ -552,7 +488,7 @@ def _plot_speeds(data: PlotData, path: Path, dpi: int, keep: NDArray[np.intp]) -
         tm = 0.5 * (t[1:] + t[:-1])
         kk = np.unique(np.clip(np.concatenate([keep - 1, keep]), 0, data.n - 2))
         use = 100.0 * np.abs(qd) / lim
-        idx = decimate(use, keep=kk)
+        idx = draw_indices(use, keep=kk)
         peak = np.where(np.isnan(use), -np.inf, use).max(axis=0)
         worst = int(np.argmax(peak))
         note = (f"peak {peak[worst]:.0f} % of q̇max (q{worst + 1})"
@@ -575,7 +511,7 @@ def _plot_speeds(data: PlotData, path: Path, dpi: int, keep: NDArray[np.intp]) -
         axes[0].text(0.5, 0.5, note, transform=axes[0].transAxes, ha="center", va="center")
     axes[0].set_ylabel("|q̇|/q̇max [%]")
     axes[0].grid(True, alpha=0.3)
-    sidx = decimate(qd, keep=kk) if data.n >= 2 else []
+    sidx = draw_indices(qd, keep=kk) if data.n >= 2 else []
     for h in range(6):
         ax = axes[h + 1]
         L = float(lim[h])
@@ -632,7 +568,7 @@ def _plot_tcp(data: PlotData, path: Path, dpi: int, keep: NDArray[np.intp]) -> F
     if rows.size:
         p_all = fk(data.robot, q[rows], data.tool)[:, :3, 3]
         kpos = np.searchsorted(rows, keep[np.isin(keep, rows)])
-        sel = np.unique(np.concatenate(decimate(p_all, keep=kpos)))
+        sel = np.unique(np.concatenate(draw_indices(p_all, keep=kpos)))
         p = p_all[sel]
         with np.errstate(divide="ignore", invalid="ignore"):
             near = np.min(np.abs(data.P[rows[sel]]) / np.where(data.eps > 0, data.eps, np.nan),
@@ -730,7 +666,7 @@ def plot_compare(results: dict[str, tuple[np.ndarray, np.ndarray]], out: str | P
             raise InputError(f"t has {t.shape[0]} samples but q has {q.shape[0]} rows",
                              where=f"strategy '{name}'")
         deg = np.degrees(q)
-        idx = decimate(deg)
+        idx = draw_indices(deg)
         for h in range(6):
             ax.plot(t[idx[h]], deg[idx[h], h], color=_JOINT_COLOURS[h], linewidth=1.2,
                     label=f"q{h + 1}")

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections import defaultdict
+import operator
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any
@@ -17,6 +17,8 @@ from numpy.typing import NDArray
 
 from . import __version__
 from .errors import SafetyError
+from .jointfile import EVENT_KINDS
+from .jointfile import HEADER as JOINTS_HEADER
 from .kinematics import (
     BRANCHES,
     REASON_OK,
@@ -34,13 +36,14 @@ from .rotations import (
 from .solver import Trajectory
 from .tolerances import STEP_MARGIN, Tolerances
 
-__all__ = ["EVENT_KINDS", "Analysis", "analyse", "build_report", "joints_csv_text",
-           "joints_csv_chunks", "joints_csv_digest",
+__all__ = ["EVENT_KINDS", "Analysis", "analyse", "event_masks", "event_cells", "EventRow",
+           "build_report", "joints_csv_chunks", "joints_csv_rows", "joints_csv_row",
+           "joints_csv_digest",
            "JOINTS_HEADER", "runs"]
 
-EVENT_KINDS = ("singular_enter", "singular_leave", "branch_switch", "fourbar", "unreachable",
-               "jump", "speed_limit", "accel_limit", "joint_limit")
-JOINTS_HEADER = "step,t,q1,q2,q3,q4,q5,q6,i,j,k,P1,P2,P3,event"
+#: The kinds `analyse` decides (all but ``deviated``, which the pipeline adds with a deviation).
+ANALYSED_KINDS = tuple(k for k in EVENT_KINDS if k != "deviated")
+_COL = {k: n for n, k in enumerate(ANALYSED_KINDS)}  # column of each kind in `event_masks`
 _FACTOR_OF_INDEX = ("P3", "P2", "P1")  # i <-> P3, j <-> P2, k <-> P1 (Sec. II-B)
 _JOINT = ("q1", "q2", "q3", "q4", "q5", "q6")
 
@@ -143,6 +146,101 @@ def _midpoint_deviation(robot: Robot, q: NDArray[np.float64], T_req: NDArray[np.
     return {"position": best_p, "orientation": best_r, "step": best_s + 1}
 
 
+class _Arrays:
+    """The elementwise operations of the event rules on numpy arrays, per row (last axis)."""
+
+    abs = staticmethod(np.abs)
+    sub = staticmethod(np.subtract)
+    lt = staticmethod(np.less)
+    gt = staticmethod(np.greater)
+    and_ = staticmethod(np.logical_and)
+    or_ = staticmethod(np.logical_or)
+
+    @staticmethod
+    def any_and_not(a, b):
+        return (a & ~b).any(axis=-1)
+
+    @staticmethod
+    def any_ne(a, b):
+        return (a != b).any(axis=-1)
+
+
+class _Lists:
+    """The same operations on one row as plain lists (the online stream's per-row form)."""
+
+    @staticmethod
+    def abs(a):
+        return list(map(abs, a))
+
+    @staticmethod
+    def sub(a, b):
+        return list(map(operator.sub, a, b))
+
+    @staticmethod
+    def lt(a, b):
+        return list(map(operator.lt, a, b))
+
+    @staticmethod
+    def gt(a, b):
+        return list(map(operator.gt, a, b))
+
+    @staticmethod
+    def and_(a, b):
+        return list(map(operator.and_, a, b))
+
+    @staticmethod
+    def or_(a, b):
+        return list(map(operator.or_, a, b))
+
+    @staticmethod
+    def any_and_not(a, b):  # on bools, a and not b is a > b
+        return any(map(operator.gt, a, b))
+
+    @staticmethod
+    def any_ne(a, b):
+        return any(map(operator.ne, a, b))
+
+
+_ARRAYS, _LISTS = _Arrays(), _Lists()
+
+
+def _step_rule(dq, dq_prev, bound, xp=_ARRAYS):
+    """The continuity rule per step and joint: ``over`` where |dq| > bound, ``is_jump`` where
+    it is over and its one-step change of velocity |dq_n - dq_{n-1}| alone exceeds the bound
+    (``dq_prev``: the step before each)."""
+    over = xp.gt(xp.abs(dq), bound)
+    return over, xp.and_(over, xp.gt(xp.abs(xp.sub(dq, dq_prev)), bound))
+
+
+def _state_rule(P, q, eps, lower, upper, xp=_ARRAYS):
+    """Per row: factors in their singular window |Pn| < eps_n, joints outside their limits."""
+    return xp.lt(xp.abs(P), eps), xp.or_(xp.lt(q, lower), xp.gt(q, upper))
+
+
+def _kinds_rule(sing, sing_prev, ind, ind_prev, fourbar, unreachable, over, is_jump,
+                jump_prev, outside, outside_prev, xp=_ARRAYS) -> dict[str, Any]:
+    """The ``event`` kinds of a row from its state and the previous row's (all but
+    ``accel_limit``): see `event_masks`."""
+    return {"singular_enter": xp.any_and_not(sing, sing_prev),
+            "singular_leave": xp.any_and_not(sing_prev, sing),
+            "branch_switch": xp.any_ne(ind, ind_prev),
+            "fourbar": fourbar,
+            "unreachable": unreachable,
+            "jump": xp.any_and_not(is_jump, jump_prev),
+            "speed_limit": xp.any_and_not(over, is_jump),
+            "joint_limit": xp.any_and_not(outside, outside_prev)}
+
+
+def _over_jump(dq: NDArray[np.float64], before: NDArray[np.float64], bound: NDArray[np.float64],
+               over: NDArray[np.bool_], is_jump: NDArray[np.bool_]) -> None:
+    """`_step_rule` of steps ``dq`` (S, 6) into ``over`` / ``is_jump`` (S, 6) (``before``: the
+    step before ``dq[0]``)."""
+    prev = np.empty_like(dq)
+    prev[0] = before
+    prev[1:] = dq[:-1]
+    over[...], is_jump[...] = _step_rule(dq, prev, bound)
+
+
 def _step_checks(q: NDArray[np.float64], bound: NDArray[np.float64]
                  ) -> tuple[NDArray[np.bool_], NDArray[np.bool_], NDArray[np.float64],
                             NDArray[np.intp]]:
@@ -159,19 +257,98 @@ def _step_checks(q: NDArray[np.float64], bound: NDArray[np.float64]
     for a in range(0, S, _BLOCK):
         b = min(a + _BLOCK, S)
         dq = q[a + 1:b + 1] - q[a:b]
-        acc = np.empty_like(dq)
-        acc[0] = dq[0] - prev
-        np.subtract(dq[1:], dq[:-1], out=acc[1:])
-        prev = dq[-1].copy()
-        np.abs(acc, out=acc)
+        _over_jump(dq, prev, bound, over[a:b], is_jump[a:b])
+        prev = q[b] - q[b - 1]
         np.abs(dq, out=dq)
-        np.greater(dq, bound, out=over[a:b])
-        np.logical_and(over[a:b], acc > bound, out=is_jump[a:b])
         r = dq.argmax(axis=0)
         m = dq[r, np.arange(6)]
         better = m > max_step
         max_step[better], rows[better] = m[better], r[better] + a
     return over, is_jump, max_step, rows
+
+
+def event_masks(P: NDArray[np.float64], ind: NDArray, reason: NDArray, fourbar: NDArray,
+                q: NDArray[np.float64], eps: NDArray[np.float64], bound: NDArray[np.float64],
+                lower: NDArray[np.float64], upper: NDArray[np.float64],
+                steps: tuple[NDArray[np.bool_], NDArray[np.bool_]] | None = None,
+                accel: NDArray[np.bool_] | None = None) -> NDArray[np.bool_]:
+    """The ``event`` column's rules, (N, len(ANALYSED_KINDS)) booleans, for rows 0..N-1 of a
+    trajectory starting at row 0: ``singular_enter`` / ``singular_leave`` on the first row in /
+    back outside a window |Pn| < eps_n; ``branch_switch`` where (i, j, k) changes;
+    ``fourbar``; ``unreachable`` on every unreached row; ``jump`` on the first step of a run of
+    steps over the bound whose velocity change alone is over it; ``speed_limit`` on every other
+    step over the bound; ``accel_limit`` on every row whose acceleration is over qddot_max
+    (``accel``: `_accel_checks`' (N, 6) ``over``; None: not judged); ``joint_limit`` on the
+    first row of a run outside the limits.
+
+    Row n depends on rows n-3..n only (and on row n+1 for its acceleration): `EventRow` is the
+    same rules row by row, for the online stream (without ``accel``: its gate checks
+    accelerations itself). ``steps``: `_step_checks`' (over, is_jump) if already computed."""
+    N = q.shape[0]
+    out = np.zeros((N, len(ANALYSED_KINDS)), dtype=bool)
+    sing, outside = _state_rule(P, q, eps, lower, upper)
+    over = np.zeros((N, 6), dtype=bool)  # row n: the step n-1 -> n (none into row 0)
+    is_jump = np.zeros((N, 6), dtype=bool)
+    if N > 1:
+        if steps is None:
+            _over_jump(q[1:] - q[:-1], np.zeros(6), bound, over[1:], is_jump[1:])
+        else:
+            over[1:], is_jump[1:] = steps
+    ind_prev = np.empty_like(ind)
+    ind_prev[:1] = ind[:1]
+    ind_prev[1:] = ind[:-1]
+    kinds = _kinds_rule(sing, _shifted(sing), ind, ind_prev, fourbar, reason != REASON_OK, over,
+                        is_jump, _shifted(is_jump), outside, _shifted(outside))
+    for k, v in kinds.items():
+        out[:, _COL[k]] = v
+    if accel is not None:
+        out[:, _COL["accel_limit"]] = accel.any(axis=1)
+    return out
+
+
+def _shifted(m: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """Row n holds row n-1 of ``m``; row 0 False (nothing before the first row)."""
+    prev = np.zeros_like(m)
+    prev[1:] = m[:-1]
+    return prev
+
+
+class EventRow:
+    """`event_masks` one row at a time in plain floats (the online stream): `push` takes row n
+    (continuous joints, factors, indices, reason, fourbar) and returns its ``event`` cell
+    (without ``accel_limit``), the same rules (`_state_rule`, `_step_rule`, `_kinds_rule`)
+    evaluated on lists."""
+
+    def __init__(self, eps, bound, lower, upper) -> None:
+        self.eps, self.bound = [float(v) for v in eps], [float(v) for v in bound]
+        self.lower, self.upper = [float(v) for v in lower], [float(v) for v in upper]
+        self._prev: tuple | None = None  # (q, dq, sing, ind, is_jump, outside) of row n-1
+
+    def push(self, q: list[float], P, ind, reason: int, fourbar: bool) -> str:
+        L = _LISTS
+        sing, outside = _state_rule(list(P), q, self.eps, self.lower, self.upper, L)
+        pv = self._prev
+        if pv is None:
+            no = [False] * 6
+            dq, over, is_jump = [0.0] * 6, no, no
+            pv = (None, dq, [False] * 3, tuple(ind), no, no)
+        else:
+            dq = L.sub(q, pv[0])
+            over, is_jump = _step_rule(dq, pv[1], self.bound, L)
+        kinds = _kinds_rule(sing, pv[2], tuple(ind), pv[3], bool(fourbar),
+                            reason != REASON_OK, over, is_jump, pv[4], outside, pv[5], L)
+        self._prev = (q, dq, sing, tuple(ind), is_jump, outside)
+        return "|".join(k for k in ANALYSED_KINDS if kinds.get(k))
+
+
+
+
+def event_cells(masks: NDArray[np.bool_]) -> list[str]:
+    """``event`` cells of `event_masks` rows: kinds in `ANALYSED_KINDS` order, '|'-joined."""
+    cells = [""] * masks.shape[0]
+    for n in np.flatnonzero(masks.any(axis=1)).tolist():
+        cells[n] = "|".join(k for k, on in zip(ANALYSED_KINDS, masks[n].tolist()) if on)
+    return cells
 
 
 def _accel_checks(q: NDArray[np.float64], fc: float, bound: NDArray[np.float64]
@@ -230,14 +407,11 @@ def analyse(robot: Robot, T_req: NDArray[np.float64], t: NDArray[np.float64], tr
     eps = np.asarray(tol.eps)
     qd = np.asarray(tol.qdot_max)
     bound = qd / fc * (1.0 + STEP_MARGIN)
-    per_row: defaultdict[int, list[str]] = defaultdict(list)  # only rows with events
     events: list[dict[str, Any]] = []
     tt = t.tolist()
 
     def ev(step: int, kind: str, **kw: Any) -> None:
         events.append({"step": int(step), "t": float(tt[step]), "kind": kind, **kw})
-        if kind not in per_row[step]:
-            per_row[step].append(kind)
 
     # singular windows per factor
     for n_f in range(3):
@@ -270,9 +444,6 @@ def analyse(robot: Robot, T_req: NDArray[np.float64], t: NDArray[np.float64], tr
         unreachable.append(item)
         ev(a, "unreachable", end=b, count=b - a + 1, reason=item["reason"],
            max_position_error=item["max_position_error"])
-        for n in range(a + 1, b + 1):
-            if "unreachable" not in per_row[n]:
-                per_row[n].append("unreachable")
     good = ~unreach & ~traj.fourbar
     fk_pos = float(pos[good].max()) if good.any() else 0.0
     fk_rot = float(rot[good].max()) if good.any() else 0.0
@@ -296,9 +467,6 @@ def analyse(robot: Robot, T_req: NDArray[np.float64], t: NDArray[np.float64], tr
             for a, b in runs(over[:, h] & ~is_jump[:, h]):
                 ev(a + 1, "speed_limit", joint=_JOINT[h], end=b + 1,
                    value=step_max(a, b, h) * fc, limit=float(qd[h]))
-                for n in range(a + 2, b + 2):
-                    if "speed_limit" not in per_row[n]:
-                        per_row[n].append("speed_limit")
         h = int(np.argmax(max_step / bound))
         r = int(rows[h])
         worst = {"step": int(r) + 1, "joint": _JOINT[h], "value": float(max_step[h]),
@@ -339,9 +507,6 @@ def analyse(robot: Robot, T_req: NDArray[np.float64], t: NDArray[np.float64], tr
         for a, b in runs(a_over[:, h]):
             ev(a, "accel_limit", joint=_JOINT[h], end=b, value=acc_max(a, b, h),
                limit=float(qdd[h]))
-            for n in range(a + 1, b + 1):
-                if "accel_limit" not in per_row[n]:
-                    per_row[n].append("accel_limit")
     ha = int(np.argmax(max_acc / a_bound))
     worst_acc = {"step": int(a_rows[ha]), "joint": _JOINT[ha], "value": float(max_acc[ha]),
                  "limit": float(qdd[ha])}
@@ -368,9 +533,8 @@ def analyse(robot: Robot, T_req: NDArray[np.float64], t: NDArray[np.float64], tr
                           f"range(s); first at step {unreachable[0]['start']}")
     mid = _midpoint_deviation(robot, q, T_req, tool, unreach, kin)
     events.sort(key=lambda e: (e["step"], EVENT_KINDS.index(e["kind"])))
-    row_events = [""] * N
-    for n, kinds in per_row.items():
-        row_events[n] = "|".join(sorted(kinds, key=EVENT_KINDS.index))
+    row_events = event_cells(event_masks(P, ind, traj.reason, traj.fourbar, q, eps, bound, lo,
+                                         hi, (over, is_jump) if N > 1 else None, a_over))
     return Analysis(events, row_events, unreachable, max_step, max_step * fc, bound, worst,
                     fk_pos, fk_rot, fb_res, mid, violations, warnings,
                     max_joint_accel=max_acc, max_joint_jerk=max_jerk, accel_limit=qdd,
@@ -424,7 +588,7 @@ def build_report(robot: Robot, traj: Trajectory, an: Analysis, tol: Tolerances, 
         "start_note": traj.start_note,
         "end_indices": [int(v) for v in traj.indices[-1]] if N else list(traj.start_indices),
         "events": an.events,
-        "counts": {k: sum(1 for e in an.events if e["kind"] == k) for k in EVENT_KINDS},
+        "counts": {k: sum(1 for e in an.events if e["kind"] == k) for k in ANALYSED_KINDS},
         "unreachable": an.unreachable,
         "max_joint_step": an.max_joint_step.tolist(),
         "step_bound": an.step_bound.tolist(),
@@ -466,25 +630,53 @@ def report_json_text(report: dict[str, Any]) -> str:
     return json.dumps(clean(report), indent=2, allow_nan=False) + "\n"
 
 
-def _rows_text(block: NDArray) -> list[str]:
-    """Rows of a 2-D numeric block as comma-joined text (orjson: numpy in, shortest round-trip
-    floats out)."""
+def _rows_text(block) -> list[str]:
+    """Rows of a 2-D numeric block (an array, or a list of lists of floats: the same text) as
+    comma-joined text (orjson: shortest round-trip floats)."""
     import orjson
 
-    if block.shape[0] == 0:
+    if len(block) == 0:
         return []
-    text = orjson.dumps(np.ascontiguousarray(block), option=orjson.OPT_SERIALIZE_NUMPY)
+    if isinstance(block, np.ndarray):
+        text = orjson.dumps(np.ascontiguousarray(block), option=orjson.OPT_SERIALIZE_NUMPY)
+    else:
+        text = orjson.dumps(block)
     return text[2:-2].decode("ascii").split("],[")
 
 
 _IJK_TEXT = np.array([f"{i},{j},{k}" for i, j, k in BRANCHES], dtype=object)
+_IJK_OF = {tuple(int(v) for v in b): txt for b, txt in zip(BRANCHES, _IJK_TEXT.tolist())}
+
+
+def _line(n: int, tq: str, ijk: str, fac: str, event: str) -> str:
+    return f"{n},{tq},{ijk},{fac},{event}\n"
+
+
+def joints_csv_rows(a: int, t: NDArray[np.float64], q: NDArray[np.float64], ind: NDArray,
+                    P: NDArray[np.float64], row_events: list[str]) -> str:
+    """Rows a, a+1, ... of ``joints.csv`` (``t`` (n,), ``q`` (n, 6), ``ind`` (n, 3), ``P``
+    (n, 3), the ``event`` cells), each line ending in a newline; floats as shortest
+    round-trip decimals (full precision). The one row format of `urik solve` and `urik stream`
+    (`joints_csv_row`: one row from plain floats, the same text)."""
+    tq = _rows_text(np.column_stack([t, q]))
+    ijk = _IJK_TEXT[branch_index(*np.asarray(ind).T)].tolist()
+    fac = _rows_text(np.asarray(P))
+    return "".join([_line(n, h, m, f, e) for n, h, m, f, e in
+                    zip(range(a, a + len(tq)), tq, ijk, fac, row_events)])
+
+
+def joints_csv_row(n: int, t: float, q: list[float], ind: tuple[int, int, int],
+                   P: list[float], event: str) -> str:
+    """`joints_csv_rows` of one row n from plain floats (the online stream)."""
+    tq, fac = _rows_text([[t, *q], P])
+    return _line(n, tq, _IJK_OF[ind], fac, event)
 
 
 def joints_csv_chunks(t: NDArray[np.float64], traj: Trajectory, row_events: list[str],
                       chunk: int = 16384) -> Iterator[str]:
-    """``joints.csv`` as text chunks: ``step,t,q1..q6,i,j,k,P1,P2,P3,event``, floats as
-    shortest round-trip decimals (full precision). Raises before yielding anything if a value
-    is not finite (never NaN in an output file)."""
+    """``joints.csv`` as text chunks: ``step,t,q1..q6,i,j,k,P1,P2,P3,event`` (see
+    `joints_csv_rows`). Raises before yielding anything if a value is not finite (never NaN in
+    an output file)."""
     q, P = traj.q, traj.P
     if not (np.isfinite(q).all() and np.isfinite(P).all() and np.isfinite(t).all()):
         raise SafetyError("non-finite value in the solved trajectory: nothing written",
@@ -493,13 +685,4 @@ def joints_csv_chunks(t: NDArray[np.float64], traj: Trajectory, row_events: list
     N = q.shape[0]
     for a in range(0, N, chunk):
         b = min(a + chunk, N)
-        tq = _rows_text(np.column_stack([t[a:b], q[a:b]]))
-        ijk = _IJK_TEXT[branch_index(*traj.indices[a:b].T)].tolist()
-        fac = _rows_text(P[a:b])
-        yield "".join([f"{n},{h},{m},{f},{e}\n" for n, h, m, f, e in
-                       zip(range(a, b), tq, ijk, fac, row_events[a:b])])
-
-
-def joints_csv_text(t: NDArray[np.float64], traj: Trajectory, row_events: list[str]) -> str:
-    """The whole ``joints.csv`` as one string (see `joints_csv_chunks`)."""
-    return "".join(joints_csv_chunks(t, traj, row_events))
+        yield joints_csv_rows(a, t[a:b], q[a:b], traj.indices[a:b], P[a:b], row_events[a:b])

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .angles import unwrap, wrap_angle, wrap_to_pi
 from .errors import OptionError
 from .kinematics import (
     BRANCHES,
@@ -29,9 +30,6 @@ from .kinematics import (
     ik_branch,
     s5_fold_error,
     tool_matrix,
-    wrap_angle,
-    wrap_to_pi,
-    wrap_to_pi_inplace,
 )
 from .robots import HOME_Q, Robot
 from .tolerances import Tolerances
@@ -46,6 +44,7 @@ __all__ = [
     "solve_reference",
     "choose_start",
     "unwrap_joints",
+    "window_step",
 ]
 
 STRATEGIES = ("switch", "fixed", "nearest")
@@ -53,7 +52,6 @@ SELECTIONS = ("predicted", "previous")
 _TWO_PI = 2.0 * math.pi
 _CHUNK = 8192  # poses per vectorised pass (bounds memory on long paths)
 _BLOCK = 64  # poses per all-branch block inside a singular window
-_UNWRAP_BLOCK = 16384  # rows per block of `unwrap_joints` (fits in cache)
 _TIE = 1e-12  # chordal distances this close count as equal (nearest, Algorithm 2)
 #: Largest error of q6 from eq. (8), as a fraction of one step's joint budget qdot_max / f_c,
 #: that the regular solve may leave; beyond it the 4-bar step takes over (`fourbar_eps`).
@@ -115,11 +113,17 @@ class Trajectory:
     notes: tuple[str, ...] = field(default=())
 
 
+def tool_inverse(tool: ArrayLike | None) -> NDArray[np.float64] | None:
+    """inv(T_tool) (4, 4) of a tool offset (see `kinematics.tool_matrix`), None without one."""
+    Tt = tool_matrix(tool)
+    return None if Tt is None else np.linalg.inv(Tt)
+
+
 def flange_poses(T: ArrayLike, tool: ArrayLike | None) -> NDArray[np.float64]:
     """TCP poses (N, 4, 4) -> flange poses T06 = T_tcp inv(T_tool)."""
     T = np.asarray(T, dtype=float)
-    Tt = tool_matrix(tool)
-    return T if Tt is None else T @ np.linalg.inv(Tt)
+    inv = tool_inverse(tool)
+    return T if inv is None else T @ inv
 
 
 def choose_start(robot: Robot, T0: NDArray[np.float64], opts: SolveOptions
@@ -157,7 +161,7 @@ def choose_start(robot: Robot, T0: NDArray[np.float64], opts: SolveOptions
 _BRANCH_TUPLES = [tuple(int(v) for v in b) for b in BRANCHES]
 
 
-def _row(ind: tuple[int, int, int]) -> int:
+def _branch_row(ind: tuple[int, int, int]) -> int:
     """`branch_index` of one index triplet, in plain ints."""
     return 4 * (ind[0] < 0) + 2 * (ind[1] < 0) + (ind[2] < 0)
 
@@ -169,7 +173,7 @@ def _candidate_set(ind: tuple[int, int, int], P8: NDArray[np.float64], eps: NDAr
     crossed in the same step, the current branch's q_init may be near only one of them, while
     the candidate across it is near the other.) Unreachable poses (clamped) are handled the same
     way: the factor that vanishes at the clamp frees its index; if none does, all 8 compete."""
-    start = _row(ind)
+    start = _branch_row(ind)
     seen = {start}
     todo = [start]
     # row bit for each factor: P1 <-> k (bit 0), P2 <-> j (bit 1), P3 <-> i (bit 2)
@@ -190,7 +194,7 @@ def _rows_for(ind: tuple[int, int, int], P8: NDArray[np.float64], r8: NDArray[np
     """`_candidate_set`, widened to every branch when none of its candidates reaches the pose
     while another branch does (a crossing next to a second singular set can leave the current
     branch out of reach one step before its own factor enters its window)."""
-    b = _row(ind)
+    b = _branch_row(ind)
     rows = _candidate_set(ind, P8, eps, bool(r8[b] == REASON_OK))
     if not any(r8[c] == REASON_OK for c in rows) and any(v == REASON_OK for v in r8):
         return list(range(8))
@@ -227,6 +231,7 @@ class _Walker:
         self.robot = robot
         self.opts = opts
         self.eps = np.asarray(opts.tol.eps, dtype=float)
+        self.eps_l = tuple(self.eps.tolist())
         self.eps_w = float(opts.tol.eps_wrist)
         self.q_out = q_out
         self.predicted = opts.select == "predicted"
@@ -311,6 +316,39 @@ class _Walker:
         return q[b], P[b], (i, int(js[b]), int(ks[b]))
 
 
+def window_step(walker: _Walker, n: int, T06: np.ndarray, cur: tuple[int, int, int],
+                q8: np.ndarray, P8: np.ndarray, r8: np.ndarray, P8l: list | None = None,
+                r8l: list | None = None) -> tuple | None:
+    """One pose of Algorithm 1 given its 8 branch solutions (`ik_all` of pose n: ``q8`` (8, 6),
+    ``P8`` (8, 3), ``r8`` (8,); ``P8l``, ``r8l`` the same as plain lists, if at hand).
+
+    Returns None when the current branch ``cur`` is regular there (lines 4-8: keep it; the
+    caller takes its solution), else ``(q (6,), P (3,), reason, indices, fourbar)``: the 4-bar
+    step where |P2| < eps' (lines 10-13), or the candidate of I x J x K nearest the reference
+    (lines 15-24). The one per-pose step that `solve`, `solve_reference` and the online
+    `stream.OnlineSolver` all run; ``walker.q_out[:n]`` holds the previous rows."""
+    if P8l is None:
+        P8l, r8l = P8.tolist(), r8.tolist()
+    b = _branch_row(cur)
+    Pi = P8l[b]
+    if is_regular(Pi, r8l[b], walker.eps_l):
+        return None
+    if abs(Pi[1]) < walker.wrist_eps(Pi):
+        qf, Pf, ind4 = walker.fourbar(n, T06, cur)
+        if qf is not None:
+            return qf, Pf, REASON_OK, ind4, True
+    rows = _rows_for(cur, P8l, r8l, walker.eps)
+    best = walker.pick(n, rows, q8, r8l)
+    return q8[best], P8[best], r8[best], _BRANCH_TUPLES[best], False
+
+
+def is_regular(P, reason: int, eps: tuple[float, float, float]) -> bool:
+    """Alg. 1 line 4 on one pose (plain floats): reachable and every |Pn| >= eps_n (the
+    regular set, where the current branch is kept); `_regular_mask` on arrays."""
+    return reason == REASON_OK and abs(P[0]) >= eps[0] and abs(P[1]) >= eps[1] \
+        and abs(P[2]) >= eps[2]
+
+
 def _regular_mask(P: np.ndarray, reason: np.ndarray, eps: np.ndarray) -> np.ndarray:
     return (reason == REASON_OK) & np.all(np.abs(P) >= eps, axis=-1)
 
@@ -336,33 +374,19 @@ def _solve_switch(robot: Robot, T06: np.ndarray, start: tuple[int, int, int], op
         if n == m:
             continue
         # sequential window (Alg. 1 lines 9-24), all branches of a block precomputed
-        e1, e2, e3 = eps.tolist()
         while n < N:
             e = min(n + _BLOCK, N)
             q8, P8, r8 = ik_all(robot, T06[n:e])
             P8l, r8l = P8.tolist(), r8.tolist()  # plain floats for the per-pose tests
             left = False
             for s in range(e - n):
-                b = _row(cur)
-                Pi = P8l[s][b]
-                if (r8l[s][b] == REASON_OK and abs(Pi[0]) >= e1 and abs(Pi[1]) >= e2
-                        and abs(Pi[2]) >= e3):
+                row = n + s
+                out = window_step(walker, row, T06[row], cur, q8[s], P8[s], r8[s],
+                                  P8l[s], r8l[s])
+                if out is None:
                     left = True
                     break
-                row = n + s
-                if abs(Pi[1]) < walker.wrist_eps(Pi):
-                    qf, Pf, ind4 = walker.fourbar(row, T06[row], cur)
-                    if qf is not None:
-                        q_out[row], P_out[row] = qf, Pf
-                        reason_out[row] = REASON_OK
-                        fb_out[row] = True
-                        cur = ind4
-                        ind_out[row] = cur
-                        continue
-                rows = _rows_for(cur, P8l[s], r8l[s], eps)
-                best = walker.pick(row, rows, q8[s], r8l[s])
-                q_out[row], P_out[row], reason_out[row] = q8[s, best], P8[s, best], r8[s, best]
-                cur = _BRANCH_TUPLES[best]
+                q_out[row], P_out[row], reason_out[row], cur, fb_out[row] = out
                 ind_out[row] = cur
             n += s if left else (e - n)
             if left:
@@ -457,39 +481,8 @@ def unwrap_joints(qw: NDArray[np.float64], robot: Robot,
     The first row is placed within pi of ``start_q`` when given (the robot's measured joints),
     else in (-pi, pi], then shifted by whole turns per joint if that brings the whole
     trajectory inside the robot's limits. Exact: q = qw + 2 pi * turns (no drift)."""
-    qw = np.asarray(qw, dtype=float)
-    if qw.shape[0] == 0:
-        return qw.copy()
-    first = qw[0].copy()
-    if start_q is not None:
-        sq = np.asarray(start_q, dtype=float)
-        first = sq + wrap_to_pi(qw[0] - sq)
-    # q = qw + 2 pi * round((first + cumsum(wrapped steps) - qw) / 2 pi), built in one buffer
-    # block by block (each block stays in cache); the running sum enters each block's first
-    # row before its cumsum, so the sums are np.cumsum's over the whole path bit for bit
-    q = np.empty_like(qw)
-    N = qw.shape[0]
-    S = np.zeros(6)
-    for a in range(0, N, _UNWRAP_BLOCK):
-        b = min(a + _UNWRAP_BLOCK, N)
-        blk = q[a:b]
-        if a == 0:
-            blk[0] = 0.0
-            np.subtract(qw[1:b], qw[:b - 1], out=blk[1:])
-            wrap_to_pi_inplace(blk[1:])
-        else:
-            np.subtract(qw[a:b], qw[a - 1:b - 1], out=blk)
-            wrap_to_pi_inplace(blk)
-            blk[0] += S
-        np.cumsum(blk, axis=0, out=blk)
-        S = blk[-1].copy()
-        blk += first
-        blk -= qw[a:b]
-        blk *= 1.0 / _TWO_PI
-        np.round(blk, out=blk)
-        blk *= _TWO_PI
-        blk += qw[a:b]
-    if start_q is None:
+    q = unwrap(qw, start_q)
+    if start_q is None and q.shape[0]:
         lo, hi = robot.lower, robot.upper
         qmin, qmax = q.min(axis=0), q.max(axis=0)
         for h in range(6):
@@ -502,6 +495,13 @@ def unwrap_joints(qw: NDArray[np.float64], robot: Robot,
     return q
 
 
+def _buffers(N: int) -> tuple[np.ndarray, ...]:
+    """The per-row outputs of a solve: wrapped q (N, 6), indices (N, 3), P (N, 3), reason (N,),
+    fourbar (N,)."""
+    return (np.empty((N, 6)), np.empty((N, 3), dtype=np.int8), np.empty((N, 3)),
+            np.empty(N, dtype=np.int8), np.zeros(N, dtype=bool))
+
+
 def solve(robot: Robot, T: ArrayLike, opts: SolveOptions, tool: ArrayLike | None = None
           ) -> Trajectory:
     """Solve TCP poses ``T`` (N, 4, 4) with the chosen strategy; see `SolveOptions`."""
@@ -509,11 +509,7 @@ def solve(robot: Robot, T: ArrayLike, opts: SolveOptions, tool: ArrayLike | None
     N = T06.shape[0]
     t0 = time.perf_counter()
     start, note = choose_start(robot, T06[0], opts)
-    q_w = np.empty((N, 6))
-    ind = np.empty((N, 3), dtype=np.int8)
-    P = np.empty((N, 3))
-    reason = np.empty(N, dtype=np.int8)
-    fb = np.zeros(N, dtype=bool)
+    q_w, ind, P, reason, fb = _buffers(N)
     if opts.strategy == "switch":
         _solve_switch(robot, T06, start, opts, q_w, ind, P, reason, fb)
     elif opts.strategy == "fixed":
@@ -533,12 +529,7 @@ def solve_reference(robot: Robot, T: ArrayLike, opts: SolveOptions,
     N = T06.shape[0]
     t0 = time.perf_counter()
     start, note = choose_start(robot, T06[0], opts)
-    eps = np.asarray(opts.tol.eps, dtype=float)
-    q_w = np.empty((N, 6))
-    ind = np.empty((N, 3), dtype=np.int8)
-    P = np.empty((N, 3))
-    reason = np.empty(N, dtype=np.int8)
-    fb = np.zeros(N, dtype=bool)
+    q_w, ind, P, reason, fb = _buffers(N)
     walker = _Walker(robot, opts, q_w)
     cur = start
     prev_cs = np.zeros(12)  # cos/sin of the previous selected joints (nearest)
@@ -557,20 +548,12 @@ def solve_reference(robot: Robot, T: ArrayLike, opts: SolveOptions,
                     d = np.where(r8 == REASON_OK, d, np.inf)
                 best = int(np.argmax(d <= d.min() + _TIE))
         else:
-            Pi = P8[b]
-            if r8[b] == REASON_OK and np.all(np.abs(Pi) >= eps):
-                best = b
-            else:
-                best = None
-                if abs(Pi[1]) < walker.wrist_eps(Pi):
-                    qf, Pf, ind4 = walker.fourbar(n, T06[n], cur)
-                    if qf is not None:
-                        q_w[n], P[n], reason[n], fb[n] = qf, Pf, REASON_OK, True
-                        cur = ind4
-                        ind[n] = cur
-                        continue
-                rows = _rows_for(cur, P8, r8, eps)
-                best = walker.pick(n, rows, q8, r8)
+            out = window_step(walker, n, T06[n], cur, q8, P8, r8)
+            if out is not None:
+                q_w[n], P[n], reason[n], cur, fb[n] = out
+                ind[n] = cur
+                continue
+            best = b
         q_w[n], P[n], reason[n] = q8[best], P8[best], r8[best]
         prev_cs = cs8[best]
         cur = tuple(int(v) for v in BRANCHES[best])
