@@ -309,3 +309,29 @@ def test_real_solve_in_memory_equals_files(tmp_path: Path) -> None:
             b.n_switch_markers, b.n_fourbar_markers, b.n_shaded_windows)
         assert a.path.read_bytes() == b.path.read_bytes(), name
     assert from_files["joints"].n_switch_markers == n_switch
+
+
+SAMPLES = Path(__file__).resolve().parents[1] / "samples"
+
+
+def test_retimed_folder_plots_the_path_speed_and_reads_s_back(tmp_path):
+    """`urik solve --retime` writes joints.csv with a column s; `urik plot` reads it (s equal
+    to the solve's own) and the speeds figure gains the path-speed panel."""
+    from urik_cli.cli import main
+    from urik_cli.jointfile import read_joint_file
+    from urik_cli.pipeline import SolveRequest, solve_path
+    from urik_cli.plots import load_plot_data
+
+    out = tmp_path / "rt"
+    with pytest.raises(SystemExit) as e:
+        main(["solve", str(SAMPLES / "wrist_arc.yaml"), "--retime", "--out", str(out), "-q"])
+    assert e.value.code == 0
+    jf = read_joint_file(out / "joints.csv")
+    run = solve_path(SAMPLES / "wrist_arc.yaml", SolveRequest(retime="requested"))
+    assert jf.s is not None and np.array_equal(jf.s, run.s)
+    assert np.all(np.diff(jf.s) >= 0) and jf.s[0] == 0.0 and jf.s[-1] == 1000.0
+    data = load_plot_data(out)
+    assert data.retime is not None and data.retime["requested_duration"] > 0
+    with pytest.raises(SystemExit) as e:
+        main(["plot", str(out)])
+    assert e.value.code == 0 and (out / "speeds.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

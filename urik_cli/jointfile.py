@@ -53,6 +53,9 @@ class JointFile:
     P: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     #: SHA-256 (hex) of the joints.csv bytes read ("" for an in-memory trajectory).
     sha256: str = ""
+    #: path position per row in input-row units (the ``s`` column of `urik solve --retime`),
+    #: else None.
+    s: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         n = self.q.shape[0]
@@ -172,8 +175,10 @@ def read_joint_file(path: str | Path) -> JointFile:
         with_s = head == HEADER_S
         n = 0
         t_prev = None
+        s_parts: list[np.ndarray] = []
         for lines in _line_blocks(f, p, digest):
-            if with_s:  # the s column is for tracing rows to the input; not read here
+            if with_s:  # the s column traces rows to the input path (--retime)
+                s_parts.append(_third_column(p, lines, n + 2))
                 lines = [_drop_third(ln) for ln in lines]
             num, ev = _parse_block(p, lines, n + 2)
             _check_rows(p, num, ev, n, t_prev)
@@ -186,8 +191,11 @@ def read_joint_file(path: str | Path) -> JointFile:
         raise InputError("no joint rows after the header", where=f"{p}:2")
     t, q, ind, steps, P = (np.concatenate(c) for c in zip(*parts, strict=True))
     report = read_report(p.parent / "report.json")
+    s_col = np.concatenate(s_parts) if with_s else None
+    if s_col is not None and s_col.shape != t.shape:
+        s_col = None  # (blank lines: the trace column is informative only)
     return JointFile(q=q, t=t, indices=ind, events=events, report=report, path=p, steps=steps,
-                     P=P, sha256=digest.hexdigest())
+                     P=P, sha256=digest.hexdigest(), s=s_col)
 
 
 _BLOCK_BYTES = 4 << 20  # bytes per block of `read_joint_file`: ~20,000 joints.csv rows
@@ -220,6 +228,26 @@ def _line_blocks(f: Any, p: Path, digest: Any = None):
         if len(carry) > _MAX_LINE:
             raise InputError(f"line longer than {_MAX_LINE:,} bytes", where=f"{p}:{line}",
                              fix="give the joints.csv written by `urik solve`")
+
+
+def _third_column(p: Path, lines: list[bytes], first_line: int) -> np.ndarray:
+    """The ``s`` column (third field) of a block of joints.csv lines, as floats."""
+    out = []
+    for k, ln in enumerate(lines):
+        if not ln.strip():
+            continue
+        cell = ln.split(b",", 3)[2] if ln.count(b",") >= 3 else b""
+        try:
+            v = float(cell)
+        except ValueError:
+            raise InputError(f"s = {cell[:30].decode('ascii', 'replace')!r} is not a number",
+                             where=f"{p}:{first_line + k}, column 3 (s)",
+                             fix="give the joints.csv written by `urik solve --retime`") from None
+        if not np.isfinite(v):
+            raise InputError(f"s = {v!r} is not a finite number",
+                             where=f"{p}:{first_line + k}, column 3 (s)")
+        out.append(v)
+    return np.array(out, dtype=float)
 
 
 def _drop_third(line: bytes) -> bytes:

@@ -87,6 +87,9 @@ class PlotData:
     eps: FloatArray
     tool: FloatArray | None
     source: str
+    #: --retime: path position per row [input rows] and report.json's ``retime`` section
+    s: FloatArray | None = None
+    retime: Mapping[str, Any] | None = None
 
     @property
     def n(self) -> int:
@@ -106,6 +109,8 @@ class PlotData:
             robot=robot, strategy=str(run.traj.strategy), eps=np.asarray(run.tol.eps, float),
             tool=None if run.tool is None else np.asarray(run.tool, dtype=float),
             source=Path(str(src)).name if src else Path(str(run.source)).name,
+            s=None if getattr(run, "s", None) is None else np.asarray(run.s, dtype=float),
+            retime=run.report.get("retime") if isinstance(run.report, Mapping) else None,
         )
 
     @cached_property
@@ -216,6 +221,8 @@ def load_plot_data(out_dir: str | Path) -> PlotData:
         eps=eps,
         tool=tool,
         source=_source_label(doc, out_dir),
+        s=jf.s,
+        retime=doc.get("retime") if isinstance(doc.get("retime"), Mapping) else None,
     )
 
 
@@ -475,8 +482,14 @@ def _plot_speeds(data: PlotData, path: Path, dpi: int, keep: NDArray[np.intp]) -
     in the panel so that slow paths are not flattened onto the zero line)."""
     t, q = data.t, data.q
     lim = np.degrees(data.robot.speeds)
-    fig = _new_figure((10.0, 12.0))
-    axes = fig.subplots(7, 1, sharex=True, height_ratios=[2.2, 1, 1, 1, 1, 1, 1])
+    retimed = data.s is not None and data.retime is not None and data.n >= 2
+    fig = _new_figure((10.0, 14.0 if retimed else 12.0))
+    if retimed:
+        all_axes = fig.subplots(8, 1, sharex=True, height_ratios=[1.6, 2.2, 1, 1, 1, 1, 1, 1])
+        _path_speed_panel(all_axes[0], data)
+        axes = all_axes[1:]
+    else:
+        axes = fig.subplots(7, 1, sharex=True, height_ratios=[2.2, 1, 1, 1, 1, 1, 1])
     n_lines = 0
     qd = np.zeros((0, 6))
     tm = np.zeros(0)
@@ -542,12 +555,42 @@ def _plot_speeds(data: PlotData, path: Path, dpi: int, keep: NDArray[np.intp]) -
             ax.set_ylim(-1.15 * peak_h, 1.15 * peak_h)
         ax.set_ylabel(f"q̇{h + 1}\n{unit}")
         ax.grid(True, alpha=0.3)
-    for ax in axes:
+    for ax in (all_axes if retimed else axes):
         _xlim(ax, t)
     axes[-1].set_xlabel("t [s]")
     fig.suptitle(_title(data, f"Joint speeds (finite differences), {note}"))
     _save(fig, path, dpi)
     return FigureInfo(path, 0, 0, 0, n_lines)
+
+
+def _path_speed_panel(ax: Any, data: PlotData) -> None:
+    """--retime: the speed along the path, ds/dt [input rows/s], retimed (solid) against the
+    requested mean (dashed: the input's rows over its requested duration), with the ranges the
+    retiming slowed shaded and named by the joint limit that bound them."""
+    rt = data.retime or {}
+    s, t = np.asarray(data.s, dtype=float), data.t
+    v = np.diff(s) / np.diff(t)
+    tm = 0.5 * (t[1:] + t[:-1])
+    idx = draw_indices(v[:, None])[0] if v.size > MAX_POINTS else np.arange(v.size)
+    ax.plot(tm[idx], v[idx], color="tab:blue", linewidth=1.1, label="retimed")
+    dur = float(rt.get("requested_duration", 0.0) or 0.0)
+    if dur > 0 and s.size:
+        ax.axhline((float(s[-1]) - float(s[0])) / dur, color="grey", linestyle="--",
+                   linewidth=1.0, label=f"requested (mean over {dur:g} s)")
+    for k, r in enumerate(rt.get("slowed", []) or []):
+        a, b = int(r.get("row_start", 0)), int(r.get("row_end", 0))
+        if 0 <= a < b < t.size:
+            ax.axvspan(t[a], t[b], color="orange", alpha=0.18, linewidth=0,
+                       label="slowed" if k == 0 else None)
+            ax.text(0.5 * (t[a] + t[b]), 1.0, f"{r.get('joint', '')} {r.get('bound_by', '')}",
+                    transform=ax.get_xaxis_transform(), ha="center", va="bottom",
+                    fontsize="x-small", color="darkorange")
+    ax.set_ylabel("path speed\n[input rows/s]")
+    ax.set_ylim(bottom=0.0)
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="lower right", fontsize="small", ncol=3)
+    ax.set_title(f"retimed: {float(rt.get('duration', t[-1] - t[0])):g} s for a requested "
+                 f"{dur:g} s ({rt.get('mode', 'requested')})", fontsize="small")
 
 
 def _plot_tcp(data: PlotData, path: Path, dpi: int, keep: NDArray[np.intp]) -> FigureInfo:
@@ -599,6 +642,15 @@ def _plot_tcp(data: PlotData, path: Path, dpi: int, keep: NDArray[np.intp]) -> F
         if pf is not None and pf.size:
             ax.scatter(pf[:, 0], pf[:, 1], pf[:, 2], facecolor="white", edgecolor="black",
                        marker="D", s=30, label="4-bar step", depthshade=False)
+        for kind, colour, label in (("deviated", "darkorange", "deviated (--max-deviation)"),
+                                    ("unreachable", "crimson", "unreachable (nearest shown)"),
+                                    ("jump", "magenta", "jump")):
+            mark = np.flatnonzero(data.has_event(kind) & good)
+            if mark.size:  # (at most MAX_POINTS markers: evenly spread)
+                mark = mark[np.linspace(0, mark.size - 1, min(mark.size, MAX_POINTS)).astype(int)]
+                pm = fk(data.robot, q[mark], data.tool)[:, :3, 3]
+                ax.scatter(pm[:, 0], pm[:, 1], pm[:, 2], color=colour, marker=".", s=14,
+                           label=label, depthshade=False)
         lo, hi = p_all.min(axis=0), p_all.max(axis=0)
         mid, half = 0.5 * (lo + hi), max(0.5 * float(np.max(hi - lo)), 0.01)
         ax.set_xlim(mid[0] - half, mid[0] + half)
