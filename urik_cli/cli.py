@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import re
 import sys
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Annotated
 
@@ -495,26 +496,11 @@ def export_urscript(
     calibration: CalibrationOpt = None,
 ) -> None:
     """Write a URScript servoj program from joints.csv, refusing anything unsafe."""
-    from .jointfile import read_joint_file
-    from .outputs import OutputSet, reading
     from .urscript import ExportOptions, export_program, write_program
 
     r = _robot(robot, robot_file) if (robot or robot_file) else None
-    if abs(decimate) > 10**6:
-        raise OptionError(f"--decimate {decimate} is out of range", fix="e.g. --decimate 2")
-    target = output or joints.parent / "program.script"
-    if target.is_dir():
-        raise OptionError(f"-o names a folder: {target}",
-                          fix=f"give a file name, e.g. -o {target / 'program.script'}")
-    names = {target.name, "program_stream.py"}
-    inputs = (joints, joints.parent / "report.json", robot_file)
-    with OutputSet(target.parent, replaces=names, inputs=inputs, option="-o",
-                   overwrite={target.name} if output else ()) as out:
-        if _same_folder(joints.parent, target.parent):
-            jf = read_joint_file(joints)
-        else:
-            with reading(joints.parent):
-                jf = read_joint_file(joints)
+    target = _export_target(joints, output, "program.script", decimate)
+    with _export_set(joints, target, output, robot_file, {"program_stream.py"}) as (out, jf):
         cal = _export_calibration(calibration, r, jf)
         opts = ExportOptions(robot=r, fc=fc, lookahead=lookahead, gain=gain,
                              approach_speed=approach_speed, approach_accel=approach_accel,
@@ -543,25 +529,11 @@ def export_ros2(
     time_from_start) from joints.csv, refusing what export-urscript refuses.
 
     Example: urik export-ros2 urik-out/peg_in_hole/joints.csv --decimate 10"""
-    from .jointfile import read_joint_file
-    from .outputs import OutputSet, reading
     from .ros2 import export_ros2 as build
 
     r = _robot(robot, robot_file) if (robot or robot_file) else None
-    if abs(decimate) > 10**6:
-        raise OptionError(f"--decimate {decimate} is out of range", fix="e.g. --decimate 10")
-    target = output or joints.parent / "trajectory.yaml"
-    if target.is_dir():
-        raise OptionError(f"-o names a folder: {target}",
-                          fix=f"give a file name, e.g. -o {target / 'trajectory.yaml'}")
-    inputs = (joints, joints.parent / "report.json", robot_file)
-    with OutputSet(target.parent, replaces={target.name}, inputs=inputs, option="-o",
-                   overwrite={target.name} if output else ()) as out:
-        if _same_folder(joints.parent, target.parent):
-            jf = read_joint_file(joints)
-        else:
-            with reading(joints.parent):
-                jf = read_joint_file(joints)
+    target = _export_target(joints, output, "trajectory.yaml", decimate)
+    with _export_set(joints, target, output, robot_file) as (out, jf):
         traj, text, warnings = build(jf, r, fc, decimate,
                                      _export_calibration(calibration, r, jf))
         for w in warnings:
@@ -570,6 +542,36 @@ def export_ros2(
         written = out.commit()
     for p in written:
         _console().print(f"wrote {p} ({traj.n_points} points, {traj.duration:g} s)")
+
+
+def _export_target(joints: Path, output: Path | None, default: str, decimate: int) -> Path:
+    """The file an exporter writes (``-o``, else ``default`` beside joints.csv)."""
+    if abs(decimate) > 10**6:
+        raise OptionError(f"--decimate {decimate} is out of range", fix="e.g. --decimate 10")
+    target = output or joints.parent / default
+    if target.is_dir():
+        raise OptionError(f"-o names a folder: {target}",
+                          fix=f"give a file name, e.g. -o {target / default}")
+    return target
+
+
+@contextmanager
+def _export_set(joints: Path, target: Path, output: Path | None, robot_file: Path | None,
+                also: set[str] = frozenset()):  # type: ignore[assignment]
+    """The output set an exporter writes ``target`` (and ``also``) in, and the joint file read
+    under the lock of its own folder: yields (set, JointFile)."""
+    from .jointfile import read_joint_file
+    from .outputs import OutputSet, reading
+
+    inputs = (joints, joints.parent / "report.json", robot_file)
+    with OutputSet(target.parent, replaces={target.name, *also}, inputs=inputs, option="-o",
+                   overwrite={target.name} if output else ()) as out:
+        if _same_folder(joints.parent, target.parent):
+            jf = read_joint_file(joints)
+        else:
+            with reading(joints.parent):
+                jf = read_joint_file(joints)
+        yield out, jf
 
 
 def _same_folder(a: Path, b: Path) -> bool:
