@@ -9,6 +9,7 @@ messages hold no machine-specific paths; the output is deterministic.
 
 from __future__ import annotations
 
+import re
 import shlex
 import sys
 import tempfile
@@ -37,7 +38,13 @@ today.
 """
 
 
+#: SHA-256 prefixes in messages: digests of joints.csv files solved at run time, whose last
+#: digits follow the CPU's trigonometry kernels (AVX-512 vs AVX2 vs NEON): not document text.
+_DIGEST = re.compile(r"(SHA-256 |written for )[0-9a-f]{16}(?=\.\.\.)")
+
+
 def _cell(text: str) -> str:
+    text = _DIGEST.sub(r"\1<sha256>", text)
     return text.replace("|", "\\|").replace("\n", " ")
 
 
