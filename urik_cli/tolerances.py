@@ -80,33 +80,31 @@ def _check_fc(fc: float) -> float:
     return fc
 
 
+def _override(key: str, unit: str, own: np.ndarray, value: ArrayLike | None) -> np.ndarray:
+    """Per-joint limits (6,): the robot's own ``own``, or ``value`` (one or six) given as
+    ``--key`` in ``unit``, positive, finite and plausible (`robots.implausible`)."""
+    if value is None:
+        return own
+    opt = "--" + key.replace("_", "-")
+    v = np.broadcast_to(np.asarray(value, dtype=float), (6,)).copy()
+    if not np.all(np.isfinite(v)) or np.any(v <= 0):
+        raise OptionError(f"{opt} must be positive ({unit}), one value or six",
+                          fix=f"e.g. {opt} 3.1416")
+    why = implausible(key, v)
+    if why:
+        raise OptionError(f"{opt} {float(v.max()):g}: {why}", fix=f"e.g. {opt} 3.1416")
+    return v
+
+
 def resolve_qdot_max(robot: Robot, qdot_max: ArrayLike | None) -> np.ndarray:
     """Joint speed limits [rad/s] (6,): the robot's own, or a scalar/6-vector override."""
-    if qdot_max is None:
-        return robot.speeds
-    v = np.broadcast_to(np.asarray(qdot_max, dtype=float), (6,)).copy()
-    if not np.all(np.isfinite(v)) or np.any(v <= 0):
-        raise OptionError("--qdot-max must be positive (rad/s), one value or six",
-                          fix="e.g. --qdot-max 3.1416")
-    why = implausible("qdot_max", v)
-    if why:
-        raise OptionError(f"--qdot-max {float(v.max()):g}: {why}", fix="e.g. --qdot-max 3.1416")
-    return v
+    return _override("qdot_max", "rad/s", robot.speeds, qdot_max)
 
 
 def resolve_qddot_max(robot: Robot, qddot_max: ArrayLike | None) -> np.ndarray:
     """Joint acceleration limits [rad/s^2] (6,): the robot's own, or a scalar/6-vector
     override."""
-    if qddot_max is None:
-        return robot.accels
-    v = np.broadcast_to(np.asarray(qddot_max, dtype=float), (6,)).copy()
-    if not np.all(np.isfinite(v)) or np.any(v <= 0):
-        raise OptionError("--qddot-max must be positive (rad/s^2), one value or six",
-                          fix="e.g. --qddot-max 3.1416")
-    why = implausible("qddot_max", v)
-    if why:
-        raise OptionError(f"--qddot-max {float(v.max()):g}: {why}", fix="e.g. --qddot-max 3.1416")
-    return v
+    return _override("qddot_max", "rad/s^2", robot.accels, qddot_max)
 
 
 def epsilon(
