@@ -17,11 +17,17 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
+from pathlib import Path
 
 import numpy as np
 
 from urik_cli.kinematics import BRANCHES, fk, ik, ik_branch
 from urik_cli.robots import Robot, get_robot, robot_names
+
+# the joint configurations on the singular sets are the tests' own generator (one definition)
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from test_double_singularity import singular_joints as singular_q  # noqa: E402
 
 COMBOS = {"ws": "wrist+shoulder", "we": "wrist+elbow", "se": "shoulder+elbow",
           "wse": "all three"}
@@ -29,28 +35,6 @@ DISTS = (0.0, 1e-12, 1e-9, 1e-6)
 GRID = np.linspace(-math.pi, math.pi, 360, endpoint=False)
 TOL = 1e-9
 ROT_TOL = 1e-10  # kinematics._REACH_TOL_RAD: what "reproduces the rotation" means for a witness
-
-
-def q2_on_shoulder_set(robot: Robot, q3: float, q4: float, near: float) -> float:
-    """q2 with P3 = 0 (a2 c2 + a3 c23 + d5 s234 = R cos(q2 - gamma)), the root nearest near."""
-    alpha = robot.a2 + robot.a3 * math.cos(q3) + robot.d5 * math.sin(q3 + q4)
-    beta = -robot.a3 * math.sin(q3) + robot.d5 * math.cos(q3 + q4)
-    gamma = math.atan2(beta, alpha)
-    roots = np.array([gamma + math.pi / 2, gamma - math.pi / 2])
-    d = np.abs(np.mod(roots - near + math.pi, 2 * math.pi) - math.pi)
-    return float(math.remainder(roots[int(np.argmin(d))], 2 * math.pi))
-
-
-def singular_q(robot: Robot, combo: str, rng) -> np.ndarray:
-    q = rng.uniform(-math.pi, math.pi, 6)
-    q[2] = rng.uniform(0.3, 2.5) * rng.choice([-1, 1])
-    if "w" in combo:
-        q[4] = 0.0
-    if "e" in combo:
-        q[2] = 0.0
-    if "s" in combo:
-        q[1] = q2_on_shoulder_set(robot, q[2], q[3], q[1])
-    return q
 
 
 def fk_errors(robot: Robot, q: np.ndarray, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
