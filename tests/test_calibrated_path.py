@@ -172,37 +172,11 @@ def _nominal_wrist_path(robot, seconds: float = 2.0):
     return t, q, fk(robot, q)
 
 
-@pytest.mark.parametrize("robot, d", [("ur3", UR3)] + [("ur10", c) for c in UR10],
-                         ids=["ur3", "ur10_1", "ur10_2", "ur10_3"])
-def test_wrist_deviation_on_a_path_through_the_nominal_wrist_set(tmp_path, robot, d):
-    """On the real arm the exact rows of such a path jump (the wrist set unfolds): without
-    --max-deviation the run says so (exit 1, a warning naming the deviation that would do);
-    with a bound over it every step is within qdot_max/f_c and qddot_max, the rows outside the
-    windows reproduce the requested poses to 1e-9, the deviation inside is reported (the
-    measured one) and within the bound; under it, the run is refused again."""
-    cal = Calibration(get_robot(robot), *(tuple(d[k]) for k in DELTA_KEYS))
-    t, q_src, T = _nominal_wrist_path(cal.robot)
-    csv = tmp_path / "w.csv"
-    _write_csv(csv, t, T)
-    cf = tmp_path / "c.conf"
-    cf.write_text(conf_text(d))
-
-    def run_with(D):
-        return solve_path(csv, SolveRequest(robot=robot, calibration=cf, fc=FC,
-                                            start_q=tuple(q_src[0]), max_deviation=D))
-
-    plain = run_with(None)
-    wd = plain.report["calibration"]["wrist_deviation"]
-    assert plain.exit_code == 1 and not wd["ranges"] and len(wd["trouble"]) == 1
-    assert any("--max-deviation" in w for w in plain.report["warnings"])
-    wide = run_with(1.0)
-    (rng,) = wide.report["calibration"]["wrist_deviation"]["ranges"]
-    need = rng["max_distance"]
-    assert 1e-5 < need < 1e-2
-    assert rng["start"] <= wd["trouble"][0]["start"] <= wd["trouble"][0]["end"] <= rng["end"]
-    D = 1.5 * need
-    run = run_with(D)
-    assert run.exit_code == 0, run.analysis.violations
+def _check_window(run, cal, T, D, R=None):
+    """The contract of a run with a calibrated wrist window: exit 0, every step within
+    qdot_max/f_c, rows outside the window at the requested poses to 1e-9, the deviation
+    inside reported as measured and within the bounds. Returns the window's record."""
+    assert run.exit_code == 0, (run.analysis.violations, run.report["warnings"])
     q = run.traj.q
     bound = np.asarray(run.tol.qdot_max) / FC * (1 + 1e-6)
     assert np.all(np.abs(np.diff(q, axis=0)) <= bound)
@@ -215,14 +189,57 @@ def test_wrist_deviation_on_a_path_through_the_nominal_wrist_set(tmp_path, robot
     assert dp[~inside].max() <= 1e-9 and dr[~inside].max() <= 1e-9
     assert abs(dp[inside].max() - rng["max_distance"]) < 1e-12 <= rng["max_distance"] <= D
     assert abs(dr[inside].max() - rng["max_orientation"]) < 1e-12
+    assert R is None or rng["max_orientation"] <= R
     ev = [e for e in run.report["events"] if e["kind"] == "deviated"]
     assert [(e["step"], e["end"], e["reason"]) for e in ev] == [(a, b, "calibrated wrist")]
     assert run.report["calibration"]["not_refined"]["count"] == 0
-    refused = run_with(0.5 * need)
+    return rng
+
+
+@pytest.mark.parametrize("robot, d", [("ur3", UR3)] + [("ur10", c) for c in UR10],
+                         ids=["ur3", "ur10_1", "ur10_2", "ur10_3"])
+def test_wrist_deviation_on_a_path_through_the_nominal_wrist_set(tmp_path, robot, d):
+    """On the real arm the exact rows of such a path jump (the wrist set unfolds): without
+    --max-deviation the run says so (exit 1, a warning naming the deviation that would do).
+    With a bound the window keeps every step within qdot_max/f_c and qddot_max and the rows
+    outside it at the requested poses to 1e-9, and reports the deviation inside (the measured
+    one) within the bound. The deviation the swing leaves is mostly a turn: a tighter D is
+    met by turning more (down to micrometres: 10 um here, under 0.02 rad), and a D with an R
+    that no split of the two meets is refused, the warning naming R."""
+    cal = Calibration(get_robot(robot), *(tuple(d[k]) for k in DELTA_KEYS))
+    t, q_src, T = _nominal_wrist_path(cal.robot)
+    csv = tmp_path / "w.csv"
+    _write_csv(csv, t, T)
+    cf = tmp_path / "c.conf"
+    cf.write_text(conf_text(d))
+
+    def run_with(D, R=None):
+        return solve_path(csv, SolveRequest(robot=robot, calibration=cf, fc=FC,
+                                            start_q=tuple(q_src[0]), max_deviation=D,
+                                            max_rotation_deviation=R))
+
+    plain = run_with(None)
+    wd = plain.report["calibration"]["wrist_deviation"]
+    assert plain.exit_code == 1 and not wd["ranges"] and len(wd["trouble"]) == 1
+    assert any("--max-deviation" in w for w in plain.report["warnings"])
+    wide = run_with(1.0)
+    (rng,) = wide.report["calibration"]["wrist_deviation"]["ranges"]
+    need, turn = rng["max_distance"], rng["max_orientation"]
+    assert 1e-5 < need < 1e-2
+    assert rng["start"] <= wd["trouble"][0]["start"] <= wd["trouble"][0]["end"] <= rng["end"]
+    same = _check_window(run_with(1.5 * need), cal, T, 1.5 * need)
+    assert same["max_distance"] == need and same["max_orientation"] == turn
+    tight = _check_window(run_with(0.1 * need), cal, T, 0.1 * need)
+    assert tight["max_distance"] > 0.05 * need and tight["max_orientation"] > turn
+    micro = _check_window(run_with(1e-5, 0.02), cal, T, 1e-5, 0.02)
+    assert micro["max_orientation"] > tight["max_orientation"]
+    refused = run_with(0.1 * need, turn)
     assert refused.exit_code == 1
     (r,) = refused.report["calibration"]["wrist_deviation"]["refused"]
-    assert r["max_distance"] == pytest.approx(need, rel=1e-9)
-    assert any("over --max-deviation" in w for w in refused.report["warnings"])
+    assert r["max_distance"] == tight["max_distance"]
+    assert r["max_orientation"] == tight["max_orientation"]
+    (w,) = [w for w in refused.report["warnings"] if "over " in w]
+    assert "over --max-rotation-deviation" in w and "--max-deviation" not in w
 
 
 def test_wrist_deviation_cli_writes_a_program_only_within_the_bound(tmp_path):
@@ -233,7 +250,8 @@ def test_wrist_deviation_cli_writes_a_program_only_within_the_bound(tmp_path):
     base = ["solve", str(csv), "--robot", "ur3", "--fc", "500", "--calibration", str(UR3_CONF),
             "--start-q", ",".join(repr(float(v)) for v in q[0]), "--urscript", "-q"]
     codes = {}
-    for name, extra in (("none", []), ("small", ["--max-deviation", "1e-6"]),
+    for name, extra in (("none", []),
+                        ("small", ["--max-deviation", "1e-6", "--max-rotation-deviation", "1e-3"]),
                         ("wide", ["--max-deviation", "0.01"])):
         out = tmp_path / name
         res = CliRunner().invoke(app, [*base, *extra, "-o", str(out)])
@@ -250,21 +268,22 @@ def test_wrist_deviation_cli_writes_a_program_only_within_the_bound(tmp_path):
 def test_wrist_deviation_orientation_bound(tmp_path):
     """--max-rotation-deviation bounds the orientation the calibrated wrist windows turn the
     TCP by (the position bound alone lets it turn freely): a window within both bounds is
-    applied and the bound recorded; one that turns more is refused (exit 1, the warning names
-    that bound); without it the turn is reported as not bounded."""
+    applied and the bound recorded; a tighter R is met by moving the TCP more, within D; an R
+    that needs more than D is refused (exit 1, the warning names D); without R the turn is
+    reported as not bounded."""
     cal = Calibration(get_robot("ur3"), *(tuple(UR3[k]) for k in DELTA_KEYS))
     t, q_src, T = _nominal_wrist_path(cal.robot)
     csv = tmp_path / "w.csv"
     _write_csv(csv, t, T)
 
-    def run_with(R):
+    def run_with(R, D=0.05):
         return solve_path(csv, SolveRequest(robot="ur3", calibration=UR3_CONF, fc=FC,
-                                            start_q=tuple(q_src[0]), max_deviation=0.05,
+                                            start_q=tuple(q_src[0]), max_deviation=D,
                                             max_rotation_deviation=R))
 
     free = run_with(None)
     (rng,) = free.report["calibration"]["wrist_deviation"]["ranges"]
-    turn = rng["max_orientation"]
+    turn, dist = rng["max_orientation"], rng["max_distance"]
     assert free.exit_code == 0 and turn > 1e-5
     assert any("not bounded" in w and "--max-rotation-deviation" in w
                for w in free.report["warnings"])
@@ -273,15 +292,17 @@ def test_wrist_deviation_orientation_bound(tmp_path):
     assert held.exit_code == 0 and wd["max_rotation"] == 1.5 * turn
     assert wd["max_orientation"] == pytest.approx(turn, rel=1e-9)
     assert not any("not bounded" in w for w in held.report["warnings"])
-    refused = run_with(0.5 * turn)
+    turned = _check_window(run_with(0.5 * turn), cal, T, 0.05, 0.5 * turn)
+    assert turned["max_distance"] > dist
+    refused = run_with(0.5 * turn, D=dist)
     wd = refused.report["calibration"]["wrist_deviation"]
     assert refused.exit_code == 1 and not wd["ranges"] and len(wd["refused"]) == 1
     (w,) = [w for w in refused.report["warnings"] if "over " in w]
-    assert "over --max-rotation-deviation" in w and "--max-deviation" not in w
+    assert "over --max-deviation" in w and "--max-rotation-deviation" not in w
     out = tmp_path / "cli"
     res = CliRunner().invoke(app, [
         "solve", str(csv), "--robot", "ur3", "--fc", "500", "--calibration", str(UR3_CONF),
-        "--start-q", ",".join(repr(float(v)) for v in q_src[0]), "--max-deviation", "0.05",
+        "--start-q", ",".join(repr(float(v)) for v in q_src[0]), "--max-deviation", repr(dist),
         "--max-rotation-deviation", repr(0.5 * turn), "--urscript", "-q", "-o", str(out)])
     assert res.exit_code == 1 and not (out / "program.script").exists()
 

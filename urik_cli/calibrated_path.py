@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, replace
+from functools import partial
 
 import numpy as np
 from numpy.typing import NDArray
@@ -12,7 +13,7 @@ from numpy.typing import NDArray
 from . import calibrated as C
 from .angles import wrap_to_pi
 from .calibration import Calibration
-from .kinematics import REASON_OK, pose_components
+from .kinematics import REASON_OK, pose_components, tool_matrix
 from .kinematics import factors as nominal_factors
 from .report import runs
 from .rotations import chordal_angle
@@ -421,24 +422,47 @@ def _hermite(c0: FloatArray, d0: FloatArray, c1: FloatArray, d1: FloatArray, n: 
             + (3 * u2 - 2 * u3) * c1 + (u3 - u2) * L * d1)
 
 
-def _project5(cal: Calibration, seed: FloatArray, T06: FloatArray, n_it: int = 4) -> FloatArray:
+def _project5(cal: Calibration, seed: FloatArray, T06: FloatArray, n_it: int = 4,
+              r_tcp: FloatArray | None = None, p_goal: FloatArray | None = None,
+              lever: float = 1.0) -> FloatArray:
     """The joints nearest ``seed`` (M, 6) whose calibrated FK is nearest the flange poses T06
     (M, 4, 4) with the motion along one joint-space direction n held: Gauss-Newton in the
-    5-dimensional complement of n (normal equations of ``J B``, B an orthonormal basis of
-    n-perp), ``n_it`` iterations. n is J's weakest right-singular vector at the seed row where
-    it is weakest (the wrist crossing: the q4/q6 swing), the same for every row (the weakest
-    direction of each row's own J would swap with another one away from the crossing, and
-    the joints jump there); the pose error left is what the arm cannot do without the swing.
-    NaN where the complement loses rank (a double point)."""
+    5-dimensional complement of n (normal equations of ``W J B``, B an orthonormal basis of
+    n-perp), ``n_it`` iterations. n is the weakest right-singular vector of ``W J`` at the seed
+    row where it is weakest (the wrist crossing: the q4/q6 swing), the same for every row (the
+    weakest direction of each row's own J would swap with another one away from the crossing,
+    and the joints jump there); the pose error left is what the arm cannot do without the swing.
+
+    The error is taken at the TCP (offset ``r_tcp`` (3,) in the flange frame, goals
+    ``p_goal`` (M, 3)) when given, else at the flange; W weighs its orientation rows by
+    ``lever`` [m/rad]: a short lever puts the error the swing leaves into orientation and
+    keeps the TCP position (`_wrist_windows` chooses it). NaN where the complement loses rank
+    (a double point)."""
     q = seed.copy()
-    _, S, Vt = np.linalg.svd(C.jacobian(cal, q))
+    Tg = np.ascontiguousarray(np.moveaxis(T06[:, :3, :], 0, -1))
+    if r_tcp is not None:
+        Tg[:, 3] = p_goal.T
+
+    def frames(q):
+        Zs, Os, E = C.fk_frames(cal, q)
+        if r_tcp is not None:  # the TCP's position in place of the flange's
+            E = E.copy()
+            E[:, 3] = E[:, 3] + np.einsum("ikn,k->in", E[:, :3], r_tcp)
+        J = C._jacobian(Zs, Os, E)
+        if lever != 1.0:
+            J[:, 3:] *= lever
+        return J, E
+
+    J, _ = frames(q)
+    _, S, Vt = np.linalg.svd(J)
     n = Vt[int(np.argmin(S[:, 5])), 5]
     Bm = np.linalg.qr(np.column_stack([n, np.eye(6)]))[0][:, 1:6]  # (6, 5) orthonormal, _|_ n
-    Tg = np.ascontiguousarray(np.moveaxis(T06[:, :3, :], 0, -1))
     for _ in range(n_it):
-        Zs, Os, E = C.fk_frames(cal, q)
+        J, E = frames(q)
         e = C._errors(E, Tg)
-        JB = C._jacobian(Zs, Os, E) @ Bm  # (M, 6, 5)
+        if lever != 1.0:
+            e[:, 3:] *= lever
+        JB = J @ Bm  # (M, 6, 5)
         try:
             y = np.linalg.solve(np.einsum("nki,nkj->nij", JB, JB),
                                 np.einsum("nki,nk->ni", JB, e)[:, :, None])[..., 0]
@@ -446,6 +470,44 @@ def _project5(cal: Calibration, seed: FloatArray, T06: FloatArray, n_it: int = 4
             return np.full_like(q, np.nan)
         q += y @ Bm.T
     return q
+
+
+#: The levers [m/rad] `_trade` tries: 10**-4 .. 10**3, by bisection of the exponent.
+_LEVER_EXP = (-4.0, 3.0)
+_LEVER_BISECT = 12
+
+
+def _trade(attempt, first: tuple, D: float, R: float | None) -> tuple:
+    """Position against orientation in a calibrated wrist window. The swing the window leaves
+    out costs the TCP a deviation along the real arm's weakest direction, mostly a turn; the
+    lever (how many metres a radian counts for in `_project5`) says how it splits. ``first``
+    is the window at lever 1 (joints, max distance [m], max turn [rad]); where its distance is
+    over D, the largest lever under 1 whose distance is within D (the least turn that keeps
+    the TCP within D); where only its turn is over R, the smallest lever over 1 whose turn is
+    within R. ``attempt(lever)`` gives a window or None (not smooth). Returns the window
+    chosen, or the one nearest the bounds (the least distance, or the least turn within D)
+    for the refusal to name."""
+    qd, dp, dr = first
+    if dp > D:
+        lo, hi, fits = _LEVER_EXP[0], 0.0, (lambda g: g[1] <= D)
+    elif R is not None and dr > R:
+        lo, hi, fits = 0.0, _LEVER_EXP[1], (lambda g: g[2] <= R)
+    else:
+        return first
+    small = dp > D  # search below 1 (keep the largest lever that fits) or above it
+    end = attempt(10.0 ** (lo if small else hi))
+    if end is None or not fits(end):  # no lever fits: the nearest one for the refusal
+        return end if end is not None and (end[1] < dp if small else end[2] < dr) else first
+    best = end
+    for _ in range(_LEVER_BISECT):
+        mid = 0.5 * (lo + hi)
+        g = attempt(10.0 ** mid)
+        if g is not None and fits(g):
+            best = g
+            lo, hi = (mid, hi) if small else (lo, mid)
+        else:
+            lo, hi = (lo, mid) if small else (mid, hi)
+    return best
 
 
 def _wrist_windows(cal: Calibration, T: FloatArray, T06: FloatArray, tool, q: FloatArray,
@@ -483,6 +545,25 @@ def _wrist_windows(cal: Calibration, T: FloatArray, T06: FloatArray, tool, q: Fl
     if D is None:
         return held, WristDeviation(None, trouble=tuple(todo), max_rotation=R)
     applied, refused = [], []
+    Tt = tool_matrix(tool)
+    r_tcp = None if Tt is None else Tt[:3, 3].copy()
+
+    def attempt(a, b, seed, lever):
+        """The window [a, b] at one lever: (joints, max TCP distance, max turn), or None where
+        it is not smooth (a step or a second difference over the limits) or hits a double
+        point."""
+        qd = _project5(cal, seed, T06[a:b + 1], r_tcp=r_tcp, p_goal=T[a:b + 1, :3, 3],
+                       lever=lever)
+        if not np.isfinite(qd).all():
+            return None
+        seg = np.concatenate([q[a - 2:a], qd, q[b + 1:b + 3]])
+        d2, d2n = np.diff(seg, 2, axis=0), np.diff(q_nom[a - 2:b + 3], 2, axis=0)
+        if not (np.all(np.abs(np.diff(seg, axis=0)) <= bound)
+                and np.all((np.abs(d2) <= acc) | (np.abs(d2 - d2n) <= acc))):
+            return None
+        dp, dr = C.pose_residual(cal, qd, T[a:b + 1], tool)
+        return qd, float(dp.max()), float(dr.max())
+
     done = -1
     for r0, r1 in todo:
         if r0 <= done:
@@ -503,21 +584,15 @@ def _wrist_windows(cal: Calibration, T: FloatArray, T06: FloatArray, tool, q: Fl
             cb = q[b + 1:b + 3] - q_nom[b + 1:b + 3]  # ... and b+1, b+2 (exact rows)
             seed = q_nom[a:b + 1] + _hermite(ca[1], ca[1] - ca[0], cb[0], cb[1] - cb[0],
                                              b - a + 1)
-            qd = _project5(cal, seed, T06[a:b + 1])
-            if not np.isfinite(qd).all():  # a double point in the window
-                continue
-            seg = np.concatenate([q[a - 2:a], qd, q[b + 1:b + 3]])
-            segn = q_nom[a - 2:b + 3]
-            d2, d2n = np.diff(seg, 2, axis=0), np.diff(segn, 2, axis=0)
-            if np.all(np.abs(np.diff(seg, axis=0)) <= bound) and np.all(
-                    (np.abs(d2) <= acc) | (np.abs(d2 - d2n) <= acc)):
-                dp, dr = C.pose_residual(cal, qd, T[a:b + 1], tool)
-                best = (a, b, qd, float(dp.max()), float(dr.max()))
+            got = attempt(a, b, seed, 1.0)
+            if got is not None:
+                best = (a, b, seed, *got)
                 break
         if best is None:  # no smooth window: the continuation and the analysis handle it
             done = last[1] if last is not None else r1
             continue
-        a, b, qd, dp, dr = best
+        a, b, seed, qd, dp, dr = best
+        qd, dp, dr = _trade(partial(attempt, a, b, seed), (qd, dp, dr), D, R)
         if dp <= D and (R is None or dr <= R):
             q[a:b + 1] = qd
             held[a:b + 1] = True

@@ -290,9 +290,9 @@ def _solve_adapted(path: Path, req: SolveRequest, robot: Robot, tol: Tolerances,
             if w.max_rotation is not None and dr > w.max_rotation:
                 over.append(f"--max-rotation-deviation {w.max_rotation:g}")
             report["warnings"].append(
-                f"calibrated arm: rows {a}..{b} jump at its wrist set (not the nominal one); it "
-                f"follows them continuously only {dp:.3g} m / {dr:.3g} rad off the requested "
-                f"poses, over {' and '.join(over)}")
+                f"calibrated arm: rows {a}..{b} jump at its wrist set (not the nominal one); "
+                f"following them continuously costs the TCP {dp:.3g} m and {dr:.3g} rad there "
+                f"(less distance costs more turn), over {' and '.join(over)}")
         if w is not None and w.ranges and w.max_rotation is None:
             report["warnings"].append(
                 "calibrated arm: the wrist windows turn the TCP up to "
