@@ -227,6 +227,14 @@ def test_wrist_deviation_on_a_path_through_the_nominal_wrist_set(tmp_path, robot
     need, turn = rng["max_distance"], rng["max_orientation"]
     assert 1e-5 < need < 1e-2
     assert rng["start"] <= wd["trouble"][0]["start"] <= wd["trouble"][0]["end"] <= rng["end"]
+    at_one, least = wd["trouble"][0]["needs"]  # what the warning offers: as the windows cost
+    import jsonschema
+
+    schema = json.loads((UR3_CONF.parents[2] / "schemas" / "report.schema.json").read_text())
+    jsonschema.validate(plain.report, schema)
+    jsonschema.validate(wide.report, schema)
+    assert (at_one["max_distance"], at_one["max_orientation"]) == (need, turn)
+    assert least["max_distance"] < 1e-6 and turn < least["max_orientation"] < 0.02
     same = _check_window(run_with(1.5 * need), cal, T, 1.5 * need)
     assert same["max_distance"] == need and same["max_orientation"] == turn
     tight = _check_window(run_with(0.1 * need), cal, T, 0.1 * need)

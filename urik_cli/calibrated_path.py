@@ -373,8 +373,10 @@ class WristDeviation:
     deviation [rad]) of each window applied (position within D, orientation within
     ``max_rotation`` when one is given); ``refused``: the same for windows that needed more:
     their rows keep the exact, jumping solution and the
-    analysis reports the steps; ``trouble``: (first row, last row) of each wrist run found
-    without a D (no window is built then: the rows jump, the run says how to avoid it)."""
+    analysis reports the steps; ``trouble``: (first row, last row, *needs) of each wrist run
+    found without a D (no window is applied then: the rows jump, the run says how to avoid
+    it), needs the (distance, turn) of the window at lever 1 and at the shortest lever (the
+    least distance), empty where no smooth window was found."""
 
     max_deviation: float | None
     ranges: tuple[tuple[int, int, float, float], ...] = ()
@@ -393,7 +395,10 @@ class WristDeviation:
                 "max_orientation": max((r[3] for r in self.ranges), default=0.0),
                 "ranges": [one(r) for r in self.ranges],
                 "refused": [one(r) for r in self.refused],
-                "trouble": [{"start": a, "end": b} for a, b in self.trouble]}
+                "trouble": [{"start": a, "end": b,
+                             "needs": [{"max_distance": dp, "max_orientation": dr}
+                                       for dp, dr in needs]}
+                            for a, b, *needs in self.trouble]}
 
     def merged(self, other: WristDeviation, offset: int) -> WristDeviation:
         """This record and ``other``'s (whose rows start at row ``offset``)."""
@@ -542,9 +547,9 @@ def _wrist_windows(cal: Calibration, T: FloatArray, T06: FloatArray, tool, q: Fl
     bad[:-1] |= over
     near = np.abs(P_nom[:, 1]) < _WRIST_NEAR
     todo = [(r0, r1) for r0, r1 in runs(bad & near) if r0 >= first]
-    if D is None:
-        return held, WristDeviation(None, trouble=tuple(todo), max_rotation=R)
-    applied, refused = [], []
+    if not todo:
+        return held, WristDeviation(D, max_rotation=R)
+    applied, refused, trouble = [], [], []
     Tt = tool_matrix(tool)
     r_tcp = None if Tt is None else Tt[:3, 3].copy()
 
@@ -588,6 +593,12 @@ def _wrist_windows(cal: Calibration, T: FloatArray, T06: FloatArray, tool, q: Fl
             if got is not None:
                 best = (a, b, seed, *got)
                 break
+        if D is None:  # no window applied: what one would cost, for the warning
+            needs = () if best is None else (
+                best[4:], (attempt(best[0], best[1], best[2], 10.0 ** _LEVER_EXP[0]) or
+                           (None, *best[4:]))[1:])
+            trouble.append((r0, r1, *needs))
+            continue
         if best is None:  # no smooth window: the continuation and the analysis handle it
             done = last[1] if last is not None else r1
             continue
@@ -600,7 +611,8 @@ def _wrist_windows(cal: Calibration, T: FloatArray, T06: FloatArray, tool, q: Fl
         else:
             refused.append((a, b, dp, dr))
         done = b
-    return held, WristDeviation(D, tuple(applied), tuple(refused), max_rotation=R)
+    return held, WristDeviation(D, tuple(applied), tuple(refused), tuple(trouble),
+                                max_rotation=R)
 
 
 def refine_trajectory(cal: Calibration, T: FloatArray, traj: Trajectory, tol: Tolerances,

@@ -298,11 +298,13 @@ def _solve_adapted(path: Path, req: SolveRequest, robot: Robot, tol: Tolerances,
                 "calibrated arm: the wrist windows turn the TCP up to "
                 f"{w.summary()['max_orientation']:.3g} rad off the requested orientation, not "
                 "bounded (--max-rotation-deviation R bounds it)")
-        for a, b in w.trouble if w is not None else ():
+        for a, b, *needs in w.trouble if w is not None else ():
+            cost = "; ".join(f"D = {dp:.2g} m turns it {dr:.2g} rad" for dp, dr in needs)
             report["warnings"].append(
                 f"calibrated arm: rows {a}..{b} jump at its wrist set (not the nominal one): "
                 "--max-deviation D may let it follow the nearest poses it reaches "
-                "continuously there (its TCP within D of them)")
+                "continuously there (its TCP within D of them)"
+                + (f": {cost} (a smaller D costs more turn)" if cost else ""))
     if dev is not None:
         report["counts"]["deviated"] = len(dev.ranges) + (
             len(cpath.wrist.ranges) if cpath is not None and cpath.wrist is not None else 0)
