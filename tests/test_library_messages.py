@@ -124,6 +124,8 @@ ALLOWED = [
     ("paths/csvheader.py", "(--start-q overrides)"),
     ("paths/csvheader.py", "(--strict refuses columns"),
     ("paths/yamlpath.py", ": sampled at --fc "),
+    ("paths/roscolumns.py", "pose in it from --base"),
+    ("paths/roscolumns.py", "Base frame; give --base (the robot"),
     ("urscript.py", "consider --decimate N "),
     ("urscript.py", "or --layout rtde"),
     ("plots.py", "deviated (--max-deviation)"),

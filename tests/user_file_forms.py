@@ -350,6 +350,82 @@ def cases(model: str) -> list[Case]:
          _table(["t", "x (mm)", "y (mm)", "z (mm)", "roll [deg]", "pitch [deg]", "yaw [deg]"],
                 np.column_stack([t, rows[:, :3] * 1000, np.degrees(rpy)])), exact=False)
 
+    # --- ROS exports (geometry_msgs Pose / PoseStamped / TransformStamped) ------------------
+    step = int(round(1e9 / robot.fc))  # ns between samples
+    E = 1_765_000_000_123_456_789  # epoch stamp of the first sample [ns]
+    ns = [E + k * step for k in range(N)]
+    qros = matrix_to_quat(T[:, :3, :3])  # (x, y, z, w), as ROS orders it
+    Rz = np.diag([-1.0, -1.0, 1.0])
+    Tbl = T.copy()
+    Tbl[:, :3, :] = Rz @ T[:, :3, :]  # the same poses in ROS's base_link
+    qbl = matrix_to_quat(Tbl[:, :3, :3])
+    pose_f = [f"position.{c}" for c in "xyz"] + [f"orientation.{c}" for c in "xyzw"]
+
+    def ros_table(head, cells):
+        return "\n".join([",".join(head), *(",".join(r) for r in cells)]) + "\n"
+
+    def nums(*arrs):
+        return [[_f(v) for v in r] for r in np.column_stack(arrs)]
+
+    def stamped(pos, qq, frame, stamp_ns=None):  # ros2 / rosbags: sec, nanosec, frame_id
+        stamp_ns = ns if stamp_ns is None else stamp_ns
+        return [[str(v // 10**9), str(v % 10**9), frame, *r]
+                for v, r in zip(stamp_ns, nums(pos, qq))]
+
+    head2 = ["header.stamp.sec", "header.stamp.nanosec", "header.frame_id",
+             *(f"pose.{f}" for f in pose_f)]
+    head1 = ["%time", "field.header.seq", "field.header.stamp", "field.header.frame_id",
+             *(f"field.pose.{f}" for f in pose_f)]
+    case("rostopic echo -p PoseStamped (ns), frame base", "ros1.csv",
+         ros_table(head1, [[str(v + 3_000_000), str(k), str(v), "base", *r]
+                           for k, (v, r) in enumerate(zip(ns, nums(rows[:, :3], qros)))]),
+         exact=False)
+    case("rostopic echo -p, unstamped (stamp 0): %time", "ros1_nostamp.csv",
+         ros_table(head1, [[str(v), str(k), "0", "/base", *r]
+                           for k, (v, r) in enumerate(zip(ns, nums(rows[:, :3], qros)))]),
+         exact=False)
+    case("ros2 PoseStamped sec+nanosec, frame base_link", "ros2_bl.csv",
+         ros_table(head2, stamped(Tbl[:, :3, 3], qbl, "base_link")), exact=False)
+    case("ROS 1 flattened secs/nsecs + bagpy Time, frame /base_link", "ros1_flat.csv",
+         ros_table(["Time", "header.seq", "header.stamp.secs", "header.stamp.nsecs",
+                    "header.frame_id", *(f"pose.{f}" for f in pose_f)],
+                   [["1765000001.5", str(k), *r[:2], "/base_link", *r[3:]]
+                    for k, r in enumerate(stamped(Tbl[:, :3, 3], qbl, ""))]), exact=False)
+    case("ROS Pose position.x..orientation.w (no time)", "ros_pose.csv",
+         ros_table(pose_f, nums(rows[:, :3], qros)), ref="plain_nt.csv", exact=False)
+    pj = ["__time", "/tcp_pose/header/seq", *(f"/tcp_pose/pose/{f.replace('.', '/')}"
+                                               for f in pose_f)]
+    case("PlotJuggler __time [s], /tcp_pose/pose/position/x", "plotjuggler.csv",
+         ros_table(pj, [[f"{v // 10**9}.{v % 10**9:09d}", str(k), *r]
+                        for k, (v, r) in enumerate(zip(ns, nums(rows[:, :3], qros)))]),
+         exact=False)
+    Wt = _pose(BASES["table"]) @ T
+    tf_f = [f"transform.translation.{c}" for c in "xyz"] + [
+        f"transform.rotation.{c}" for c in "xyzw"]
+    case("TransformStamped, frame world, --base", "ros_tf.csv",
+         ros_table(["header.stamp.sec", "header.stamp.nanosec", "header.frame_id",
+                    "child_frame_id", *tf_f],
+                   [[*r[:3], "tcp", *r[3:]] for r in stamped(Wt[:, :3, 3],
+                                                              matrix_to_quat(Wt[:, :3, :3]),
+                                                              "world")]),
+         args=("--base", ",".join(map(_f, BASES["table"]))), exact=False)
+    case("PoseStamped, unknown frame_id (warned, read as Base)", "ros_frame.csv",
+         ros_table(head2, stamped(rows[:, :3], qros, "tool_station")), exact=False)
+    out.append(Case("PoseStamped base_link with --base", "ros_bl_base.csv",
+                    ros_table(head2, stamped(Tbl[:, :3, 3], qbl, "base_link")),
+                    (*base, *tl, "--base", ",".join(map(_f, BASES["table"]))),
+                    refused=("base_link", "drop --base")))
+    mixed = stamped(rows[:, :3], qros, "base")
+    mixed[N // 2][2] = "world"
+    out.append(Case("PoseStamped, frame_id changes", "ros_mixed.csv", ros_table(head2, mixed),
+                    (*base, *tl), refused=("frame_id changes", "one frame")))
+    two = [c.replace("/tcp_pose/", "/target/") for c in pj[2:]]
+    pj_rows = [[f"{v // 10**9}.{v % 10**9:09d}", "0", *r, *r]
+               for v, r in zip(ns, nums(rows[:, :3], qros))]
+    out.append(Case("PlotJuggler, two pose topics", "pj_two.csv",
+                    ros_table([*pj, *two], pj_rows), (*base, *tl),
+                    refused=("more than one ROS pose", "one topic")))
+
     # --- world-frame paths -----------------------------------------------------------------
     for mount, b in BASES.items():
         W = pose_rows(_pose(b) @ T)

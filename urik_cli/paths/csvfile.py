@@ -11,6 +11,7 @@ import io
 import math
 import re
 import warnings
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -26,7 +27,15 @@ from ..rotations import (
     rpy_to_matrix,
 )
 from .csvheader import _POSITION, ORIENTATION_COLUMNS, CsvHeader, _accepted, parse_header
-from .csvrows import _Lines, _refuse_binary, _scan_file, _slow_scan, _strip_comment, check_times
+from .csvrows import (
+    _Lines,
+    _refuse_binary,
+    _scan_file,
+    _slow_scan,
+    _strip_comment,
+    check_times,
+    text_columns,
+)
 from .directives import _directives
 from .poseliteral import _is_pose_literal, _pose_literal_lines, _refuse_script_line
 from .posepath import (
@@ -40,6 +49,7 @@ from .posepath import (
     matrix_rule,
     quat_norm_rule,
 )
+from .roscolumns import exact_times, frame_of, frame_rule
 
 #: Above this size a CSV is parsed straight from its bytes (no decoded copy of the text held).
 _BIG_CSV = 4 << 20
@@ -251,7 +261,50 @@ def parse_csv_text(text: str, source: str, *, units: str = defaults.UNITS,
                             fix="add one row per pose below the header")
     lines = _Lines(text, body_start, first, data.shape[0], numbers)
     _refuse_degrees(data, h, angles, source)
-    return _build_path(data, h, lines, source, units, angles, fc, meta, origin=origin)
+    pp = _build_path(data, h, lines, source, units, angles, fc, meta, origin=origin)
+    if h.ros is not None and h.ros.special:
+        pp = _ros_rows(pp, h, text, body_start, first, lines, source, origin is not None)
+    return pp
+
+
+def _ros_rows(pp: PosePath, h: CsvHeader, text: str, body_start: int, first: int,
+              lines: _Lines, source: str, has_base: bool) -> PosePath:
+    """A ROS table's times and frame (`roscolumns`): t from the message stamp (else the
+    receipt time), exact and from the first row; poses in ``base_link`` turned into the
+    controller's Base (Rz(pi): rows x and y negated, exactly)."""
+    ros = h.ros
+    assert ros is not None
+    cols, numbers = text_columns(text, body_start, first, h.delim, ros.special)
+    cells = dict(zip(ros.special, cols))
+    notes, warns = list(pp.notes), list(pp.warnings)
+    t, t_given = pp.t, pp.t_given
+    for src, kind in ((ros.stamp, ros.stamp_kind), (ros.receipt, ros.receipt_kind)):
+        if not src:
+            continue
+        names = [h.names[c] for c in src]
+        tt = exact_times([cells[c] for c in src], kind, numbers, source, names)
+        if src == ros.stamp and ros.receipt and len(tt) > 1 and not tt.any():
+            notes.append(f"{source}: every {'+'.join(names)} is the same (unstamped messages): "
+                         f"t from {h.names[ros.receipt[0]]}")
+            continue
+        check_times(tt, lines, source)
+        unit = {"ns": "ns", "s": "s", "sec_nsec": "s + ns"}[kind]
+        notes.append(f"{source}: t from {'+'.join(names)} [{unit}], relative to the first row")
+        t, t_given = tt, True
+        break
+    T = pp.T
+    if ros.frame is not None:
+        name = h.names[ros.frame]
+        frame = frame_of(cells[ros.frame], numbers, source, name)
+        flip, note, warn = frame_rule(frame, name, source, has_base)
+        if flip:
+            T = T.copy()
+            T[:, :2, :] = np.subtract(0.0, T[:, :2, :])  # (0 - v: no negative zeros)
+        if note:
+            notes.append(f"{source}: {note}")
+        if warn:
+            warns.append(f"{source}: {warn}")
+    return replace(pp, T=T, t=t, t_given=t_given, notes=tuple(notes), warnings=tuple(warns))
 
 
 def _build_path(data: F, h: CsvHeader, lines: _Lines, source: str, units: str, angles: str,

@@ -8,6 +8,7 @@ import re
 from dataclasses import dataclass
 
 from ..errors import PathFileError, opt
+from .roscolumns import RosColumns, ros_columns
 
 #: CSV orientation forms and their columns (exactly one form per file).
 ORIENTATION_COLUMNS: dict[str, tuple[str, ...]] = {
@@ -28,7 +29,9 @@ class CsvHeader:
     ascending (all of them when nothing is ignored); ``pos_scale`` / ``ang_scale`` / ``t_scale``:
     factors to metres / radians / seconds stated by the header (None: not stated);
     ``start_q``: file columns of recorded joints (RTDE ``actual_q_0..5``), else None;
-    ``ignored``: names of the columns urik does not use; ``notes``: what the reader inferred."""
+    ``ignored``: names of the columns urik does not use; ``notes``: what the reader inferred;
+    ``ros``: the ROS message columns (`roscolumns`: stamps and frame_id, read as text), else
+    None."""
 
     delim: str | None
     names: tuple[str, ...]
@@ -43,6 +46,7 @@ class CsvHeader:
     ignored: tuple[str, ...] = ()
     notes: tuple[str, ...] = ()
     warnings: tuple[str, ...] = ()
+    ros: RosColumns | None = None
 
 
 #: Units a header may state in brackets or parentheses: ``x (mm)``, ``rx [deg]``, ``t [s]``.
@@ -103,7 +107,20 @@ def parse_header(header: str, where: str, strict: bool = False) -> CsvHeader:
     start_q = None
     t_relative = False
     known = {"t", *_POSITION, *(n for cols in ORIENTATION_COLUMNS.values() for n in cols)}
-    if not any(n in known for n in names):
+    ros = None if any(n in known - {"t"} for n in names) else ros_columns(names, where)
+    if ros is not None:
+        if "t" in names:  # the file's own t wins: the stamps are ignored columns
+            ros = RosColumns(alias=ros.alias, frame=ros.frame, prefix=ros.prefix)
+        alias.update(ros.alias)
+        notes.append("ROS pose columns" + (f" of {ros.prefix}" if ros.prefix else "")
+                     + ": x,y,z [m] and the quaternion (x, y, z, w)")
+        if strict and ros.special:
+            shown = ", ".join(raw[c] for c in ros.special)
+            raise PathFileError(f"ROS stamp or frame columns ({shown}) are not read in strict "
+                                "mode", where=where,
+                                fix=f"read the file without {opt('strict')}, or give the "
+                                    "times as a t column [s]")
+    if not any(n in known for n in names) and ros is None:
         for field_ in _RTDE_POSE:
             cols = [f"{field_}_{k}" for k in range(6)]
             if all(c in names for c in cols):
@@ -118,13 +135,14 @@ def parse_header(header: str, where: str, strict: bool = False) -> CsvHeader:
                 break
     for field_ in _RTDE_Q:
         cols = [f"{field_}_{k}" for k in range(6)]
-        if alias and all(c in names for c in cols):
+        if alias and ros is None and all(c in names for c in cols):
             start_q = tuple(names.index(c) for c in cols)
             notes.append(f"RTDE recording: start posture from {raw[start_q[0]][:-2]}_0..5 of "
                          "the first row (--start-q overrides)")
             break
-    rtde = bool(alias)
-    if "t" not in names and "t" not in alias.values():
+    rtde = bool(alias) and ros is None
+    if "t" not in names and "t" not in alias.values() and not (ros and (ros.stamp or
+                                                                       ros.receipt)):
         for name in _TIME_NAMES:
             if name in names:  # a logger's time column: t (a clock reading: from its first)
                 alias[name] = "t"
@@ -135,7 +153,7 @@ def parse_header(header: str, where: str, strict: bool = False) -> CsvHeader:
     canon = [alias.get(n, n) for n in names]
     cunits = {alias.get(n, n): u for n, u in units.items()}
     idx, form, ignored = _column_index(canon, where, strict=strict)
-    for c in (start_q or ()):
+    for c in (*(start_q or ()), *(ros.special if ros else ())):
         ignored = [n for n in ignored if n != names[c]]
     warn: list[str] = []
     if ignored:
@@ -164,11 +182,13 @@ def parse_header(header: str, where: str, strict: bool = False) -> CsvHeader:
     blank = len(names) > 1 and names[-1] == ""
     if blank:
         notes.append("the empty last column (a delimiter at the end of each line) is ignored")
-    use = tuple(sorted(used)) if ignored or start_q or blank else tuple(range(len(names)))
+    special = bool(ros and ros.special)
+    use = (tuple(sorted(used)) if ignored or start_q or blank or special
+           else tuple(range(len(names))))
     return CsvHeader(delim=delim, names=tuple(canon), idx=idx, form=form, use=use,
                      pos_scale=pos_scale, ang_scale=ang_scale, t_scale=t_scale,
                      t_relative=t_relative, start_q=start_q, ignored=tuple(ignored),
-                     notes=tuple(notes), warnings=tuple(warn))
+                     notes=tuple(notes), warnings=tuple(warn), ros=ros)
 
 
 def _sniff(header: str) -> str | None:

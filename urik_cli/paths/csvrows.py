@@ -110,6 +110,23 @@ def _slow_scan(text: str, body_start: int, first_line: int, h: CsvHeader,
     return kept, numbers
 
 
+def text_columns(text: str, body_start: int, first_line: int, delim: str | None,
+                 cols: tuple[int, ...]) -> tuple[list[list[str]], list[int]]:
+    """The cells of columns ``cols`` of every data line (the lines `_slow_scan` keeps, whose
+    cell counts it checked), one list per column, and the file line numbers of the rows."""
+    out: list[list[str]] = [[] for _ in cols]
+    numbers: list[int] = []
+    for off, raw in enumerate(text[body_start:].split("\n")):
+        line = _strip_comment(raw.replace("\r", ""))
+        if not line:
+            continue
+        cells = _split(line, delim)
+        for k, c in enumerate(cols):
+            out[k].append(cells[c].strip())
+        numbers.append(first_line + off)
+    return out, numbers
+
+
 def _check_cells(line: str, ln: int, h: CsvHeader, source: str) -> list[str]:
     return _cells_or_raise(line, h.names, h.delim, h.use, f"{source}:{ln}")
 
