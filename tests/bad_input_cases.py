@@ -515,7 +515,7 @@ CASES: list[Case] = [
          2, ("--tool", "3 or 6 values")),
     Case("unknown-option", "`--frequency 500` (no such option)", {"p.csv": BASE},
          _solve("p.csv", "--frequency", "500"), 2, ("--frequency",)),
-    Case("missing-argument", "`urik solve` without a path file", {}, ("solve",), 2, ("paths",)),
+    Case("missing-argument", "`urik solve` without a path file", {}, ("solve",), 2, ("PATHS...",)),
     Case("unknown-command", "`urik sovle p.csv` (misspelt command)", {"p.csv": BASE},
          ("sovle", "p.csv"), 2, ("sovle",)),
     # ---- outputs

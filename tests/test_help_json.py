@@ -35,9 +35,10 @@ def run(args, capsys):
 
 
 def piped_help(cmd: str) -> str:
-    """`urik CMD -h` in a subprocess with stdout a pipe, COLUMNS=80."""
+    """`urik CMD -h` (``cmd`` "": `urik -h`) in a subprocess with stdout a pipe, COLUMNS=80."""
     env = {**os.environ, "COLUMNS": "80"}
-    p = subprocess.run([sys.executable, "-m", "urik_cli", cmd, "-h"], capture_output=True,
+    p = subprocess.run([sys.executable, "-m", "urik_cli", *([cmd] if cmd else []), "-h"],
+                       capture_output=True,
                        text=True, env=env, timeout=60)
     assert p.returncode == 0 and not p.stderr, p.stderr
     return p.stdout
@@ -72,6 +73,24 @@ def test_every_option_of_every_command_is_described_with_choices_not_types(helps
             for opt, choices in CHOICES.items():
                 if re.search(rf"(^|, ){opt}\b", name):
                     assert choices in name, f"{cmd} {name}"
+
+
+def test_arguments_read_as_their_names_without_python_types(helps):
+    """`urik CMD -h` piped at COLUMNS=80: arguments show as PATHS..., NAME, OUT_DIR (usage line
+    and Arguments section), never with typer's type (`<list[Path]>`, `<Path>`, `<str>`) nor in
+    braces; a missing argument is named the same way."""
+    for cmd, text in [*helps.items(), ("", piped_help(""))]:
+        bad = re.findall(r"<(?:list\[[^>]*\]|Path|path|str|bool|int|float|tuple[^>]*)>", text)
+        assert not bad, f"{cmd}: {bad}"
+        usage = text.split("\n\n", 1)[0]
+        assert "{" not in usage, f"{cmd}: {usage}"
+    assert re.search(r"^Usage: urik solve \[OPTIONS\] PATHS\.\.\.$", helps["solve"], re.M)
+    assert re.search(r"^  PATHS\.\.\.  Pose path files", helps["solve"], re.M)
+    assert "urik robots [OPTIONS] [NAME]" in helps["robots"]
+    assert re.search(r"^  OUT_DIR  A folder written by urik solve", helps["plot"], re.M)
+    p = subprocess.run([sys.executable, "-m", "urik_cli", "solve"], capture_output=True,
+                       text=True, env={**os.environ, "COLUMNS": "80"}, timeout=60)
+    assert p.returncode == 2 and "Missing argument 'PATHS...'" in p.stderr, p.stderr
 
 
 def test_robot_option_lists_the_builtin_robots(helps):

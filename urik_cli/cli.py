@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
+from typer.core import TyperArgument, TyperCommand
 
 from . import __version__, defaults
 from .errors import (
@@ -24,7 +25,48 @@ from .errors import (
 #: input (2).
 EXIT_INTERNAL = 3
 
-app = typer.Typer(
+class _Argument(TyperArgument):
+    """An argument as a man page shows it, ``PATHS...`` in the usage line and the help, without
+    the Python type typer >= 0.2x prints after it (``paths... <list[Path]>``) or the braces it
+    puts round a required one (``{paths}...``). These methods are that typer's display hooks;
+    older typers, which print ``PATHS...`` themselves, never call them."""
+
+    def display_type_rich(self, ctx: object) -> str | None:
+        return None
+
+    def _label(self) -> str:
+        return (self.metavar or self.name or "").upper() + ("..." if self.nargs != 1 else "")
+
+    def _rich_display_name(self) -> str:
+        return self._label()
+
+    def _usage_display_name(self) -> str:
+        return self._label() if self.required else f"[{self._label()}]"
+
+    def get_error_hint(self, ctx: object = None) -> str:  # (click passes ctx, typer 0.2x not)
+        return f"'{self._label()}'"
+
+
+class _Command(TyperCommand):
+    """A command whose arguments display as `_Argument` (typer builds them as TyperArgument and
+    has no parameter-class hook)."""
+
+    def __init__(self, *args: object, **kwargs: object) -> None:
+        super().__init__(*args, **kwargs)  # type: ignore[arg-type]
+        for p in self.params:
+            if type(p) is TyperArgument:
+                p.__class__ = _Argument
+
+
+class _Typer(typer.Typer):
+    """`typer.Typer` whose commands are `_Command` unless told otherwise."""
+
+    def command(self, *args, **kwargs):  # type: ignore[no-untyped-def]
+        kwargs.setdefault("cls", _Command)
+        return super().command(*args, **kwargs)
+
+
+app = _Typer(
     name="urik",
     help="Cartesian pose paths -> continuous joint trajectories for UR-like arms, through "
     "singularities (Boschi et al., RA-L 2026).",
