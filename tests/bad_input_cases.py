@@ -166,6 +166,29 @@ def _degrees() -> str:
     return _csv(_NAMES, d)
 
 
+def _small_degrees() -> str:
+    """BASE with hand-written tilts in degrees that stay below 2 pi (0, 0.5, ... 5)."""
+    d = _DATA.copy()
+    d[:, 4:7] = 0.0
+    d[:, 5] = np.round(np.linspace(0.0, 5.0, d.shape[0]) * 2.0) / 2.0
+    return _csv(_NAMES, d)
+
+
+def _ros(frames: list[str]) -> str:
+    """BASE as a ros2 PoseStamped export (sec, nanosec, frame_id, pose.position/orientation)."""
+    from urik_cli.rotations import matrix_to_quat, rotvec_to_matrix
+
+    q = matrix_to_quat(rotvec_to_matrix(_DATA[:, 4:7]))
+    head = ["header.stamp.sec", "header.stamp.nanosec", "header.frame_id",
+            *(f"pose.position.{c}" for c in "xyz"), *(f"pose.orientation.{c}" for c in "xyzw")]
+    rows = []
+    for k, (r, qq) in enumerate(zip(_DATA, q)):
+        ns = 1_765_000_000_000_000_000 + int(round(r[0] * 1e9))
+        rows.append([str(ns // 10**9), str(ns % 10**9), frames[0] if k < 6 else frames[-1],
+                     *(repr(float(v)) for v in [*r[1:4], *qq])])
+    return "\n".join([",".join(head), *(",".join(r) for r in rows)]) + "\n"
+
+
 def _partly_out_of_reach() -> str:
     """BASE with two separate runs of poses moved 3 m away (rows 10-14 and 30-31)."""
     d = _DATA.copy()
@@ -410,6 +433,20 @@ CASES: list[Case] = [
     Case("base-degrees-as-radians", "`--base 0.4,0,0.8,0,90,0` (degrees meant)",
          {"p.csv": BASE}, _solve("p.csv", "--base", "0.4,0,0.8,0,90,0"), 2,
          ("--base", "norm 90", "looks like degrees", "--angles deg")),
+    Case("small-degrees-as-radians", "hand-written rotations in degrees below 2 pi (0..5)",
+         {"p.csv": _small_degrees()}, _solve("p.csv"), 2,
+         ("p.csv", "columns rx,ry,rz", "whole or half number", "--angles deg", "rx [rad]")),
+    Case("base-metres-units-mm", "`--units mm --base 1.2,0.35,2.4,...` (metres meant)",
+         {"p.csv": _csv(_NAMES, np.column_stack([_DATA[:, :1], _DATA[:, 1:4] * 1000.0
+                                                 + [1200.0, 350.0, 2400.0], _DATA[:, 4:]]))},
+         _solve("p.csv", "--units", "mm", "--base", "1.2,0.35,2.4,0,0,0"), 2,
+         ("--base", "did you give metres?", "1200, 350, 2400")),
+    Case("ros-frame-changes", "a ROS PoseStamped export whose frame_id changes at row 7",
+         {"p.csv": _ros(["base", "world"])}, _solve("p.csv"), 2,
+         ("p.csv:8", "column header.frame_id", "from 'base' to 'world'")),
+    Case("ros-base-link-with-base", "a ROS export in base_link given a `--base`",
+         {"p.csv": _ros(["base_link"])}, _solve("p.csv", "--base", "0,0,0.8,0,0,0"), 2,
+         ("p.csv", "base_link", "drop --base")),
     Case("quaternion-zero", "quaternion of zero norm (row 8)", {"p.csv": _quat_csv()},
          _solve("p.csv"), 2, ("p.csv:9", "qx,qy,qz,qw", "norm 0", "unit quaternion")),
     # ---- positions and times

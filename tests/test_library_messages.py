@@ -125,6 +125,8 @@ ALLOWED = [
     ("paths/csvheader.py", "(--strict refuses columns"),
     ("paths/yamlpath.py", ": sampled at --fc "),
     ("paths/roscolumns.py", "pose in it from --base"),
+    ("paths/posepath.py", "--base puts the robot "),
+    ("paths/posepath.py", "(read in --units "),
     ("paths/roscolumns.py", "Base frame; give --base (the robot"),
     ("urscript.py", "consider --decimate N "),
     ("urscript.py", "or --layout rtde"),

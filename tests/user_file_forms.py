@@ -293,6 +293,13 @@ def cases(model: str) -> list[Case]:
          _table(["t", "x", "y", "z", "rx", "ry", "rz"],
                 np.column_stack([t, rows[:, :3], np.degrees(rows[:, 3:])])),
          refused=("look like degrees", "--angles deg"))
+    tilt = np.zeros((N, 3))
+    tilt[:, 1] = np.round(np.linspace(0.0, 5.0, N) * 2.0) / 2.0  # 0 .. 5 deg, by 0.5
+    case("rx..rz hand-written degrees below 2 pi, no unit", "deg_small.csv",
+         _table(hdr := ["t", "x", "y", "z", "rx", "ry", "rz"], np.column_stack([t, rows[:, :3],
+                                                                              tilt])),
+         refused=("whole or half number", "--angles deg"))
+
     def short(v):  # as a hand-written list prints them: .1234, -.5 (the same numbers)
         txt = _f(v)
         return txt.replace("0.", ".", 1) if txt.startswith(("0.", "-0.")) else txt
@@ -437,6 +444,12 @@ def cases(model: str) -> list[Case]:
         case(f"world frame, {mount} mount, mm/deg", f"world_{mount}_mm.csv", _table(hdr, Wmm),
              args=("--base", "p[" + ", ".join(map(_f, bmm)) + "]", "--units", "mm",
                    "--angles", "deg", *_mmdeg_tool(tool)[4:]), exact=False)
+        if mount != "table":  # (the table's path is within reach either way: warned, below)
+            case(f"world frame, {mount} mount, mm file, --base in metres", f"world_{mount}_bm.csv",
+                 _table(hdr, Wmm), args=("--base", ",".join(map(_f, [*b[:3], *bmm[3:]])),
+                                         "--units", "mm", "--angles", "deg",
+                                         *_mmdeg_tool(tool)[4:]),
+                 refused=("--base is read in --units (mm): did you give metres?",))
     Bw = _pose(BASES["wall"]) @ T
     qw = matrix_to_quat(Bw[:, :3, :3])
     case("world frame, wall mount, quaternion qw,qx,qy,qz", "world_quat.csv",

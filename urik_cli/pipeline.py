@@ -15,7 +15,15 @@ from . import defaults
 from .errors import InputError, OptionError, opt
 from .kinematics import tool_matrix
 from .outputs import OutputSet
-from .paths import PosePath, check_pose_option, check_recorded_pose, load_path
+from .paths import (
+    BASE_TINY,
+    PosePath,
+    check_base_units,
+    check_pose_option,
+    check_recorded_pose,
+    load_path,
+    reach_bound,
+)
 from .report import (
     Analysis,
     analyse,
@@ -159,6 +167,10 @@ def solve_path(path: str | Path, req: SolveRequest,
     opts = SolveOptions(tol=tol, strategy=req.strategy, select=req.select, history=req.history,
                         start_indices=start_indices, start_q=start_q, start_source=start_src)
     T, t = pp.T, pp.t
+    base_warning = check_base_units(T, req.base, req.units, reach_bound(robot, tool))
+    if base_warning:
+        pp = replace(pp, warnings=(*pp.warnings, base_warning))
+        notes.append(base_warning)
     B = None if req.base is None else tool_matrix(np.asarray(req.base, dtype=float))
     if req.calibration is None:  # (a calibrated arm's controller FK is not the nominal one)
         note, warn = check_recorded_pose(pp, robot, tool, B)
@@ -358,10 +370,13 @@ def check_start(robot: Robot, start_indices: tuple[int, ...] | None,
 
 def _check_all_unreachable(path: Path, traj: Trajectory, req: SolveRequest) -> None:
     if traj.reason.size and np.all(traj.reason != 0):
+        tiny = (req.base is not None and req.units == "mm"
+                and float(np.max(np.abs(req.base[:3]))) < BASE_TINY)
         raise InputError("no pose of the path is within the robot's reach", where=str(path),
                          fix=f"check the robot model ({opt('robot')}), the tool offset "
                              f"({opt('tool')}) and the position units ({opt('units')} mm for "
-                             "millimetres)")
+                             "millimetres)" + (f"; {opt('base')} is read in {opt('units')} "
+                                               "(mm): did you give metres?" if tiny else ""))
 
 
 def default_out_dir(path: Path) -> Path:

@@ -14,14 +14,17 @@ from .csvrows import check_times, parse_cells
 from .load import load_path
 from .poseliteral import parse_pose_literal
 from .posepath import (
+    BASE_TINY,
     FAR_LIMIT,
     MAX_ROTVEC,
     ORTHO_FIX,
     ORTHO_REFUSE,
     PosePath,
+    check_base_units,
     check_pose_option,
     check_recorded_pose,
     pose_rows,
+    reach_bound,
 )
 from .yamlpath import read_yaml_path
 
@@ -39,9 +42,12 @@ __all__ = [
     "CsvHeader",
     "pose_rows",
     "check_pose_option",
+    "check_base_units",
+    "reach_bound",
     "check_recorded_pose",
     "ORIENTATION_COLUMNS",
     "FAR_LIMIT",
+    "BASE_TINY",
     "MAX_ROTVEC",
     "ORTHO_REFUSE",
     "ORTHO_FIX",

@@ -45,6 +45,7 @@ from .posepath import (
     ORTHO_REFUSE,
     F,
     PosePath,
+    _refuse_base_metres,
     _refuse_mm,
     matrix_rule,
     quat_norm_rule,
@@ -391,6 +392,13 @@ def _build_path(data: F, h: CsvHeader, lines: _Lines, source: str, units: str, a
     with np.errstate(over="ignore"):  # a coordinate like 1e200: its norm is inf, refused below
         nearest = min((float(np.min(np.linalg.norm(positions(a, b) - o, axis=1)))
                        for a, b in blocks), default=0.0)
+    if nearest > FAR_LIMIT and units == "mm" and h.pos_scale is None and origin is not None:
+        with np.errstate(over="ignore"):  # (the base given in metres, read as mm?)
+            near_m = min(float(np.min(np.linalg.norm(positions(a, b) - 1000.0 * o, axis=1)))
+                         for a, b in blocks)
+        if near_m <= FAR_LIMIT:
+            _refuse_base_metres(o, f"every pose is farther than {FAR_LIMIT:g} m from it, "
+                                   f"nearest {nearest:.4g} m")
     _refuse_mm(nearest, far_where or source, f"{opt('units')} mm")
     conv = rotvec_to_matrix if form == "rotvec" else rpy_to_matrix
     T = np.empty((N, 4, 4))
@@ -422,14 +430,42 @@ def _refuse_degrees(data: F, h: CsvHeader, angles: str, source: str) -> None:
         with np.errstate(over="ignore", invalid="ignore"):
             o = data[a:a + _POSE_BLOCK, ocols]
             shortest = min(shortest, float(np.min(np.sqrt(np.sum(o * o, axis=1)))))
+    cols = ",".join(ORIENTATION_COLUMNS[form])
+    what = "rotation vector" if form == "rotvec" else "roll-pitch-yaw vector"
+    c0 = ORIENTATION_COLUMNS[form][0]
     if 2.0 * math.pi < shortest <= MAX_ROTVEC:  # (beyond: `_build_path` names the row)
-        cols = ",".join(ORIENTATION_COLUMNS[form])
-        what = "rotation vector" if form == "rotvec" else "roll-pitch-yaw vector"
         raise PathFileError(
             f"every {what} is longer than 2 pi rad (shortest {shortest:.4g}): these look like "
             "degrees", where=f"{source}, columns {cols}",
-            fix=f"use {opt('angles')} deg, or name the columns with their unit "
-                f"({ORIENTATION_COLUMNS[form][0]} [deg])")
+            fix=f"use {opt('angles')} deg, or name the columns with their unit ({c0} [deg])")
+    largest = None if h.ang_scale is not None else _round_angles(data[:, ocols])
+    if largest is not None:  # (a unit in the header says what they are)
+        raise PathFileError(
+            f"every {what} entry is a whole or half number (largest {largest:g}), as hand-written "
+            "degrees are and measured or computed radians are not: these look like degrees",
+            where=f"{source}, columns {cols}",
+            fix=f"use {opt('angles')} deg, or name the columns with their unit ({c0} [deg]; "
+                f"{c0} [rad] if they are radians)")
+
+
+#: `_round_angles`: the largest |entry| from which whole/half numbers look like degrees [rad].
+ROUND_ANGLE_MIN = 1.0
+
+
+def _round_angles(o: F) -> float | None:
+    """The largest |entry| of orientation columns ``o`` (N, 3) read as radians, when every entry
+    is a multiple of 0.5 and some is at least `ROUND_ANGLE_MIN`, on two rows or more; else None.
+    Degrees as people write them (0, 2.5, -5, 90) are such numbers; radians are not, unless
+    written by hand without pi (a pendant, a recorder or a program writes ~16 digits, and a
+    hand-written radian is 1.57 or 3.1416). This catches degrees that stay below 2 pi, which the
+    2 pi rule cannot."""
+    if o.shape[0] < 2:
+        return None
+    a = np.abs(o)
+    largest = float(np.max(a)) if a.size else 0.0
+    if not (ROUND_ANGLE_MIN <= largest <= MAX_ROTVEC):
+        return None
+    return largest if bool(np.all(2.0 * a == np.round(2.0 * a))) else None
 
 
 def pose_of_cells(vals: list[float], idx: dict[str, int], form: str, units: str,

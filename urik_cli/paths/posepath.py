@@ -151,6 +151,54 @@ def check_recorded_pose(pp: PosePath, robot, tool: F | None, base: F | None = No
             "(tool and model match)"), False
 
 
+def reach_bound(robot, tool: F | None = None) -> float:
+    """An upper bound [m] of the TCP's distance from the base origin: the chain's offsets
+    d1, a2, a3, d4, d5, d6 and the tool's added up (triangle inequality)."""
+    links = abs(robot.d1) + abs(robot.a2) + abs(robot.a3) + abs(robot.d4) + abs(robot.d5) + \
+        abs(robot.d6)
+    return links + (0.0 if tool is None else float(np.linalg.norm(np.asarray(tool)[:3, 3])))
+
+
+#: A --base position whose every coordinate is below this [m] while --units is mm (< 10 mm from
+#: the path's origin) is warned about when the path also lies within reach of it read as metres.
+BASE_TINY = 0.01
+
+
+def check_base_units(T: F, base: tuple[float, ...] | None, units: str, reach: float) -> str:
+    """With ``units`` mm, ``base`` (the robot base in the path's frame, read in mm and given here
+    in metres) given in metres? ``T`` (N, 4, 4): the path in its frame [m]. Refused when the path
+    is out of reach of the base (a pose farther than ``reach`` [m]: the run cannot succeed) but
+    within reach of it read as metres; that only turns a failing run into one refused with the
+    fix. Returns a warning when the base is within `BASE_TINY` of the origin and the path is
+    within reach either way (both readings are possible), else ""."""
+    if base is None or units != "mm" or T.shape[0] == 0:
+        return ""
+    p = T[:, :3, 3]
+    b = np.asarray(base[:3], dtype=float)
+    far = float(np.max(np.linalg.norm(p - b, axis=1)))
+    far_m = float(np.max(np.linalg.norm(p - 1000.0 * b, axis=1)))
+    if far_m > reach or not b.any():
+        return ""
+    if far > reach:
+        _refuse_base_metres(b, f"a pose is {far:.3g} m from it, farther than the arm reaches "
+                               f"({reach:.3g} m at most)")
+    if float(np.max(np.abs(b))) < BASE_TINY:
+        shown = ", ".join(f"{v:g}" for v in b * 1000.0)
+        return (f"--base puts the robot {shown} mm from the path's origin (read in --units "
+                "mm): did you give metres?")
+    return ""
+
+
+def _refuse_base_metres(b: F, why: str) -> None:
+    shown = ", ".join(f"{v:g}" for v in b * 1000.0)
+    raise OptionError(f"the path is out of reach of the base as {opt('base')} gives it "
+                      f"({shown} mm: {why}), and within reach were it metres",
+                      where=opt("base"),
+                      fix=f"{opt('base')} is read in {opt('units')} (mm): did you give metres? "
+                          f"give it in millimetres ({', '.join(f'{v:g}' for v in b * 1e6)}, "
+                          "then the rotation)")
+
+
 def check_pose_option(vals: tuple[float, ...] | None, field: str) -> None:
     """Refuse a pose option (``base``, ``tool``: x,y,z[,rx,ry,rz] in m, rad) whose rotation
     vector is longer than 2 pi: no rotation needs that, these are degrees read as radians."""
