@@ -125,6 +125,8 @@ ALLOWED = [
     ("paths/csvheader.py", "(--strict refuses columns"),
     ("paths/yamlpath.py", ": sampled at --fc "),
     ("paths/roscolumns.py", "pose in it from --base"),
+    ("report/analysis.py", "solve with --retime to resample"),
+    ("report/analysis.py", ", or with --fc "),
     ("paths/posepath.py", "--base puts the robot "),
     ("paths/posepath.py", "(read in --units "),
     ("paths/roscolumns.py", "Base frame; give --base (the robot"),

@@ -235,7 +235,9 @@ def solve_summary(console: Console, run, out: Path) -> None:
     rep = run.report
     ev = [e for e in rep["events"] if e["kind"] not in ("singular_leave",)]
     if ev:
-        t = _table(f"Events ({len(rep['events'])} in all)")
+        hidden = len(rep["events"]) - len(ev)
+        t = _table(f"Events ({len(rep['events'])} in all" + (
+            f"; {hidden} singular_leave in report.json only)" if hidden else ")"))
         for c in ("step", "t [s]", "kind", "detail"):
             _col(t, c, right=c in ("step", "t [s]"))
         shown = ev[:40]
@@ -333,12 +335,29 @@ def stream_json(st, output: Path, error, flags=None) -> None:
 
 
 def batch_summary(console: Console, rows: list) -> None:
+    """The batch table, or, when its longest words (paths) do not fit the width, one entry per
+    file: ``FILE: exit C, N poses -> OUT`` and its problems below, wrapped and indented."""
     t = _table("Batch summary")
     for c in ("file", "exit", "poses", "output", "problems"):
         _col(t, c, right=c in ("exit", "poses"))
     for f, code, n, out, probs, _ in rows:
         t.add_row(escape(f), str(code), str(n), escape(str(out)), escape("; ".join(probs)))
-    _show(console, t)
+    _fit(t)
+    if sum(c.min_width or 1 for c in t.columns) + len(t.columns) - 1 <= max(console.width - 1,
+                                                                          40):
+        _show(console, t)
+        return
+    import textwrap
+
+    console.print("Batch summary")
+    width = max(console.width, 40)
+    for f, code, n, out, probs, _ in rows:
+        for text, first in ((f"{f}: exit {code}, {n} poses -> {out}", ""),
+                            ("; ".join(probs), "    ")):
+            for line in textwrap.wrap(text, width=width, initial_indent=first,
+                                      subsequent_indent="    ", break_long_words=False,
+                                      break_on_hyphens=False):
+                console.print(escape(line))
 
 
 def compare_table(console: Console, result: dict, as_json: bool) -> None:

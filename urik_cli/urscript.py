@@ -240,6 +240,11 @@ def check_safe(jf: JointFile, robot: Robot, fc: float, margin: float) -> None:
     For a decimated trajectory pass ``fc / N``: the bound then scales with N.
     """
     fix_solve = "re-solve the path (urik solve) and export that output"
+    # a clean re-solve of the same path fails the same way: say what to change
+    fix_unsafe = ("only a trajectory solved without violations is exported: change the path "
+                  "where report.json's events say (or let urik bend it, "
+                  f"{opt('max_deviation')}, or slow it, {opt('retime')}), then solve and "
+                  "export again")
     rep = jf.report
     if rep is not None:
         where = str(jf.path.parent / "report.json")
@@ -261,19 +266,21 @@ def check_safe(jf: JointFile, robot: Robot, fc: float, margin: float) -> None:
         if rfc is not None and abs(rfc - fc) > _FC_REL_TOL * fc:
             raise SafetyError(f"the report was solved at fc = {rfc!r} Hz, not {fc!r} Hz",
                               where=f"{jf.path.parent / 'report.json'}: fc",
-                              fix="export with the fc the path was solved at")
+                              fix=f"drop {opt('fc')} (the export takes the report's {rfc:g} Hz), "
+                                  f"or solve the path again with {opt('fc')} {fc:g} if that is "
+                                  "the rate it is sampled at")
         unr = rep.get("unreachable") or []
         if unr:
             first = unr[0] if isinstance(unr[0], dict) else {}
             raise SafetyError(
                 f"the report lists {len(unr)} unreachable stretch(es), first steps "
                 f"{first.get('start')}..{first.get('end')} ({first.get('reason', '?')})",
-                where=f"{jf.path.parent / 'report.json'}: unreachable", fix=fix_solve)
+                where=f"{jf.path.parent / 'report.json'}: unreachable", fix=fix_unsafe)
         if rep.get("ok") is False:
             kinds = sorted({str(e.get("kind")) for e in rep.get("events", [])
                             if isinstance(e, dict)})
             raise SafetyError(f"the report says ok = false (events: {', '.join(kinds) or '-'})",
-                              where=f"{jf.path.parent / 'report.json'}: ok", fix=fix_solve)
+                              where=f"{jf.path.parent / 'report.json'}: ok", fix=fix_unsafe)
     q = jf.q
     names = [f"q{h + 1}" for h in range(6)]
     # Each check: (first row, message) so that the earliest offending row is the one named.

@@ -249,9 +249,12 @@ def analyse(robot: Robot, T_req: NDArray[np.float64], t: NDArray[np.float64], tr
             med = float(np.median(dts))
             if abs(med * fc - 1.0) > 0.01:
                 warnings.append(
-                    f"samples are {med:.6g} s apart but f_c = {fc:g} Hz: a servoj stream runs one "
-                    f"sample per {1 / fc:.6g} s, i.e. {1 / (med * fc):.3g}x the requested speed; "
-                    "speeds here are judged at f_c")
+                    f"samples are {med:.6g} s apart but f_c = {fc:g} Hz: a servoj stream plays "
+                    f"one sample per {1 / fc:.6g} s, so the robot would move at "
+                    f"{med * fc:.3g}x the requested speed (speeds here are judged at f_c); "
+                    "solve with --retime to resample the path at f_c (never faster than its "
+                    "times)" + (f", or with --fc {1 / med:.6g}, the rate it is sampled at"
+                                if round(1 / med, 6) >= 125.0 else ""))
     else:
         max_step = np.zeros(6)
         worst = {"step": 0, "joint": "q1", "value": 0.0, "limit": float(bound[0])}
