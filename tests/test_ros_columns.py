@@ -138,7 +138,7 @@ def test_strict_refuses_the_stamp_columns_and_plain_pose_stays_strict_clean():
     """--strict (and the online stream, which reads headers strictly) does not read ROS stamps:
     refused, never silently spaced at 1/f_c; a plain Pose header passes."""
     head = "header.stamp.sec,header.stamp.nanosec," + ",".join(f"pose.{f}" for f in POSE)
-    with pytest.raises(PathFileError, match="not read in strict mode"):
+    with pytest.raises(PathFileError, match="not read by a strict header"):
         parse_header(head, "f.csv:1", strict=True)
     h = parse_header(",".join(POSE), "f.csv:1", strict=True)
     assert h.form == "quat" and h.ros is not None and not h.ros.special

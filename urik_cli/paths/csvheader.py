@@ -116,10 +116,12 @@ def parse_header(header: str, where: str, strict: bool = False) -> CsvHeader:
                      + ": x,y,z [m] and the quaternion (x, y, z, w)")
         if strict and ros.special:
             shown = ", ".join(raw[c] for c in ros.special)
-            raise PathFileError(f"ROS stamp or frame columns ({shown}) are not read in strict "
-                                "mode", where=where,
-                                fix=f"read the file without {opt('strict')}, or give the "
-                                    "times as a t column [s]")
+            raise PathFileError(f"ROS stamp or frame columns ({shown}) are not read by a "
+                                f"strict header (the online stream, {opt('strict')})",
+                                where=where,
+                                fix="give the times as one t column [s] and the poses in the "
+                                    f"robot's Base frame, or solve the file without "
+                                    f"{opt('strict')}")
     if not any(n in known for n in names) and ros is None:
         for field_ in _RTDE_POSE:
             cols = [f"{field_}_{k}" for k in range(6)]
