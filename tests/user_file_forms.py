@@ -326,6 +326,9 @@ def cases(model: str) -> list[Case]:
     case("RTDE recording standing still before and after", "rec_rest.csv",
          rtde_text(nr, np.column_stack([tr, rest, np.full(rest.shape[0], 7.0)]), " "),
          ref="plain_rest.csv")
+    case("pandas .to_csv() with its row index (unnamed first column)", "pandas.csv",
+         _table(["", "t", "x", "y", "z", "rx", "ry", "rz"],
+                np.column_stack([np.arange(N), t, rows])))
     perm = [0, 4, 1, 6, 2, 5, 3]
     hdr = ["t", "x", "y", "z", "rx", "ry", "rz"]
     case("columns reordered", "order.csv",
@@ -416,6 +419,11 @@ def cases(model: str) -> list[Case]:
                                                               matrix_to_quat(Wt[:, :3, :3]),
                                                               "world")]),
          args=("--base", ",".join(map(_f, BASES["table"]))), exact=False)
+    case("rosbags dataframe .to_csv(): unnamed index column, PoseStamped", "ros_pd.csv",
+         ros_table(["", *head2], [[f"2025-12-06 05:46:{40 + k * step / 1e9:012.9f}", *r]
+                                  for k, r in enumerate(stamped(Tbl[:, :3, 3], qbl,
+                                                                "base_link"))]),
+         exact=False)
     case("PoseStamped, unknown frame_id (warned, read as Base)", "ros_frame.csv",
          ros_table(head2, stamped(rows[:, :3], qros, "tool_station")), exact=False)
     out.append(Case("PoseStamped base_link with --base", "ros_bl_base.csv",

@@ -61,6 +61,8 @@ _SUFFIX_RE = re.compile(r"^(?P<name>t|x|y|z|rx|ry|rz|roll|pitch|yaw)_(?P<unit>[a
 #: UR's RTDE recorders (record.py, ur_rtde): a field per index, e.g. actual_TCP_pose_0..5.
 _RTDE_POSE = ("actual_tcp_pose", "target_tcp_pose")
 _RTDE_Q = ("actual_q", "target_q")
+#: The name given to an unnamed first header column (pandas' row index), which is ignored.
+_INDEX = "(row index)"
 #: Time columns as loggers name them, read as t when there is no t column.
 _TIME_NAMES = ("time", "timestamp")
 
@@ -99,6 +101,9 @@ def parse_header(header: str, where: str, strict: bool = False) -> CsvHeader:
     raw = [c.strip().strip('"').strip() for c in header.split(delim)]
     split = [_split_unit(c, where) for c in raw]
     names = [n.lower() for n, _ in split]
+    index = len(names) > 2 and names[0] == "" and all(names[1:-1])
+    if index:  # pandas' to_csv writes its row index as an unnamed first column
+        names[0] = raw[0] = _INDEX
     units = {}
     for n, (_, u) in zip(names, split):
         units[n] = u.lower() if u is not None and u != "°" else u
@@ -155,8 +160,10 @@ def parse_header(header: str, where: str, strict: bool = False) -> CsvHeader:
     canon = [alias.get(n, n) for n in names]
     cunits = {alias.get(n, n): u for n, u in units.items()}
     idx, form, ignored = _column_index(canon, where, strict=strict)
-    for c in (*(start_q or ()), *(ros.special if ros else ())):
+    for c in (*(start_q or ()), *(ros.special if ros else ()), *((0,) if index else ())):
         ignored = [n for n in ignored if n != names[c]]
+    if index:
+        notes.append("the unnamed first column (a row index, as pandas writes it) is ignored")
     warn: list[str] = []
     if ignored:
         shown = ", ".join(ignored[:8]) + (f" and {len(ignored) - 8} more" if len(ignored) > 8
@@ -185,7 +192,7 @@ def parse_header(header: str, where: str, strict: bool = False) -> CsvHeader:
     if blank:
         notes.append("the empty last column (a delimiter at the end of each line) is ignored")
     special = bool(ros and ros.special)
-    use = (tuple(sorted(used)) if ignored or start_q or blank or special
+    use = (tuple(sorted(used)) if ignored or start_q or blank or special or index
            else tuple(range(len(names))))
     return CsvHeader(delim=delim, names=tuple(canon), idx=idx, form=form, use=use,
                      pos_scale=pos_scale, ang_scale=ang_scale, t_scale=t_scale,
