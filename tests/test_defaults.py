@@ -43,8 +43,9 @@ def test_library_defaults_come_from_defaults(obj, name: str, want) -> None:
 #: command -> {option parameter: default}
 CLI = {
     "fk": {"robot": defaults.ROBOT, "units": defaults.UNITS, "angles": defaults.ANGLES},
-    "ik": {"robot": defaults.ROBOT, "fc": defaults.FC},
-    "epsilon": {"robot": defaults.ROBOT, "fc": defaults.FC},
+    # fc None: the robot's servo rate (`robots.Robot.fc`, FC or FC_CB3)
+    "ik": {"robot": defaults.ROBOT, "fc": None},
+    "epsilon": {"robot": defaults.ROBOT, "fc": None},
     "solve": {"strategy": defaults.STRATEGY, "select": defaults.SELECT,
               "history": defaults.HISTORY, "units": defaults.UNITS},
     "export_urscript": {"lookahead": defaults.LOOKAHEAD, "gain": defaults.GAIN,
@@ -68,3 +69,21 @@ def test_builtin_robots_take_the_controller_rate() -> None:
         assert r.fc == want, name
     assert set(defaults.CB3_ROBOTS) <= set(robots.BUILTIN)
     assert robots.get_robot(defaults.ROBOT).name == defaults.ROBOT
+
+
+@pytest.mark.parametrize(("robot", "fc"), [("ur5", defaults.FC_CB3), ("ur5e", defaults.FC)])
+def test_epsilon_and_ik_default_to_the_robots_servo_rate(capsys, robot, fc) -> None:
+    """`urik epsilon/ik -r ur5` judge at the CB3's 125 Hz, as solve does (not 500 Hz)."""
+    import json
+
+    docs = []
+    for args in (["epsilon"], ["ik", "--pose", "0.3,-0.2,0.4,3.1416,0,0"]):
+        with pytest.raises(SystemExit) as e:
+            cli.main([*args, "-r", robot, "--json"])
+        assert e.value.code == 0
+        docs.append(json.loads(capsys.readouterr().out))
+    assert docs[0]["fc"] == fc
+    assert docs[1]["eps"] == docs[0]["eps"]
+    with pytest.raises(SystemExit):
+        cli.main(["epsilon", "-r", robot, "--fc", str(fc), "--json"])
+    assert json.loads(capsys.readouterr().out) == docs[0]

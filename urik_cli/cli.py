@@ -311,8 +311,10 @@ def ik(
     robot: RobotOpt = defaults.ROBOT,
     robot_file: RobotFileOpt = None,
     tool: ToolOpt = None,
-    fc: Annotated[float, typer.Option("--fc", metavar="<Hz>",
-                                      help="Control rate f_c for eps (eq. 17).")] = defaults.FC,
+    fc: Annotated[float | None, typer.Option("--fc", metavar="<Hz>",
+                                             help="Control rate f_c for eps (eq. 17) (default: "
+                                             "the robot's servo rate, 125 Hz on CB3, 500 Hz "
+                                             "on e-Series and later).")] = None,
     units: Annotated[str, typer.Option(metavar=UNITS,
                                        help="Length unit of --pose and --tool.")] = defaults.UNITS,
     angles: Annotated[str, typer.Option(metavar=ANGLES,
@@ -342,6 +344,7 @@ def ik(
     T[:3, :3] = rotvec_to_matrix(np.array(p[3:]))
     T[:3, 3] = p[:3]
     Tt = tool_matrix(_tool(tool, units, angles))
+    fc = r.fc if fc is None else fc
     tol = epsilon(r, fc)
     cal = _calibration(calibration, r)
     if cal is not None:
@@ -363,7 +366,7 @@ def ik(
 # ---------------------------------------------------------------- epsilon
 @app.command(short_help="Switching tolerances eps1..eps3 (eq. 17) at a control rate.")
 def epsilon(
-    fc: Annotated[float, typer.Option("--fc", metavar="<Hz>", help="Control rate f_c.")] = defaults.FC,
+    fc: Annotated[float | None, typer.Option("--fc", metavar="<Hz>", help="Control rate f_c (default: the robot's servo rate, 125 Hz on CB3, 500 Hz on e-Series and later).")] = None,
     robot: RobotOpt = defaults.ROBOT,
     robot_file: RobotFileOpt = None,
     qdot_max: Annotated[str | None, typer.Option(
@@ -377,7 +380,7 @@ def epsilon(
     from .tolerances import factor_gradient_bounds
 
     r = _robot(robot, robot_file)
-    tol = eps_(r, fc, _floats(qdot_max, "--qdot-max", (1, 6), "3.1416", bound=math.inf))
+    tol = eps_(r, r.fc if fc is None else fc, _floats(qdot_max, "--qdot-max", (1, 6), "3.1416", bound=math.inf))
     render.epsilon_result(r, tol, factor_gradient_bounds(r), as_json)
 
 
