@@ -160,3 +160,19 @@ def test_a_constant_stamp_without_receipt_time_is_refused(tmp_path):
     with pytest.raises(PathFileError, match="duplicate time"):
         load_path(_stamped(tmp_path, "a.csv", ns=ns))
     assert math.isfinite(E / 1e9) and os.environ["COLUMNS"] == "80"
+
+
+def test_odometry_columns_pose_pose_with_covariance(tmp_path):
+    """nav_msgs/Odometry (and PoseWithCovarianceStamped) flattened: header at the root, the pose
+    under pose.pose, covariance and twist columns ignored (one warning); stamps and frame read."""
+    head = ["header.stamp.sec", "header.stamp.nanosec", "header.frame_id", "child_frame_id",
+            *(f"pose.pose.{f}" for f in POSE), "pose.covariance", "twist.twist.linear.x"]
+    rows = [[str((E + 2_000_000 * k) // 10**9), str((E + 2_000_000 * k) % 10**9), "base",
+             "tool0", *map(repr, map(float, r)), '"[0.0, 0.0]"', "0.0"]
+            for k, r in enumerate(_poses())]
+    pp = load_path(_write(tmp_path, "odom.csv", head, rows))
+    np.testing.assert_array_equal(pp.t, np.arange(N) / FC)
+    base = load_path(_stamped(tmp_path, "base.csv", "base"))
+    np.testing.assert_array_equal(pp.T, base.T)
+    (w,) = pp.warnings
+    assert "child_frame_id, pose.covariance, twist.twist.linear.x" in w

@@ -94,9 +94,9 @@ def ros_columns(names: list[str], where: str) -> RosColumns | None:
     prefix, g = next(iter(full.items()))
     alias = {col: key for key, col in g.items()}
     slash = any("/" in col for col in g.values())
-    # the message's header: the pose prefix without its last token (pose, transform), or the
-    # prefix itself (a plain Pose has none)
-    heads = {prefix[:-1] + ("header",), prefix + ("header",)}
+    # the message's header: beside the pose at any depth of its prefix (PoseStamped's
+    # header.stamp, Odometry's header beside pose.pose, /topic/header beside /topic/pose)
+    heads = {prefix[:k] + ("header",) for k in range(len(prefix) + 1)}
     stamp: tuple[int, ...] = ()
     kind = ""
     frame = None
