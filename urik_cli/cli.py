@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
+from typer.core import TyperArgument, TyperCommand
 
 from . import __version__, defaults
 from .errors import (
@@ -24,7 +25,48 @@ from .errors import (
 #: input (2).
 EXIT_INTERNAL = 3
 
-app = typer.Typer(
+class _Argument(TyperArgument):
+    """An argument as a man page shows it, ``PATHS...`` in the usage line and the help, without
+    the Python type typer >= 0.2x prints after it (``paths... <list[Path]>``) or the braces it
+    puts round a required one (``{paths}...``). These methods are that typer's display hooks;
+    older typers, which print ``PATHS...`` themselves, never call them."""
+
+    def display_type_rich(self, ctx: object) -> str | None:
+        return None
+
+    def _label(self) -> str:
+        return (self.metavar or self.name or "").upper() + ("..." if self.nargs != 1 else "")
+
+    def _rich_display_name(self) -> str:
+        return self._label()
+
+    def _usage_display_name(self) -> str:
+        return self._label() if self.required else f"[{self._label()}]"
+
+    def get_error_hint(self, ctx: object = None) -> str:  # (click passes ctx, typer 0.2x not)
+        return f"'{self._label()}'"
+
+
+class _Command(TyperCommand):
+    """A command whose arguments display as `_Argument` (typer builds them as TyperArgument and
+    has no parameter-class hook)."""
+
+    def __init__(self, *args: object, **kwargs: object) -> None:
+        super().__init__(*args, **kwargs)  # type: ignore[arg-type]
+        for p in self.params:
+            if type(p) is TyperArgument:
+                p.__class__ = _Argument
+
+
+class _Typer(typer.Typer):
+    """`typer.Typer` whose commands are `_Command` unless told otherwise."""
+
+    def command(self, *args, **kwargs):  # type: ignore[no-untyped-def]
+        kwargs.setdefault("cls", _Command)
+        return super().command(*args, **kwargs)
+
+
+app = _Typer(
     name="urik",
     help="Cartesian pose paths -> continuous joint trajectories for UR-like arms, through "
     "singularities (Boschi et al., RA-L 2026).",
@@ -269,8 +311,10 @@ def ik(
     robot: RobotOpt = defaults.ROBOT,
     robot_file: RobotFileOpt = None,
     tool: ToolOpt = None,
-    fc: Annotated[float, typer.Option("--fc", metavar="<Hz>",
-                                      help="Control rate f_c for eps (eq. 17).")] = defaults.FC,
+    fc: Annotated[float | None, typer.Option("--fc", metavar="<Hz>",
+                                             help="Control rate f_c for eps (eq. 17) (default: "
+                                             "the robot's servo rate, 125 Hz on CB3, 500 Hz "
+                                             "on e-Series and later).")] = None,
     units: Annotated[str, typer.Option(metavar=UNITS,
                                        help="Length unit of --pose and --tool.")] = defaults.UNITS,
     angles: Annotated[str, typer.Option(metavar=ANGLES,
@@ -300,6 +344,7 @@ def ik(
     T[:3, :3] = rotvec_to_matrix(np.array(p[3:]))
     T[:3, 3] = p[:3]
     Tt = tool_matrix(_tool(tool, units, angles))
+    fc = r.fc if fc is None else fc
     tol = epsilon(r, fc)
     cal = _calibration(calibration, r)
     if cal is not None:
@@ -321,7 +366,7 @@ def ik(
 # ---------------------------------------------------------------- epsilon
 @app.command(short_help="Switching tolerances eps1..eps3 (eq. 17) at a control rate.")
 def epsilon(
-    fc: Annotated[float, typer.Option("--fc", metavar="<Hz>", help="Control rate f_c.")] = defaults.FC,
+    fc: Annotated[float | None, typer.Option("--fc", metavar="<Hz>", help="Control rate f_c (default: the robot's servo rate, 125 Hz on CB3, 500 Hz on e-Series and later).")] = None,
     robot: RobotOpt = defaults.ROBOT,
     robot_file: RobotFileOpt = None,
     qdot_max: Annotated[str | None, typer.Option(
@@ -335,7 +380,7 @@ def epsilon(
     from .tolerances import factor_gradient_bounds
 
     r = _robot(robot, robot_file)
-    tol = eps_(r, fc, _floats(qdot_max, "--qdot-max", (1, 6), "3.1416", bound=math.inf))
+    tol = eps_(r, r.fc if fc is None else fc, _floats(qdot_max, "--qdot-max", (1, 6), "3.1416", bound=math.inf))
     render.epsilon_result(r, tol, factor_gradient_bounds(r), as_json)
 
 

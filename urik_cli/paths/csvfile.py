@@ -11,6 +11,7 @@ import io
 import math
 import re
 import warnings
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -26,7 +27,15 @@ from ..rotations import (
     rpy_to_matrix,
 )
 from .csvheader import _POSITION, ORIENTATION_COLUMNS, CsvHeader, _accepted, parse_header
-from .csvrows import _Lines, _refuse_binary, _scan_file, _slow_scan, _strip_comment, check_times
+from .csvrows import (
+    _Lines,
+    _refuse_binary,
+    _scan_file,
+    _slow_scan,
+    _strip_comment,
+    check_times,
+    text_columns,
+)
 from .directives import _directives
 from .poseliteral import _is_pose_literal, _pose_literal_lines, _refuse_script_line
 from .posepath import (
@@ -36,10 +45,12 @@ from .posepath import (
     ORTHO_REFUSE,
     F,
     PosePath,
+    _refuse_base_metres,
     _refuse_mm,
     matrix_rule,
     quat_norm_rule,
 )
+from .roscolumns import exact_times, frame_of, frame_rule
 
 #: Above this size a CSV is parsed straight from its bytes (no decoded copy of the text held).
 _BIG_CSV = 4 << 20
@@ -251,7 +262,50 @@ def parse_csv_text(text: str, source: str, *, units: str = defaults.UNITS,
                             fix="add one row per pose below the header")
     lines = _Lines(text, body_start, first, data.shape[0], numbers)
     _refuse_degrees(data, h, angles, source)
-    return _build_path(data, h, lines, source, units, angles, fc, meta, origin=origin)
+    pp = _build_path(data, h, lines, source, units, angles, fc, meta, origin=origin)
+    if h.ros is not None and h.ros.special:
+        pp = _ros_rows(pp, h, text, body_start, first, lines, source, origin is not None)
+    return pp
+
+
+def _ros_rows(pp: PosePath, h: CsvHeader, text: str, body_start: int, first: int,
+              lines: _Lines, source: str, has_base: bool) -> PosePath:
+    """A ROS table's times and frame (`roscolumns`): t from the message stamp (else the
+    receipt time), exact and from the first row; poses in ``base_link`` turned into the
+    controller's Base (Rz(pi): rows x and y negated, exactly)."""
+    ros = h.ros
+    assert ros is not None
+    cols, numbers = text_columns(text, body_start, first, h.delim, ros.special)
+    cells = dict(zip(ros.special, cols))
+    notes, warns = list(pp.notes), list(pp.warnings)
+    t, t_given = pp.t, pp.t_given
+    for src, kind in ((ros.stamp, ros.stamp_kind), (ros.receipt, ros.receipt_kind)):
+        if not src:
+            continue
+        names = [h.names[c] for c in src]
+        tt = exact_times([cells[c] for c in src], kind, numbers, source, names)
+        if src == ros.stamp and ros.receipt and len(tt) > 1 and not tt.any():
+            notes.append(f"{source}: every {'+'.join(names)} is the same (unstamped messages): "
+                         f"t from {h.names[ros.receipt[0]]}")
+            continue
+        check_times(tt, lines, source)
+        unit = {"ns": "ns", "s": "s", "sec_nsec": "s + ns"}[kind]
+        notes.append(f"{source}: t from {'+'.join(names)} [{unit}], relative to the first row")
+        t, t_given = tt, True
+        break
+    T = pp.T
+    if ros.frame is not None:
+        name = h.names[ros.frame]
+        frame = frame_of(cells[ros.frame], numbers, source, name)
+        flip, note, warn = frame_rule(frame, name, source, has_base)
+        if flip:
+            T = T.copy()
+            T[:, :2, :] = np.subtract(0.0, T[:, :2, :])  # (0 - v: no negative zeros)
+        if note:
+            notes.append(f"{source}: {note}")
+        if warn:
+            warns.append(f"{source}: {warn}")
+    return replace(pp, T=T, t=t, t_given=t_given, notes=tuple(notes), warnings=tuple(warns))
 
 
 def _build_path(data: F, h: CsvHeader, lines: _Lines, source: str, units: str, angles: str,
@@ -338,6 +392,13 @@ def _build_path(data: F, h: CsvHeader, lines: _Lines, source: str, units: str, a
     with np.errstate(over="ignore"):  # a coordinate like 1e200: its norm is inf, refused below
         nearest = min((float(np.min(np.linalg.norm(positions(a, b) - o, axis=1)))
                        for a, b in blocks), default=0.0)
+    if nearest > FAR_LIMIT and units == "mm" and h.pos_scale is None and origin is not None:
+        with np.errstate(over="ignore"):  # (the base given in metres, read as mm?)
+            near_m = min(float(np.min(np.linalg.norm(positions(a, b) - 1000.0 * o, axis=1)))
+                         for a, b in blocks)
+        if near_m <= FAR_LIMIT:
+            _refuse_base_metres(o, f"every pose is farther than {FAR_LIMIT:g} m from it, "
+                                   f"nearest {nearest:.4g} m")
     _refuse_mm(nearest, far_where or source, f"{opt('units')} mm")
     conv = rotvec_to_matrix if form == "rotvec" else rpy_to_matrix
     T = np.empty((N, 4, 4))
@@ -369,14 +430,42 @@ def _refuse_degrees(data: F, h: CsvHeader, angles: str, source: str) -> None:
         with np.errstate(over="ignore", invalid="ignore"):
             o = data[a:a + _POSE_BLOCK, ocols]
             shortest = min(shortest, float(np.min(np.sqrt(np.sum(o * o, axis=1)))))
+    cols = ",".join(ORIENTATION_COLUMNS[form])
+    what = "rotation vector" if form == "rotvec" else "roll-pitch-yaw vector"
+    c0 = ORIENTATION_COLUMNS[form][0]
     if 2.0 * math.pi < shortest <= MAX_ROTVEC:  # (beyond: `_build_path` names the row)
-        cols = ",".join(ORIENTATION_COLUMNS[form])
-        what = "rotation vector" if form == "rotvec" else "roll-pitch-yaw vector"
         raise PathFileError(
             f"every {what} is longer than 2 pi rad (shortest {shortest:.4g}): these look like "
             "degrees", where=f"{source}, columns {cols}",
-            fix=f"use {opt('angles')} deg, or name the columns with their unit "
-                f"({ORIENTATION_COLUMNS[form][0]} [deg])")
+            fix=f"use {opt('angles')} deg, or name the columns with their unit ({c0} [deg])")
+    largest = None if h.ang_scale is not None else _round_angles(data[:, ocols])
+    if largest is not None:  # (a unit in the header says what they are)
+        raise PathFileError(
+            f"every {what} entry is a whole or half number (largest {largest:g}), as hand-written "
+            "degrees are and measured or computed radians are not: these look like degrees",
+            where=f"{source}, columns {cols}",
+            fix=f"use {opt('angles')} deg, or name the columns with their unit ({c0} [deg]; "
+                f"{c0} [rad] if they are radians)")
+
+
+#: `_round_angles`: the largest |entry| from which whole/half numbers look like degrees [rad].
+ROUND_ANGLE_MIN = 1.0
+
+
+def _round_angles(o: F) -> float | None:
+    """The largest |entry| of orientation columns ``o`` (N, 3) read as radians, when every entry
+    is a multiple of 0.5 and some is at least `ROUND_ANGLE_MIN`, on two rows or more; else None.
+    Degrees as people write them (0, 2.5, -5, 90) are such numbers; radians are not, unless
+    written by hand without pi (a pendant, a recorder or a program writes ~16 digits, and a
+    hand-written radian is 1.57 or 3.1416). This catches degrees that stay below 2 pi, which the
+    2 pi rule cannot."""
+    if o.shape[0] < 2:
+        return None
+    a = np.abs(o)
+    largest = float(np.max(a)) if a.size else 0.0
+    if not (ROUND_ANGLE_MIN <= largest <= MAX_ROTVEC):
+        return None
+    return largest if bool(np.all(2.0 * a == np.round(2.0 * a))) else None
 
 
 def pose_of_cells(vals: list[float], idx: dict[str, int], form: str, units: str,
