@@ -13,25 +13,27 @@ from __future__ import annotations
 import copy
 import io
 import math
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 
-from urik_cli.kinematics import classify, fk
+from urik_cli.kinematics import classify, fk, tool_matrix
 from urik_cli.paths import load_path, parse_csv_text, pose_rows
 from urik_cli.report import JOINTS_HEADER, analyse
-from urik_cli.robots import get_robot
-from urik_cli.solver import SolveOptions, solve
+from urik_cli.robots import BUILTIN, get_robot
+from urik_cli.solver import SELECTIONS, SolveOptions, solve
 from urik_cli.stream import StreamStopped, run_stream
 from urik_cli.tolerances import epsilon
 
 try:  # the property tests' generators (package or rootdir-style test layout)
-    from .test_double_singularity import _linear_path
+    from .test_double_singularity import _linear_path, singular_joints
     from .test_properties import FC, Case, build_path, cases, scaled_robot
 except ImportError:  # pragma: no cover - rootdir layout
-    from test_double_singularity import _linear_path
+    from test_double_singularity import _linear_path, singular_joints
     from test_properties import FC, Case, build_path, cases, scaled_robot
 
 SAMPLES = Path(__file__).resolve().parents[1] / "samples"
@@ -83,11 +85,23 @@ def assert_stream_equals_solve(text: str, robot, *, fc: float = FC, start_indice
     traj = solve(robot, pp.T, opts, tool)
     an = analyse(robot, pp.T, pp.t, traj, tol, tool)
     unsafe = [n for n, e in enumerate(an.row_events) if any(k in e for k in _GATE_KINDS)]
+    q = traj.q
+    if start_q is None and num.shape[0]:
+        # the one documented difference (stream.py): solve shifts a joint by whole turns into
+        # the limits when the whole trajectory fits there (`solver.unwrap_joints`); the stream
+        # cannot see the future, keeps row 0 in (-pi, pi] and stops where that joint leaves them
+        shift = np.round((q[0] - num[0, 2:8]) / (2.0 * math.pi)) * (2.0 * math.pi)
+        moved = shift != 0.0
+        assert np.all(q[0, moved] < -math.pi) or np.all(q[0, moved] > math.pi) or not moved.any()
+        q = q - shift
+        out = np.flatnonzero(((q < robot.lower) | (q > robot.upper))[:, moved].any(axis=1))
+        assert moved.any() <= (out.size > 0)  # (solve shifted only a joint that needed it)
+        unsafe = sorted(set(unsafe) | set(out[:1].tolist()))
     n = num.shape[0]
     assert n == (unsafe[0] if unsafe else traj.q.shape[0])
     assert stopped == bool(unsafe)
     np.testing.assert_array_equal(num[:, 1], pp.t[:n])
-    np.testing.assert_allclose(num[:, 2:8], traj.q[:n], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(num[:, 2:8], q[:n], rtol=0, atol=1e-12)
     np.testing.assert_array_equal(num[:, 8:11], traj.indices[:n])
     np.testing.assert_allclose(num[:, 11:14], traj.P[:n], rtol=0, atol=1e-12)
     assert events == an.row_events[:n]
@@ -187,3 +201,153 @@ def test_a_sample_exactly_at_the_triple_point_streams_like_solve(name):
     idx = tuple(int(v) for v in classify(robot, q[:1])[0])
     traj, _ = assert_stream_equals_solve(_csv(fk(robot, q)), robot, start_indices=idx)
     assert traj.fourbar[75]
+
+
+# ------------------------------------------------------------------ the generated battery
+# Rest-to-rest joint paths through the double and triple points (wrist + shoulder "ws", wrist +
+# elbow "we", shoulder + elbow "se", all three "wse") at a distance d in joint space, on every
+# built-in model and on random UR-like robots (each length scaled by 0.8..1.2), crossing on a
+# sample or between two, at 500 and 125 Hz, both selections, with and without a tool, from a
+# given start branch or from the solver's own choice; some hold still at the point, some start
+# or end there, some leave the workspace for a few rows (the stream stops there).
+_COMBOS = ("ws", "we", "se", "wse")
+_DISTANCES = (0.0, 1e-12, 1e-9, 1e-6)
+_TOOLS = (None, (0.0, 0.0, 0.12), (0.01, -0.02, 0.15, 0.1, -0.2, 0.3))
+_NAMES = tuple(BUILTIN)
+
+
+def _quintic(s: np.ndarray) -> np.ndarray:
+    """The rest-to-rest blend 10 s^3 - 15 s^4 + 6 s^5 (zero speed and acceleration at 0, 1)."""
+    return s * s * s * (10.0 - 15.0 * s + 6.0 * s * s)
+
+
+def rest_path(robot, combo: str, d: float, fc: float, rng, n: int, at: float,
+              hold: int = 0) -> np.ndarray:
+    """Joints (n [+ hold], 6): q* + d u + (g(tau) - g(tau*)) delta, q* on the combination's
+    sets (`singular_joints`), u a unit vector normal to delta, g the quintic blend over the
+    path, tau* at sample ``at`` (fractional: between two samples). |delta| keeps the speed under
+    0.4 qdot_max and the acceleration under 0.4 qddot_max. With ``hold``, the path comes to rest
+    at q* + d u (tau* = 1 of a first blend), stays ``hold`` samples and leaves on a second."""
+    qs = singular_joints(robot, combo, rng)
+    dur = (n - 1) / fc
+    delta = rng.choice([-1.0, 1.0], 6) * np.minimum(0.4 * robot.speeds * dur / 1.875,
+                                                    0.4 * robot.accels * dur * dur / 5.78)
+    u = rng.normal(size=6)
+    u -= (u @ delta) / (delta @ delta) * delta
+    qp = qs + d * u / np.linalg.norm(u)
+    if hold:
+        m = n // 2
+        g = _quintic(np.arange(m) / (m - 1))
+        return np.concatenate([qp + (g - 1.0)[:, None] * delta, np.repeat(qp[None], hold, 0),
+                               qp + g[1:, None] * delta[::-1]])
+    tau = np.arange(n) / (n - 1)
+    return qp + (_quintic(tau) - _quintic(np.array(at / (n - 1))))[:, None] * delta
+
+
+def _random_robot(rng, name: str):
+    return scaled_robot(name, tuple(float(v) for v in rng.uniform(0.8, 1.2, 6)))
+
+
+def _battery_case(s: int) -> dict:
+    """Case ``s`` of the battery: every value of every dimension cycles with its own period."""
+    rng = np.random.default_rng(s)
+    name = _NAMES[s % 13]
+    fc = (500.0, 125.0)[(s // 3) % 2]
+    n = 300 if fc == 500.0 else 120
+    at = [n // 2, n // 2 + 0.5, n // 2 + 0.25, 0, 1, 2, n - 1][(s // 5) % 7]
+    return dict(rng=rng, robot=get_robot(name) if s % 2 == 0 else _random_robot(rng, name),
+                combo=_COMBOS[s % 4], d=_DISTANCES[(s // 4) % 4], fc=fc, n=n, at=at,
+                select=SELECTIONS[(s // 11) % 2], tool=_TOOLS[(s // 7) % 3],
+                hold=(0, 0, 0, 6)[(s // 17) % 4] if at == n // 2 else 0,
+                start=("indices", "solver", "q")[(s // 19) % 3],
+                unreachable=s % 23 == 0)
+
+
+def run_battery_case(c: dict):
+    robot, fc = c["robot"], c["fc"]
+    q = rest_path(robot, c["combo"], c["d"], fc, c["rng"], c["n"], c["at"], c["hold"])
+    T = fk(robot, q)
+    if c["tool"] is not None:
+        T = T @ tool_matrix(c["tool"])
+    if c["unreachable"]:  # three rows 3 m out (no arm reaches), then back on the path
+        p = T[c["n"] // 3:c["n"] // 3 + 3, :3, 3]
+        p *= 3.0 / np.linalg.norm(p, axis=1, keepdims=True)
+    kw = {}
+    if c["start"] == "indices":  # (a 0 of `classify` on a singular set: either index)
+        kw["start_indices"] = tuple(int(v) or 1 for v in classify(robot, q[:1])[0])
+    elif c["start"] == "q":  # measured joints: near row 0, one joint a turn away
+        kw["start_q"] = tuple((q[0] + 1e-3 + 2.0 * math.pi * (np.arange(6) == 5)).tolist())
+    return assert_stream_equals_solve(_csv(T), robot, fc=fc, tool=c["tool"],
+                                      select=c["select"], **kw)
+
+
+_BATTERY = 260
+
+
+@pytest.mark.parametrize("block", range(13))
+def test_generated_battery_streams_like_solve(block: int):
+    """260 generated paths (20 per block): every row of the stream is solve's."""
+    stopped = 0
+    for s in range(block * _BATTERY // 13, (block + 1) * _BATTERY // 13):
+        c = _battery_case(s)
+        try:
+            _, events = run_battery_case(c)
+        except AssertionError as e:
+            raise AssertionError(f"battery case {s}: {c['robot'].name} {c['combo']} "
+                                 f"d={c['d']} fc={c['fc']} at={c['at']} {c['select']} "
+                                 f"tool={c['tool']} hold={c['hold']} start={c['start']}") from e
+        stopped += any(k in e for e in events for k in _GATE_KINDS)
+    assert stopped < _BATTERY // 13  # (most of the paths are streamed to their end)
+
+
+# ------------------------------------------------------------------ the CLI, both commands
+def _urik(args: list[str], cwd: Path, stdin: str | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "urik_cli", *args], cwd=cwd, input=stdin,
+                          capture_output=True, text=True, timeout=120)
+
+
+def _robot_yaml(robot) -> str:
+    dh = ", ".join(f"{k}: {getattr(robot, k)!r}" for k in ("d1", "a2", "a3", "d4", "d5", "d6"))
+    return f"name: battery_arm\ndh: {{{dh}}}\n"
+
+
+@pytest.mark.parametrize("s, custom", [(1, True), (26, False), (39, True), (58, False)])
+def test_urik_stream_writes_urik_solve_rows(tmp_path: Path, s: int, custom: bool):
+    """`urik stream` (stdin to stdout) and `urik solve` (joints.csv) on the same pose file, a
+    battery path on a robot YAML or a built-in: the stream's rows are solve's, byte for byte
+    in the integer and event cells, joints and factors to 1e-12; where the stream stops (exit
+    1), every row before was written, and solve's file holds the rest."""
+    c = _battery_case(s)
+    robot = c["robot"]
+    q = rest_path(robot, c["combo"], c["d"], c["fc"], c["rng"], c["n"], c["at"], c["hold"])
+    T = fk(robot, q)
+    opts = ["--fc", repr(c["fc"]), "--select", c["select"]]
+    if c["tool"] is not None:
+        T = T @ tool_matrix(c["tool"])
+        opts += ["--tool", ",".join(repr(v) for v in c["tool"])]
+    if custom:
+        (tmp_path / "arm.yaml").write_text(_robot_yaml(robot), encoding="utf-8")
+        opts += ["--robot-file", "arm.yaml"]
+    else:
+        opts += ["-r", robot.name]
+    text = _csv(T)
+    (tmp_path / "poses.csv").write_text(text, encoding="utf-8")
+    st = _urik(["stream", *opts], tmp_path, stdin=text)
+    sv = _urik(["solve", "poses.csv", "-o", "out", "-q", *opts], tmp_path)
+    assert sv.returncode in (0, 1), sv.stderr
+    assert st.returncode in (0, 1), st.stderr
+    got = st.stdout.splitlines()
+    want = (tmp_path / "out" / "joints.csv").read_text(encoding="utf-8").splitlines()
+    assert got[0] == want[0] == JOINTS_HEADER
+    assert len(got) == len(want) if st.returncode == 0 else 1 < len(got) < len(want)
+    a = np.array([r.split(",")[:14] for r in got[1:]], dtype=float)
+    b = np.array([r.split(",")[:14] for r in want[1:len(got)]], dtype=float)
+    np.testing.assert_array_equal(a[:, [0, 1, 8, 9, 10]], b[:, [0, 1, 8, 9, 10]])
+    np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+    # the report's accel_limit on row n needs row n + 1 (a centred second difference): the
+    # stream's gate checks accelerations itself and stops before the row that breaks the bound
+    ev = [r.split(",")[14].split("|") for r in want[1:]]
+    acc = [m for m, e in enumerate(ev) if "accel_limit" in e]
+    assert not acc or len(got) - 1 <= acc[0] + 1
+    assert [r.split(",")[14] for r in got[1:]] == [
+        "|".join(k for k in e if k != "accel_limit") for e in ev[:len(got) - 1]]
