@@ -92,7 +92,7 @@ def assert_stream_equals_solve(text: str, robot, *, fc: float = FC, start_indice
         # cannot see the future, keeps row 0 in (-pi, pi] and stops where that joint leaves them
         shift = np.round((q[0] - num[0, 2:8]) / (2.0 * math.pi)) * (2.0 * math.pi)
         moved = shift != 0.0
-        assert np.all(q[0, moved] < -math.pi) or np.all(q[0, moved] > math.pi) or not moved.any()
+        assert (np.abs(q[0, moved]) > math.pi).all()  # (the stream's row 0 is in (-pi, pi])
         q = q - shift
         out = np.flatnonzero(((q < robot.lower) | (q > robot.upper))[:, moved].any(axis=1))
         assert moved.any() <= (out.size > 0)  # (solve shifted only a joint that needed it)
