@@ -212,7 +212,7 @@ def _check_plain_floats(robot, T, b, s):
     one = ik_one(robot, T, *BRANCHES[b])
     i, j, k = (float(v) for v in BRANCHES[b])
     e = _ik_terms(robot, pose_components(T), i, j, k, None, False)
-    if s.reason[0, b] == 0 and float(e["el_margin"]) < 0.0 and s.P[0, b, 0] != 0.0:
+    if s.reason[0, b] == 0 and float(e.el_margin) < 0.0 and s.P[0, b, 0] != 0.0:
         assert one is None
     if one is not None:
         assert one[2] == s.reason[0, b]
@@ -239,7 +239,7 @@ def test_shoulder_elbow_point_q1_is_fitted_inside_the_fold_band(name):
             for b in range(8):
                 i, j, k = (float(v) for v in BRANCHES[b])
                 e = _ik_terms(robot, pose_components(T), i, j, k, None, False)
-                if s.reason[0, b] == 0 and float(e["el_margin"]) < 0.0 and s.P[0, b, 0] != 0.0:
+                if s.reason[0, b] == 0 and float(e.el_margin) < 0.0 and s.P[0, b, 0] != 0.0:
                     refitted += 1  # eq. (2)'s q1 left the 2R clamped; the fitted one does not
                     assert fk_error(robot, s.q[0, b], T) <= FK_TOL
                 _check_plain_floats(robot, T, b, s)
@@ -282,7 +282,7 @@ def test_wrist_elbow_point_q6_is_moved_within_its_conditioning_to_close_the_2r(n
         for b in range(8):
             i, j, k = (float(v) for v in BRANCHES[b])
             e = _ik_terms(robot, pose_components(T), i, j, k, None, False)
-            moved += bool(s.reason[0, b] == 0 and float(e["el_margin"]) < 0.0
+            moved += bool(s.reason[0, b] == 0 and float(e.el_margin) < 0.0
                           and s.P[0, b, 0] != 0.0)
             _check_plain_floats(robot, T, b, s)
     assert moved >= 5

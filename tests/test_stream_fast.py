@@ -81,6 +81,41 @@ def test_regular_ik_is_ik_one_where_it_answers(name):
     assert declined <= answered // 200
 
 
+@pytest.mark.parametrize("name", ["ur3", "ur10e"])
+def test_regular_ik_is_the_typed_closed_form(name):
+    """Where `RegularIK` answers, its joints and factors are the fields of `kinematics._ik_terms`'
+    typed result (`IKTerms`) on the same floats with the same functions (math's at bounds
+    ``near``, numpy's at eps_n), bit for bit: ``q`` wrapped, ``P``; the reason masks all
+    clear, the 2R within reach and no refit (`_refit_rows`): the closed form is final."""
+    from urik_cli.angles import wrap_angle
+    from urik_cli.kinematics import _SCALAR, IKTerms, _ik_terms, _reason, _refit_rows
+
+    robot = get_robot(name)
+    eps = tuple(epsilon(robot, 500.0).eps)
+    passes = ((RegularIK(robot, (NEAR_,) * 3), _SCALAR), (RegularIK(robot, eps, _NP_FLOATS),
+                                                         _NP_FLOATS))
+    answered = 0
+    for T in _poses(robot, np.random.default_rng(17)):
+        E = T[:3].tolist()
+        for b in range(8):
+            i, j, k = (float(v) for v in BRANCHES[b])
+            for fast, xp in passes:
+                got = fast(E, i, j, k)
+                if got is NEAR:
+                    continue
+                if got is not None:
+                    e = _ik_terms(robot, E, i, j, k, None, False, xp=xp)
+                    assert isinstance(e, IKTerms) and e.c is None and e.s is None
+                    assert not (e.bad_sh or e.bad_wr or e.bad_el) and e.el_margin >= 0.0
+                    reason = int(_reason(e, _SCALAR))
+                    assert reason == REASON_OK and not _refit_rows(e, reason)
+                    assert np.array_equal(_bits(got[0]), _bits([wrap_angle(x) for x in e.q]))
+                    assert np.array_equal(_bits(got[1]), _bits(e.P))
+                    answered += 1
+                break
+    assert answered > 1000
+
+
 @pytest.mark.parametrize("name", ["ur3", "ur5e", "ur10e"])
 def test_regular_ik_by_numpy_on_all_branches_is_ik_all(name):
     """`OnlineSolver._numpy_step`'s 8 rows of a pose where every branch's closed form is final:

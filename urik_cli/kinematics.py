@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Final, NamedTuple
+from typing import Any, Final, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -237,6 +237,32 @@ class BranchIKTrig(NamedTuple):
     CS: FloatArray
 
 
+class IKTerms(NamedTuple):
+    """`_ik_terms`' closed form (eqs. 1-12), nothing stacked, each value in its own broadcast
+    shape (arrays, or plain floats on one pose and branch): joints ``q`` = (q1..q6) (q1, q4
+    not wrapped), factors ``P`` = (P1, P2, P3) of eq. (14); the reason masks ``bad_sh``,
+    ``bad_wr``, ``bad_el`` (`_reason`); ``exact_wrist`` (|s5| within `free_q6_bound`; None
+    with q6 imposed), the shoulder fold's q1 band width ``fold`` (`fold_width`), the 2R's
+    reach margin ``el_margin`` = min(1 - c3, 1 + c3) of eq. (10), ``h`` = |s5| before
+    normalising and the rotation residual ``rot_err`` of eqs. (5)-(8); with ``trig``, the cos
+    ``c`` and sin ``s`` of the six joints; ``reason`` where computed (`_all_terms`). Where
+    `ik_all_terms` takes `ik_all`'s solutions only q, P, c, s and reason are set."""
+
+    q: tuple
+    P: tuple
+    bad_sh: Any = None
+    bad_wr: Any = None
+    bad_el: Any = None
+    exact_wrist: Any = None
+    fold: Any = None
+    el_margin: Any = None
+    h: Any = None
+    rot_err: Any = None
+    c: tuple | None = None
+    s: tuple | None = None
+    reason: Any = None
+
+
 def _as_poses(T: ArrayLike) -> FloatArray:
     T = np.asarray(T, dtype=float)
     if T.shape[-2:] != (4, 4):
@@ -268,12 +294,12 @@ def ik_branch(
     j = np.asarray(j, dtype=float)
     k = np.asarray(k, dtype=float)
     e = _ik_terms(robot, pose_components(T), i, j, k, q6, trig)
-    q = wrap_to_pi(np.stack(np.broadcast_arrays(*e["q"]), axis=-1))
-    P = np.stack(np.broadcast_arrays(*e["P"]), axis=-1)
+    q = wrap_to_pi(np.stack(np.broadcast_arrays(*e.q), axis=-1))
+    P = np.stack(np.broadcast_arrays(*e.P), axis=-1)
     reason = np.broadcast_to(_reason(e), q.shape[:-1]).astype(np.int8)
     fix = None
-    if e["exact_wrist"] is not None:
-        fix = np.broadcast_to(e["exact_wrist"], reason.shape) & (reason == REASON_ELBOW)
+    if e.exact_wrist is not None:
+        fix = np.broadcast_to(e.exact_wrist, reason.shape) & (reason == REASON_ELBOW)
         if fix.any():
             _free_q6(robot, T, i, j, k, q, P, reason, fix)
         else:
@@ -284,22 +310,22 @@ def ik_branch(
     else:  # Solve4Bar at the shoulder fold: q1 fitted to q6 (`_fit_q1`); the 2R may still clamp
         refit = _fold_rows(e, reason, None)
         if refit.any():
-            _fold_q1(robot, T, i, j, k, q, P, reason, refit, q6, e["rot_err"])
+            _fold_q1(robot, T, i, j, k, q, P, reason, refit, q6, e.rot_err)
             fix = refit
     if not trig:
         return BranchIK(q, P, reason)
     # cos and sin of the six joints (..., 12) from what the solve already has
-    CS = np.stack(np.broadcast_arrays(*e["c"], *e["s"]), axis=-1)
+    CS = np.stack(np.broadcast_arrays(*e.c, *e.s), axis=-1)
     if fix is not None:  # the free-q6 rows were re-solved: their trig from their joints
         CS[fix] = np.concatenate([np.cos(q[fix]), np.sin(q[fix])], axis=-1)
     return BranchIKTrig(q, P, reason, CS)
 
 
-def _reason(e: dict, xp=np) -> NDArray:
+def _reason(e: IKTerms, xp=np) -> NDArray:
     """Reason code of `_ik_terms` results (broadcast shape, not yet int8)."""
-    return xp.where(e["bad_sh"], REASON_SHOULDER,
-                    xp.where(e["bad_wr"], REASON_WRIST,
-                             xp.where(e["bad_el"], REASON_ELBOW, REASON_OK)))
+    return xp.where(e.bad_sh, REASON_SHOULDER,
+                    xp.where(e.bad_wr, REASON_WRIST,
+                             xp.where(e.bad_el, REASON_ELBOW, REASON_OK)))
 
 
 class _ScalarMath:
@@ -374,30 +400,30 @@ def ik_one(robot: Robot, T06: FloatArray, i: int, j: int, k: int, near: float = 
     fi, fj, fk = float(i), float(j), float(k)
     try:
         e = _ik_terms(robot, E, fi, fj, fk, None, False, xp=_SCALAR)
-        P = e["P"]
+        P = e.P
         if not min(abs(P[0]), abs(P[1]), abs(P[2])) >= near:
             e = _ik_terms(robot, E, fi, fj, fk, None, False, xp=_NP_FLOATS)
-            P = e["P"]
+            P = e.P
     except (ValueError, OverflowError, ZeroDivisionError):
         return None
     reason = int(_reason(e, _SCALAR))
     if _refit_rows(e, reason):
         return None
-    q = [wrap_angle(x) for x in e["q"]]
+    q = [wrap_angle(x) for x in e.q]
     if not all(map(math.isfinite, q + list(P))):
         return None
     return q, P, reason
 
 
-def _refit_rows(e: dict, reason) -> NDArray[np.bool_]:
+def _refit_rows(e: IKTerms, reason) -> NDArray[np.bool_]:
     """Where `ik_branch` / `ik_all` may replace `_ik_terms`' closed-form answer (arrays, or
     one bool for `ik_one`'s floats): `_free_q6` (q6 free and the 2R out of reach), `_fold_q1`
     (`_fold_rows` without ``done``) and `_near_q6` (2R clamped, |s5| <= _NEAR_Q6_S5), as a
     superset."""
-    return ((e["exact_wrist"] & (reason == REASON_ELBOW))
-            | ((e["fold"] > FOLD_FIT) & (e["el_margin"] < 0.0)
+    return ((e.exact_wrist & (reason == REASON_ELBOW))
+            | ((e.fold > FOLD_FIT) & (e.el_margin < 0.0)
                & ((reason == REASON_OK) | (reason == REASON_ELBOW)))
-            | ((e["el_margin"] < 0.0) & (e["h"] <= _NEAR_Q6_S5) & (reason != REASON_SHOULDER)))
+            | ((e.el_margin < 0.0) & (e.h <= _NEAR_Q6_S5) & (reason != REASON_SHOULDER)))
 
 
 def pose_components(T: FloatArray) -> FloatArray:
@@ -476,7 +502,7 @@ def _fit_q1(q1, lo, hi, gx, gy, zx, zy, xx, xy, yx, yy, j, s6, c6):
 
 
 def _ik_terms(robot: Robot, E: FloatArray, i, j, k, q6, trig: bool = True, q1_in=None,
-              xp=np) -> dict:
+              xp=np) -> IKTerms:
     """The closed form of `ik_branch` (eqs. 1-12) on pose entries ``E`` (3, 4, ...) (see
     `pose_components`), nothing stacked: joints q1..q6 (q1, q4 not wrapped), their cos and sin
     (with ``trig``), P1..P3 and the reason masks, each in its own broadcast shape. With
@@ -581,16 +607,15 @@ def _ik_terms(robot: Robot, E: FloatArray, i, j, k, q6, trig: bool = True, q1_in
     c2, s2 = xp.where(n > 0.0, X / ns, 1.0), Y / ns
     c23 = c2 * c3 - s2 * s3
     P3 = (a2 * c2 + a3 * c23 + d5 * s234) / abs(a2)
-    e = {"q": (q1, q2, q3, q4, q5, q6), "P": (s3, s5, P3), "bad_sh": bad_sh,
-         "bad_wr": bad_wr, "bad_el": bad_el, "exact_wrist": exact_wrist, "fold": fold,
-         "el_margin": xp.minimum(one_minus_c3, one_plus_c3), "h": h,
-         "rot_err": xp.hypot(A - s5 * c6, B + s5 * s6)}
+    cs = ss = None
     if trig:
         s23 = s2 * c3 + c2 * s3
         c4 = c234 * c23 + s234 * s23
         s4 = s234 * c23 - c234 * s23
-        e["c"], e["s"] = (c1, c2, c3, c4, c5, c6), (s1, s2, s3, s4, s5, s6)
-    return e
+        cs, ss = (c1, c2, c3, c4, c5, c6), (s1, s2, s3, s4, s5, s6)
+    return IKTerms((q1, q2, q3, q4, q5, q6), (s3, s5, P3), bad_sh, bad_wr, bad_el, exact_wrist,
+                   fold, xp.minimum(one_minus_c3, one_plus_c3), h,
+                   xp.hypot(A - s5 * c6, B + s5 * s6), cs, ss)
 
 
 def _free_q6(robot: Robot, T, i, j, k, q, P, reason, fix) -> None:
@@ -605,9 +630,9 @@ def _free_q6(robot: Robot, T, i, j, k, q, P, reason, fix) -> None:
     g = np.broadcast_to(_Q6_GRID[None, :], (n, _Q6_GRID.size))
     e = _ik_terms(robot, pose_components(Tb[:, None]), ib[:, None].astype(float),
                   jb[:, None].astype(float), kb[:, None].astype(float), g, False)
-    qg = wrap_to_pi(np.stack(np.broadcast_arrays(*e["q"]), axis=-1))
-    Pg = np.stack(np.broadcast_arrays(*e["P"]), axis=-1)
-    good = (np.broadcast_to(_reason(e), g.shape) == REASON_OK) & (e["rot_err"] <= _REACH_TOL_RAD)
+    qg = wrap_to_pi(np.stack(np.broadcast_arrays(*e.q), axis=-1))
+    Pg = np.stack(np.broadcast_arrays(*e.P), axis=-1)
+    good = (np.broadcast_to(_reason(e), g.shape) == REASON_OK) & (e.rot_err <= _REACH_TOL_RAD)
     margin = np.minimum(np.abs(Pg[..., 0]), 2.0) * good - (~good)
     best = np.argmax(margin, axis=1)
     rows = np.arange(n)
@@ -653,13 +678,13 @@ def _fold_q1(robot: Robot, T, i, j, k, q, P, reason, fix, q6=None, rot=None) -> 
     q6b = None if q6 is None else np.broadcast_to(q6, shape)[fix][:, None]
     e = _ik_terms(robot, E, ib, jb, kb, q6b, False, q1_in=g)
     rg = np.broadcast_to(_reason(e), g.shape)
-    m = np.broadcast_to(e["el_margin"], g.shape)
-    qg = wrap_to_pi(np.stack(np.broadcast_arrays(*e["q"]), axis=-1))
-    Pg = np.stack(np.broadcast_arrays(*e["P"]), axis=-1)
+    m = np.broadcast_to(e.el_margin, g.shape)
+    qg = wrap_to_pi(np.stack(np.broadcast_arrays(*e.q), axis=-1))
+    Pg = np.stack(np.broadcast_arrays(*e.P), axis=-1)
     closed = (rg == REASON_OK) & (m >= 0.0)
     if rot is not None:
         rot0 = np.broadcast_to(rot, shape)[fix][:, None]
-        closed &= np.broadcast_to(e["rot_err"], g.shape) <= rot0 + 1e-12
+        closed &= np.broadcast_to(e.rot_err, g.shape) <= rot0 + 1e-12
     qf, Pf, rf = q[fix], P[fix], reason[fix]
     best = np.argmin(np.where(closed, np.abs(wrap_to_pi(g - qf[:, :1])), np.inf), axis=1)
     rows = np.arange(Tb.shape[0])
@@ -693,7 +718,7 @@ def fold_q1_for_q3(robot: Robot, T06: FloatArray, i: int, j: int, q3: float,
         g = np.asarray(g, dtype=float)[None, :]
         q6b = None if q6 is None else np.full(g.shape, float(q6))
         e = _ik_terms(robot, E, float(i), float(j), 1.0, q6b, False, q1_in=g)
-        return np.broadcast_to(e["el_margin"], g.shape)[0] - target
+        return np.broadcast_to(e.el_margin, g.shape)[0] - target
 
     xa, xb = ends
     fa, fb = f([xa, xb])
@@ -708,8 +733,8 @@ def fold_q1_for_q3(robot: Robot, T06: FloatArray, i: int, j: int, q3: float,
     kk = np.array([[1.0, -1.0]])
     q6b = None if q6 is None else np.full(g.shape, float(q6))
     e = _ik_terms(robot, E, float(i), float(j), kk, q6b, False, q1_in=g)
-    q = wrap_to_pi(np.stack(np.broadcast_arrays(*e["q"]), axis=-1))[0]
-    P = np.stack(np.broadcast_arrays(*e["P"]), axis=-1)[0]
+    q = wrap_to_pi(np.stack(np.broadcast_arrays(*e.q), axis=-1))[0]
+    P = np.stack(np.broadcast_arrays(*e.P), axis=-1)[0]
     ok = np.broadcast_to(_reason(e), g.shape)[0] == REASON_OK
     F = fk(robot, q)
     res = np.maximum(np.abs(F[:, :3, 3] - T[:3, 3]).max(axis=1),
@@ -771,38 +796,38 @@ def _near_q6(robot: Robot, T, i, j, k, q, P, reason, fix, h) -> None:
                 > _REACH_TOL_RAD:
             continue
         e = _ik_terms(robot, pose_components(Tb[n]), ib[n], jb[n], kb[n], q6c, False)
-        if int(_reason(e)) != REASON_OK or float(e["el_margin"]) < -margin_tol \
-                or float(e["rot_err"]) > _REACH_TOL_RAD:
+        if int(_reason(e)) != REASON_OK or float(e.el_margin) < -margin_tol \
+                or float(e.rot_err) > _REACH_TOL_RAD:
             continue
-        qf[n] = wrap_to_pi(np.array([float(x) for x in e["q"]]))
-        Pf[n] = [float(x) for x in e["P"]]
+        qf[n] = wrap_to_pi(np.array([float(x) for x in e.q]))
+        Pf[n] = [float(x) for x in e.P]
         rf[n] = REASON_OK
     q[fix], P[fix], reason[fix] = qf, Pf, rf
 
 
-def _refine_clamped(robot: Robot, T, i, j, k, q, P, reason, e: dict, done):
+def _refine_clamped(robot: Robot, T, i, j, k, q, P, reason, e: IKTerms, done):
     """Re-solve, in place, the rows whose planar 2R came out clamped because an ill-conditioned
     q1 (shoulder fold: `_fold_q1`) or q6 (|s5| <= _NEAR_Q6_S5: `_near_q6`) put its target past
     full stretch; rows ``done`` (`_free_q6`) excepted. Returns the mask re-solved, or None."""
     refit = _fold_rows(e, reason, done)
     if refit.any():
         _fold_q1(robot, T, i, j, k, q, P, reason, refit)
-    near = (np.broadcast_to(e["el_margin"] < 0.0, reason.shape)
-            & np.broadcast_to(e["h"] <= _NEAR_Q6_S5, reason.shape)
+    near = (np.broadcast_to(e.el_margin < 0.0, reason.shape)
+            & np.broadcast_to(e.h <= _NEAR_Q6_S5, reason.shape)
             & ((reason == REASON_OK) | (reason == REASON_ELBOW)) & (P[..., 0] == 0.0))
     if done is not None:
         near &= ~done
     if near.any():
-        _near_q6(robot, T, i, j, k, q, P, reason, near, e["h"])
+        _near_q6(robot, T, i, j, k, q, P, reason, near, e.h)
         refit = refit | near
     return refit if refit.any() else None
 
 
-def _fold_rows(e: dict, reason, done) -> NDArray[np.bool_]:
+def _fold_rows(e: IKTerms, reason, done) -> NDArray[np.bool_]:
     """Rows for `_fold_q1`: q1 uncertain at the shoulder fold, the 2R clamped, reachable or
     out of the elbow's reach only, not re-solved by `_free_q6` (``done``)."""
-    m = (np.broadcast_to(e["fold"] > FOLD_FIT, reason.shape)
-         & np.broadcast_to(e["el_margin"] < 0.0, reason.shape)
+    m = (np.broadcast_to(e.fold > FOLD_FIT, reason.shape)
+         & np.broadcast_to(e.el_margin < 0.0, reason.shape)
          & ((reason == REASON_OK) | (reason == REASON_ELBOW)))
     return m if done is None else m & ~done
 
@@ -838,11 +863,10 @@ _J = np.array([1.0, -1.0]).reshape(1, 2, 1, 1)
 _K = np.array([1.0, -1.0]).reshape(1, 1, 2, 1)
 
 
-def _all_terms(robot: Robot, T: FloatArray, trig: bool) -> dict:
+def _all_terms(robot: Robot, T: FloatArray, trig: bool) -> IKTerms:
     """`_ik_terms` of poses (N, 4, 4) on the 8 branches, ``reason`` added (2, 2, 2, N)."""
     e = _ik_terms(robot, pose_components(T), _I, _J, _K, None, trig)
-    e["reason"] = np.broadcast_to(_reason(e), (2, 2, 2, T.shape[0]))
-    return e
+    return e._replace(reason=np.broadcast_to(_reason(e), (2, 2, 2, T.shape[0])))
 
 
 def _stacked(parts, N: int) -> FloatArray:
@@ -860,28 +884,28 @@ def ik_all(robot: Robot, T06: ArrayLike, trig: bool = False) -> BranchIK | Branc
     T = _as_poses(T06)
     N = T.shape[0]
     e = _all_terms(robot, T, trig)
-    q = wrap_to_pi(_stacked(e["q"], N))
-    P = _stacked(e["P"], N)
-    reason = e["reason"].reshape(8, N).T.astype(np.int8)
-    fix = np.broadcast_to(e["exact_wrist"], (2, 2, 2, N)).reshape(8, N).T & (reason == REASON_ELBOW)
+    q = wrap_to_pi(_stacked(e.q, N))
+    P = _stacked(e.P, N)
+    reason = e.reason.reshape(8, N).T.astype(np.int8)
+    fix = np.broadcast_to(e.exact_wrist, (2, 2, 2, N)).reshape(8, N).T & (reason == REASON_ELBOW)
     if fix.any():
         _free_q6(robot, T[:, None], BRANCHES[:, 0], BRANCHES[:, 1], BRANCHES[:, 2], q, P, reason,
                  fix)
-    fe = {x: np.broadcast_to(e[x], (2, 2, 2, N)).reshape(8, N).T
-          for x in ("fold", "el_margin", "h")}
+    fe = e._replace(**{x: np.broadcast_to(getattr(e, x), (2, 2, 2, N)).reshape(8, N).T
+                       for x in ("fold", "el_margin", "h")})
     refit = _refine_clamped(robot, T[:, None], BRANCHES[:, 0], BRANCHES[:, 1], BRANCHES[:, 2],
                             q, P, reason, fe, fix)
     if refit is not None:
         fix = fix | refit
     if not trig:
         return BranchIK(q, P, reason)
-    CS = _stacked(e["c"] + e["s"], N)
+    CS = _stacked(e.c + e.s, N)
     if fix.any():  # the free-q6 rows were re-solved: their trig from their joints
         CS[fix] = np.concatenate([np.cos(q[fix]), np.sin(q[fix])], axis=-1)
     return BranchIKTrig(q, P, reason, CS)
 
 
-def ik_all_terms(robot: Robot, T06: ArrayLike) -> dict:
+def ik_all_terms(robot: Robot, T06: ArrayLike) -> IKTerms:
     """All 8 branches of flange poses (N, 4, 4) unstacked, for selection without copies: the
     `_ik_terms` (joints q1..q6, cos ``c`` and sin ``s`` of each, factors ``P``), each array
     broadcastable to (2, 2, 2, N) over (i, j, k, pose) (branch b of `BRANCHES` is
@@ -891,12 +915,12 @@ def ik_all_terms(robot: Robot, T06: ArrayLike) -> dict:
     T = _as_poses(T06)
     N = T.shape[0]
     e = _all_terms(robot, T, True)
-    if _refit_rows(e, e["reason"]).any():
+    if _refit_rows(e, e.reason).any():
         shape = (2, 2, 2, N)
         q, P, reason, CS = ik_all(robot, T, trig=True)
         cols = [a.transpose(2, 1, 0).reshape((a.shape[-1],) + shape) for a in (q, P, CS)]
-        e = {"q": tuple(cols[0]), "P": tuple(cols[1]), "c": tuple(cols[2][:6]),
-             "s": tuple(cols[2][6:]), "reason": reason.T.reshape(shape)}
+        e = IKTerms(tuple(cols[0]), tuple(cols[1]), c=tuple(cols[2][:6]),
+                    s=tuple(cols[2][6:]), reason=reason.T.reshape(shape))
     return e
 
 

@@ -566,8 +566,8 @@ def _solve_nearest(robot, T06, start, q_out, ind_out, P_out, reason_out) -> None
         m = min(n0 + _CHUNK, N)
         M = m - n0
         e = ik_all_terms(robot, T06[n0:m])
-        cs = e["c"] + e["s"]
-        reach = (e["reason"] == REASON_OK).reshape(8, M)
+        cs = e.c + e.s
+        reach = (e.reason == REASON_OK).reshape(8, M)
         allowed = reach | ~reach.any(axis=0)
         rows = np.empty(M, dtype=np.intp)
         if carry is not None:
@@ -588,9 +588,9 @@ def _solve_nearest(robot, T06, start, q_out, ind_out, P_out, reason_out) -> None
             rows[s + f] = b
             s, w = s + f + 1, max(16, 2 * f)
         at = (rows // 4, rows // 2 % 2, rows % 2, np.arange(M))
-        q_out[n0:m] = wrap_to_pi(_gather(e["q"], at))
-        P_out[n0:m] = _gather(e["P"], at)
-        reason_out[n0:m] = e["reason"][at]
+        q_out[n0:m] = wrap_to_pi(_gather(e.q, at))
+        P_out[n0:m] = _gather(e.P, at)
+        reason_out[n0:m] = e.reason[at]
         ind_out[n0:m] = BRANCHES[rows]
         carry = [_on_branch(x, M - 1, M, b) for x in cs]
 
