@@ -254,3 +254,27 @@ def test_window_pick_is_the_wrapped_nearest_reachable_row(rng, select):
         assert w.pick(2, rows, q8, r8) == rows[int(np.argmin(d))]
         assert w.pick(2, rows, q8, r8.tolist()) == rows[int(np.argmin(d))]
     assert w.pick(0, [3, 5], q8, np.array([3, 0, 0, 3, 0, 0, 0, 0])) == 5  # no history
+
+
+@pytest.mark.parametrize("select", ["predicted", "previous"])
+def test_walker_reference_in_floats_is_the_array_rule(select):
+    """`_Walker.reference_floats` (the candidates' reference, Alg. 1 lines 18-24) equals the
+    array rule q[n-1] (+ wrap_to_pi(q[n-1] - q[n-2]) when predicted) bit for bit, on random
+    rows and on rows whose difference sits at the +-pi wrap, at tiny angles and at zero."""
+    from urik_cli.solver import _Walker
+
+    robot = get_robot("ur5e")
+    rng = np.random.default_rng(5)
+    q = rng.uniform(-math.pi, math.pi, (400, 6))
+    q[1::4] = q[0::4] + rng.choice([-1.0, 1.0], (100, 6)) * (math.pi - rng.uniform(0, 1e-12,
+                                                                                  (100, 6)))
+    q[2::4] = rng.normal(size=(100, 6)) * 1e-300
+    q[3::8] = 0.0
+    walker = _Walker(robot, SolveOptions(tol=epsilon(robot, 500.0), select=select), q)
+    assert walker.reference_floats(0) is None and walker.reference(0) is None
+    bits = lambda x: np.asarray(x, dtype=float).view(np.int64)  # noqa: E731
+    for n in range(1, 400):
+        want = q[n - 1] + wrap_to_pi(q[n - 1] - q[n - 2]) if select == "predicted" and n >= 2 \
+            else q[n - 1]
+        assert np.array_equal(bits(walker.reference_floats(n)), bits(want))
+        assert np.array_equal(bits(walker.reference(n)), bits(want))

@@ -269,13 +269,23 @@ class _Walker:
             return fourbar_eps(self.robot, self.eps_w, P3, self.step)
         return self.eps_w
 
-    def reference(self, n: int) -> np.ndarray | None:
+    def reference_floats(self, n: int) -> list[float] | None:
+        """The joints the candidates of pose n are compared with (None on the first pose):
+        the previous row, or with ``predicted`` its linear extrapolation from the last two,
+        q[n-1] + wrap(q[n-1] - q[n-2]). Plain floats (`wrap_angle` is `wrap_to_pi` on one
+        float, bit for bit): this runs once or twice per pose of a singular window, where
+        numpy's call overhead on 6-vectors is most of the cost."""
         if n == 0:
             return None
-        prev = self.q_out[n - 1]
+        prev = self.q_out[n - 1].tolist()
         if self.predicted and n >= 2:
-            return prev + wrap_to_pi(prev - self.q_out[n - 2])
+            return [p + wrap_angle(p - r) for p, r in zip(prev, self.q_out[n - 2].tolist())]
         return prev
+
+    def reference(self, n: int) -> np.ndarray | None:
+        """`reference_floats` as an array (6,)."""
+        ref = self.reference_floats(n)
+        return None if ref is None else np.array(ref)
 
     def extrapolation_error(self, n: int) -> float:
         """How far the linear extrapolation of the last rows (`reference`, predicted) may
@@ -298,7 +308,7 @@ class _Walker:
             return start
         if n == 0 or len(rows) == 1:
             return next((b for b, ok in zip(rows, reach) if ok), rows[0])
-        ref = self.reference(n).tolist()
+        ref = self.reference_floats(n)
         only_reach = any(reach)
         best, best_d = rows[0], math.inf
         for b, ok in zip(rows, reach):
@@ -325,10 +335,10 @@ class _Walker:
         The members: q1 of the band for that q3 (`kinematics.fold_q1_for_q3`, q6 kept on a
         4-bar row), or the q6 at which the 2R's span gives that q3 (`_closing_q6`). Skipped
         where the estimated error of q3 is below _Q3_NOISE."""
-        ref = self.reference(n)
-        if ref is None or reason != REASON_OK or abs(P[0]) >= self.eps[0] \
+        if n == 0 or reason != REASON_OK or abs(P[0]) >= self.eps[0] \
                 or (p3 >= self.eps[2] and abs(P[1]) >= self.eps[1]):
-            return q, P, reason, ind, fb
+            return q, P, reason, ind, fb  # (n = 0: no reference)
+        ref = self.reference(n)
         rb = self.robot
         parts = []
         m = min(self.opts.history, n)
