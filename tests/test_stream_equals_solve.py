@@ -72,16 +72,19 @@ def _stream_rows(text: str, robot, **kw):
 
 
 def assert_stream_equals_solve(text: str, robot, *, fc: float = FC, start_indices=None,
-                               start_q=None, tool=None, select: str = "predicted"):
+                               start_q=None, tool=None, select: str = "predicted",
+                               history: int = 2):
     """Feed ``text`` (a CSV pose table) to `run_stream` and to `solve` + `analyse` as the CLI
     does; assert row-for-row equality up to the first row solve flags unsafe, where the stream
     must have stopped. Returns the solved trajectory and its events."""
     robot = free_accel(robot)
     num, events, stopped = _stream_rows(text, robot, fc=fc, start_indices=start_indices,
-                                        start_q=start_q, tool=tool, select=select)
+                                        start_q=start_q, tool=tool, select=select,
+                                        history=history)
     pp = parse_csv_text(text, "<test>", fc=fc)
     tol = epsilon(robot, fc)
-    opts = SolveOptions(tol=tol, select=select, start_indices=start_indices, start_q=start_q)
+    opts = SolveOptions(tol=tol, select=select, history=history, start_indices=start_indices,
+                        start_q=start_q)
     traj = solve(robot, pp.T, opts, tool)
     an = analyse(robot, pp.T, pp.t, traj, tol, tool)
     unsafe = [n for n, e in enumerate(an.row_events) if any(k in e for k in _GATE_KINDS)]
@@ -260,7 +263,7 @@ def _battery_case(s: int) -> dict:
                 select=SELECTIONS[(s // 11) % 2], tool=_TOOLS[(s // 7) % 3],
                 hold=(0, 0, 0, 6)[(s // 17) % 4] if at == n // 2 else 0,
                 start=("indices", "solver", "q")[(s // 19) % 3],
-                unreachable=s % 23 == 0)
+                unreachable=s % 23 == 0, history=(2, 2, 3, 4)[(s // 29) % 4])
 
 
 def run_battery_case(c: dict):
@@ -278,7 +281,7 @@ def run_battery_case(c: dict):
     elif c["start"] == "q":  # measured joints: near row 0, one joint a turn away
         kw["start_q"] = tuple((q[0] + 1e-3 + 2.0 * math.pi * (np.arange(6) == 5)).tolist())
     return assert_stream_equals_solve(_csv(T), robot, fc=fc, tool=c["tool"],
-                                      select=c["select"], **kw)
+                                      select=c["select"], history=c["history"], **kw)
 
 
 _BATTERY = 260
@@ -311,26 +314,48 @@ def _robot_yaml(robot) -> str:
     return f"name: battery_arm\ndh: {{{dh}}}\n"
 
 
-@pytest.mark.parametrize("s, custom", [(1, True), (26, False), (39, True), (58, False)])
-def test_urik_stream_writes_urik_solve_rows(tmp_path: Path, s: int, custom: bool):
+def _csv_mm_deg(T: np.ndarray, fc: float) -> str:
+    """``t,x,y,z,rx,ry,rz`` in s, mm and degrees (what `--units mm --angles deg` reads)."""
+    rows = pose_rows(T)
+    return "t,x,y,z,rx,ry,rz\n" + "".join(
+        ",".join(repr(float(v)) for v in (n / fc, *(r[:3] * 1e3), *np.degrees(r[3:]))) + "\n"
+        for n, r in enumerate(rows))
+
+
+@pytest.mark.parametrize("s, custom, mm_deg", [(1, True, False), (26, False, False),
+                                               (39, True, False), (58, False, True),
+                                               (7, True, True)])
+def test_urik_stream_writes_urik_solve_rows(tmp_path: Path, s: int, custom: bool,
+                                            mm_deg: bool):
     """`urik stream` (stdin to stdout) and `urik solve` (joints.csv) on the same pose file, a
-    battery path on a robot YAML or a built-in: the stream's rows are solve's, byte for byte
-    in the integer and event cells, joints and factors to 1e-12; where the stream stops (exit
-    1), every row before was written, and solve's file holds the rest."""
+    battery path on a robot YAML or a built-in, in m and rad or (with a time column) in mm and
+    degrees: the stream's rows are solve's, byte for byte in the integer and event cells,
+    joints and factors to 1e-12; where the stream stops (exit 1), every row before was
+    written, and solve's file holds the rest."""
     c = _battery_case(s)
     robot = c["robot"]
     q = rest_path(robot, c["combo"], c["d"], c["fc"], c["rng"], c["n"], c["at"], c["hold"])
     T = fk(robot, q)
-    opts = ["--fc", repr(c["fc"]), "--select", c["select"]]
+    opts = ["--fc", repr(c["fc"]), "--select", c["select"], "--history", str(c["history"])]
+    if mm_deg:
+        opts += ["--units", "mm", "--angles", "deg"]
+    if c["start"] == "indices":
+        idx = (int(v) or 1 for v in classify(robot, q[:1])[0])
+        opts += ["--start-indices=" + ",".join(map(str, idx))]
+    elif c["start"] == "q":
+        q0 = np.degrees(q[0]) if mm_deg else q[0]
+        opts += ["--start-q=" + ",".join(repr(float(v)) for v in q0)]
     if c["tool"] is not None:
         T = T @ tool_matrix(c["tool"])
-        opts += ["--tool", ",".join(repr(v) for v in c["tool"])]
+        tool = np.array(c["tool"]) * ([1e3] * 3 + [180.0 / math.pi] * 3)[:len(c["tool"])] \
+            if mm_deg else c["tool"]
+        opts += ["--tool", ",".join(repr(float(v)) for v in tool)]
     if custom:
         (tmp_path / "arm.yaml").write_text(_robot_yaml(robot), encoding="utf-8")
         opts += ["--robot-file", "arm.yaml"]
     else:
         opts += ["-r", robot.name]
-    text = _csv(T)
+    text = _csv_mm_deg(T, c["fc"]) if mm_deg else _csv(T)
     (tmp_path / "poses.csv").write_text(text, encoding="utf-8")
     st = _urik(["stream", *opts], tmp_path, stdin=text)
     sv = _urik(["solve", "poses.csv", "-o", "out", "-q", *opts], tmp_path)
