@@ -345,3 +345,48 @@ def test_every_builtin_robot_streams_like_solve():
         q = _crossing_joints(np.random.default_rng(5), n=60, cross="12")
         idx = tuple(int(v) for v in classify(robot, q[:1])[0])
         _assert_same_as_solve(_csv(fk(robot, q)), robot, start_indices=idx)
+
+
+# ------------------------------------------------------ `# urik ...` lines above the header
+def _directive_text(head: str, robot=UR5E, tool=None) -> tuple[str, np.ndarray]:
+    """A short regular rest-to-rest path (poses of a joint line on branch (1, 1, 1)) under
+    ``head``."""
+    s = np.linspace(0.0, 1.0, 200)[:, None]
+    q = np.array([0.4, -1.2, 1.3, -1.0, 1.1, 0.3]) + 0.05 * s ** 3 * (10 - 15 * s + 6 * s * s)
+    T = fk(robot, q) if tool is None else fk(robot, q) @ tool_matrix(tool)
+    body = "".join(",".join(repr(float(v)) for v in r) + "\n" for r in pose_rows(T))
+    return head + "x,y,z,rx,ry,rz\n" + body, q
+
+
+def _stream_q(text: str, robot=None, **kw) -> np.ndarray:
+    robot = _free_accel(UR5E) if robot is None else robot
+    out = io.StringIO()
+    kw = {"fc": FC, "start_indices": None, "start_q": None, "tool": None, "units": "m",
+          "angles": "rad", "select": "predicted", **kw}
+    run_stream(io.StringIO(text), out, robot=robot, **kw)
+    return np.array([r.split(",")[2:8] for r in out.getvalue().splitlines()[1:]], dtype=float)
+
+
+def test_the_directives_above_the_header_count_as_in_a_csv_file():
+    """`# urik tool:` and `# urik start:` apply where no option gives them, as `urik solve`
+    reads them; an option that gives the same tool is fine, a contradicting one refused; a
+    start option wins over the line; `# urik robot:` only without a robot option."""
+    tool = (0.0, 0.0, 0.1)
+    text, q = _directive_text("# urik tool: 0,0,0.1\n# urik start: indices 1,1,1\n",
+                              tool=tool)
+    np.testing.assert_allclose(_stream_q(text), q, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(_stream_q(text, tool=tool_matrix(tool)), q, rtol=0, atol=1e-12)
+    with pytest.raises(InputError, match="contradicts the tool offset"):
+        _stream_q(text, tool=(0.0, 0.0, 0.2))
+    other = _stream_q(text, start_indices=(1, -1, 1))  # (the option's branch, not the line's)
+    assert np.abs(other - q).max() > 0.1
+    # the robot: taken from the line only when none was given
+    ur10e = get_robot("ur10e")
+    text, q = _directive_text("# urik robot: ur10e\n# urik start: q "
+                              + ",".join(repr(v) for v in (0.4, -1.2, 1.3, -1.0, 1.1, 0.3))
+                              + "\n", robot=ur10e)
+    np.testing.assert_allclose(_stream_q(text, robot_from_input=True), q, rtol=0, atol=1e-12)
+    with pytest.raises(StreamStopped):  # (ur5e solving ur10e's poses: out of reach)
+        _stream_q(text)
+    with pytest.raises(PathFileError, match="unknown directive"):
+        _stream_q("# urik speed: 3\n" + text)

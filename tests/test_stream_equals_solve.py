@@ -376,3 +376,40 @@ def test_urik_stream_writes_urik_solve_rows(tmp_path: Path, s: int, custom: bool
     assert not acc or len(got) - 1 <= acc[0] + 1
     assert [r.split(",")[14] for r in got[1:]] == [
         "|".join(k for k in e if k != "accel_limit") for e in ev[:len(got) - 1]]
+
+
+def _rows_match(stream_out: str, joints_csv: str, complete: bool) -> int:
+    """`urik stream`'s rows against `urik solve`'s joints.csv (the report's accel_limit cells,
+    which need the next row, aside); returns the number of rows the stream wrote."""
+    got, want = stream_out.splitlines(), joints_csv.splitlines()
+    assert got[0] == want[0] == JOINTS_HEADER
+    assert len(got) == len(want) if complete else 1 < len(got) < len(want)
+    a = np.array([r.split(",")[:14] for r in got[1:]], dtype=float)
+    b = np.array([r.split(",")[:14] for r in want[1:len(got)]], dtype=float)
+    np.testing.assert_array_equal(a[:, [0, 1, 8, 9, 10]], b[:, [0, 1, 8, 9, 10]])
+    np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+    assert [r.split(",")[14] for r in got[1:]] == [
+        "|".join(k for k in r.split(",")[14].split("|") if k != "accel_limit")
+        for r in want[1:len(got)]]
+    return len(got) - 1
+
+
+@pytest.mark.parametrize("name", ["wrist_arc", "peg_in_hole", "pick_and_place_corrected",
+                                  "pick_and_place"])
+def test_a_sample_csv_streams_as_it_solves_without_options(tmp_path: Path, name: str):
+    """`urik stream < samples/X.csv` and `urik solve samples/X.csv`, neither given an option:
+    the twin's ``# urik robot|tool|start:`` lines count for both (before, the stream ignored
+    them: Peg-in-Hole's rows were the flange's on the home-nearest branch, 51 mm off, exit 0).
+    Every row the stream writes is solve's; Pick-and-Place as printed is infeasible: both
+    exit 1, the stream before the row that breaks the acceleration bound."""
+    csv = SAMPLES / f"{name}.csv"
+    if not csv.is_file():
+        pytest.skip(f"sample {name} not present")
+    text = csv.read_text(encoding="utf-8")
+    st = _urik(["stream"], tmp_path, stdin=text)
+    sv = _urik(["solve", str(csv), "-o", "out", "-q"], tmp_path)
+    feasible = name != "pick_and_place"
+    assert (st.returncode, sv.returncode) == ((0, 0) if feasible else (1, 1)), st.stderr
+    n = _rows_match(st.stdout, (tmp_path / "out" / "joints.csv").read_text(encoding="utf-8"),
+                    feasible)
+    assert n > 1000

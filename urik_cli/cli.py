@@ -749,7 +749,8 @@ def stream(
     check_start(r, si, sq)
     try:
         _stream_rows(r, si, sq, fc, tool, units, angles, select, history, qdot_max, eps,
-                     eps_wrist, _calibration(calibration, r), output, as_json)
+                     eps_wrist, _calibration(calibration, r), output, as_json,
+                     robot is None and robot_file is None)
     except BrokenPipeError:  # the reader went away (`urik stream | head`): stop quietly
         import os
 
@@ -759,11 +760,12 @@ def stream(
 
 
 def _stream_rows(r, si, sq, fc, tool, units, angles, select, history, qdot_max, eps,
-                 eps_wrist, cal=None, output: Path | None = None, as_json: bool = False
-                 ) -> None:
+                 eps_wrist, cal=None, output: Path | None = None, as_json: bool = False,
+                 robot_from_input: bool = False) -> None:
     from .stream import Streamer, feed_lines, run_stream
 
     kw = dict(robot=r, fc=fc, calibration=cal, start_indices=si, start_q=sq,
+              robot_from_input=robot_from_input,
               tool=_tool(tool, units, angles), units=units, angles=angles, select=select,
               history=history,
               qdot_max=_floats(qdot_max, "--qdot-max", (1, 6), "3.1416", bound=math.inf),

@@ -16,6 +16,7 @@ from .errors import InputError, OptionError, opt
 from .kinematics import tool_matrix
 from .outputs import OutputSet
 from .paths import PosePath, check_pose_option, check_recorded_pose, load_path
+from .paths.directives import merge_tool
 from .report import (
     Analysis,
     analyse,
@@ -142,14 +143,8 @@ def solve_path(path: str | Path, req: SolveRequest,
         if not pp.t_given and fc != defaults.FC:  # the reader spaced the samples at FC
             pp = replace(pp, t=np.arange(len(pp), dtype=float) / fc)
     tol = epsilon(robot, fc, req.qdot_max, req.eps, req.eps_wrist, req.qddot_max)
-    tool = pp.tool
-    if req.tool is not None:
-        tool = tool_matrix(np.asarray(req.tool, dtype=float))
-        if pp.tool is not None and not np.allclose(tool, pp.tool, rtol=0, atol=1e-12):
-            raise OptionError(
-                f"{opt('tool')} contradicts the tool offset the path file gives "
-                f"({', '.join(f'{v:g}' for v in pp.tool[:3, 3])} m)", where=str(path),
-                fix=f"drop {opt('tool')} (the file's offset is used) or edit the file")
+    tool = merge_tool(None if req.tool is None else tool_matrix(np.asarray(req.tool, dtype=float)),
+                      pp.tool, str(path))
     start_indices, start_q, start_src = req.start_indices, req.start_q, ""
     if start_indices is None and start_q is None:
         start_indices, start_q, key = pp.start_posture()

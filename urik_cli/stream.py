@@ -40,13 +40,15 @@ from numpy.typing import NDArray
 
 from . import defaults
 from .angles import Unwrapper
-from .errors import PathFileError, SafetyError, opt
+from .errors import OptionError, PathFileError, SafetyError, opt
 from .kinematics import _NP_FLOATS, REASON_OK, ik_all, ik_one, tool_matrix
 from .paths import check_times, parse_cells, parse_header
 from .paths.csvfile import _build_path, _check_options
 from .paths.csvrows import _Lines
+from .paths.directives import _directives, merge_tool
+from .paths.posepath import start_posture_of
 from .report import JOINTS_HEADER, EventRow
-from .robots import Robot
+from .robots import Robot, get_robot
 from .solver import (
     SolveOptions,
     _branch_row,
@@ -258,6 +260,8 @@ class OnlineSolver:
 class Streamer:
     """Line-in, line-out `urik stream` state: `feed` one input line, get the text to write
     (the ``joints.csv`` header for the input header, a row per pose, None for comments/blank).
+    ``# urik robot|tool|start:`` lines above the header count as in a CSV file `urik solve`
+    reads (`_directives`); the robot only with ``robot_from_input`` (no robot option given).
     """
 
     def __init__(self, *, robot: Robot, fc: float = defaults.FC,
@@ -266,38 +270,76 @@ class Streamer:
                  units: str = defaults.UNITS, angles: str = defaults.ANGLES,
                  select: str = defaults.SELECT, history: int = defaults.HISTORY,
                  qdot_max: Any = None, eps: Any = None, eps_wrist: float | None = None,
-                 source: str = STDIN_NAME, calibration: Any = None) -> None:
+                 source: str = STDIN_NAME, calibration: Any = None,
+                 robot_from_input: bool = False) -> None:
         _check_options(units, angles, fc)
-        self.robot = robot
         self.source = source
         self.fc = float(fc)
         self.units, self.angles = units, angles
-        tol = epsilon(robot, self.fc, qdot_max, eps, eps_wrist)
-        self.tol = tol
+        self._limits, self._select, self._history = (qdot_max, eps, eps_wrist), select, history
+        self._calibration = calibration
         sq = None if start_q is None else tuple(float(v) for v in start_q)
-        self.opts = SolveOptions(tol=tol, strategy="switch", select=select, history=history,
-                                 start_indices=start_indices, start_q=sq)
-        self.solver = OnlineSolver(robot, self.opts)
-        self._cal = None  # --calibration: every row refined on the real arm
-        if calibration is not None:
-            from .calibrated_path import RowRefiner
-
-            self._cal = RowRefiner(calibration, tol.eps)
-        self._tool = tool_matrix(None if tool is None else np.asarray(tool, dtype=float))
-        self._tool_inv = tool_inverse(self._tool)  # `solver.flange_poses`' T06 = T inv(T_tool)
+        tool = tool_matrix(None if tool is None else np.asarray(tool, dtype=float))
+        self._given = (robot_from_input, tool, start_indices is None and sq is None)
+        self._configure(robot, tool, start_indices, sq, "")
         self._T1 = np.zeros((1, 4, 4))  # (a TCP pose's array for that product, and T06's)
         self._T1[0, 3, 3] = 1.0
         self._T06 = np.empty((1, 4, 4))
-        self._unwrap = Unwrapper(sq)
-        self.gate = StreamGate(robot, self.fc, np.asarray(tol.qdot_max, dtype=float))
-        self._bound = np.asarray(tol.qdot_max) / self.fc * (1.0 + STEP_MARGIN)
-        self._eps = np.asarray(tol.eps, dtype=float)
         self.line_no = 0
         self.header: list[str] | None = None
+        self._head: list[tuple[int, str]] = []  # (line, text) of `# urik ...` lines above it
         self.rows = 0
         self._t_prev: tuple[float, int] | None = None  # (t, line) of the previous row
         self._t0: float | None = None  # first time of a clock column (timestamp: t from it)
+
+    def _configure(self, robot: Robot, tool, start_indices, start_q, start_source: str
+                   ) -> None:
+        """The state that depends on the robot, the tool offset (4, 4) and the start."""
+        self.robot = robot
+        tol = epsilon(robot, self.fc, *self._limits)
+        self.tol = tol
+        self.opts = SolveOptions(tol=tol, strategy="switch", select=self._select,
+                                 history=self._history, start_indices=start_indices,
+                                 start_q=start_q, start_source=start_source)
+        self.solver = OnlineSolver(robot, self.opts)
+        self._cal = None  # --calibration: every row refined on the real arm
+        if self._calibration is not None:
+            from .calibrated_path import RowRefiner
+
+            self._cal = RowRefiner(self._calibration, tol.eps)
+        self._tool = tool
+        self._tool_inv = tool_inverse(tool)  # `solver.flange_poses`' T06 = T inv(T_tool)
+        self._unwrap = Unwrapper(start_q)
+        self.gate = StreamGate(robot, self.fc, np.asarray(tol.qdot_max, dtype=float))
+        self._bound = np.asarray(tol.qdot_max) / self.fc * (1.0 + STEP_MARGIN)
+        self._eps = np.asarray(tol.eps, dtype=float)
         self._events = _Events(tol.eps, self._bound, robot.lower, robot.upper)
+
+    def _directives(self) -> None:
+        """The ``# urik robot|tool|start:`` lines above the header, read as `urik solve` reads
+        a CSV file's (`paths.directives`): the input's robot where none was given
+        (``robot_from_input``), its tool offset where no option gives one (an option that
+        contradicts it is refused: `merge_tool`) and its start where no option gives one."""
+        if not self._head:
+            return
+        lines = [""] * self.line_no
+        for ln, text in self._head:
+            lines[ln - 1] = text
+        meta = _directives("\n".join(lines), self.source)
+        robot_from_input, tool, start_free = self._given
+        robot = self.robot
+        if robot_from_input and meta.get("robot") is not None:
+            if self._calibration is not None:
+                raise OptionError("the input names its robot ('# urik robot:') and a "
+                                  "calibration is given", where=self.source,
+                                  fix=f"give the robot too ({opt('robot')})")
+            robot = get_robot(meta["robot"])
+        tool = merge_tool(tool, meta.get("tool"), self.source)
+        si, sq, key = self.opts.start_indices, self.opts.start_q, ""
+        if start_free:
+            si, sq, key = start_posture_of(meta.get("start"))
+        if robot is not self.robot or tool is not self._tool or key:
+            self._configure(robot, tool, si, sq, f"{self.source}: {key}" if key else "")
 
     # ------------------------------------------------------------------ input
     def feed(self, line: str) -> str | None:
@@ -306,6 +348,8 @@ class Streamer:
         h = line.find("#")
         s = (line if h < 0 else line[:h]).strip()
         if not s:
+            if h >= 0 and self.header is None and "urik" in line:
+                self._head.append((self.line_no, line.rstrip("\r\n")))
             return None
         if self.header is None:
             if self.line_no == 1 and s.startswith("\ufeff"):
@@ -320,6 +364,7 @@ class Streamer:
             self.delim, self.header, self._idx, self._form = h.delim, list(h.names), h.idx, h.form
             self._ncol, self._it = len(self.header), h.idx.get("t")
             self._pose_rows = PoseRows(h.idx, h.form, self.units, self.angles)
+            self._directives()
             return JOINTS_HEADER
         return self._branch_row(s)
 
@@ -427,14 +472,16 @@ def run_stream(stdin: TextIO, stdout: TextIO, *, robot: Robot, fc: float,
                start_indices: tuple[int, int, int] | None, start_q: Iterable[float] | None,
                tool: Any, units: str, angles: str, select: str, history: int = defaults.HISTORY,
                qdot_max: Any = None, eps: Any = None, eps_wrist: float | None = None,
-               calibration: Any = None) -> None:
+               calibration: Any = None, robot_from_input: bool = False) -> None:
     """`urik stream`: read CSV pose lines from ``stdin``, write the ``joints.csv`` header and one
-    row per pose to ``stdout``, flushed per line. Raises `PathFileError` (exit 2) naming
+    row per pose to ``stdout``, flushed per line (`Streamer`: ``robot_from_input`` lets a
+    ``# urik robot:`` line above the header name the robot). Raises `PathFileError` (exit 2) naming
     ``<stdin>:LINE, column NAME`` on a malformed line, `StreamStopped` (exit 1) before a row
     `StreamGate` refuses; rows already written stay written (each was safe to send)."""
     st = Streamer(robot=robot, fc=fc, start_indices=start_indices, start_q=start_q, tool=tool,
                   units=units, angles=angles, select=select, history=history,
-                  qdot_max=qdot_max, eps=eps, eps_wrist=eps_wrist, calibration=calibration)
+                  qdot_max=qdot_max, eps=eps, eps_wrist=eps_wrist, calibration=calibration,
+                  robot_from_input=robot_from_input)
     feed_lines(st, stdin, stdout)
 
 

@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import PathFileError
+from ..errors import OptionError, PathFileError, opt
 
 #: Directives in the comment lines above a CSV header: ``# urik robot: ur5e``,
 #: ``# urik tool: 0,0,0.051`` (m, rad: x,y,z or x,y,z,rx,ry,rz),
@@ -64,3 +64,17 @@ def _directive_numbers(text: str, where: str, counts: tuple[int, ...], what: str
         raise PathFileError(f"{what} needs {' or '.join(map(str, counts))} finite numbers, got "
                             f"'{text}'", where=where)
     return vals
+
+
+def merge_tool(given, from_file, where: str):
+    """The tool offset to solve with (4, 4): ``given`` (the option's, as a matrix) if any, else
+    the path file's ``from_file`` (its ``tool`` key or ``# urik tool:`` line); refused where both
+    are given and differ (beyond 1e-12). One rule for `urik solve` and `urik stream`."""
+    if given is None:
+        return from_file
+    if from_file is not None and not np.allclose(given, from_file, rtol=0, atol=1e-12):
+        raise OptionError(
+            f"{opt('tool')} contradicts the tool offset the path file gives "
+            f"({', '.join(f'{v:g}' for v in from_file[:3, 3])} m)", where=where,
+            fix=f"drop {opt('tool')} (the file's offset is used) or edit the file")
+    return given

@@ -91,12 +91,20 @@ class PosePath:
     def start_posture(self) -> tuple[tuple[int, ...] | None, tuple[float, ...] | None, str]:
         """The start the file gives: ``(indices, None, "start.indices")`` or
         ``(None, q, "start.q")`` (indices win), else ``(None, None, "")``."""
-        st = self.start or {}
-        if "indices" in st:
-            return tuple(int(v) for v in st["indices"]), None, "start.indices"
-        if "q" in st:
-            return None, tuple(float(v) for v in st["q"]), "start.q"
-        return None, None, ""
+        return start_posture_of(self.start)
+
+
+def start_posture_of(start: dict | None
+                     ) -> tuple[tuple[int, ...] | None, tuple[float, ...] | None, str]:
+    """`PosePath.start_posture` of a ``start`` mapping (a YAML ``start`` key, a ``# urik
+    start:`` line): ``(indices, None, "start.indices")``, ``(None, q, "start.q")`` (indices
+    win) or ``(None, None, "")``."""
+    st = start or {}
+    if "indices" in st:
+        return tuple(int(v) for v in st["indices"]), None, "start.indices"
+    if "q" in st:
+        return None, tuple(float(v) for v in st["q"]), "start.q"
+    return None, None, ""
 
 
 def _refuse_mm(nearest: float, where: str, fix_flag: str) -> None:
