@@ -15,7 +15,8 @@ from urik_cli import cli, defaults, paths, pipeline, robots, solver, stream, tol
 LIBRARY = [
     (paths.load_path, "units", defaults.UNITS), (paths.load_path, "angles", defaults.ANGLES),
     (paths.read_csv_path, "fc", defaults.FC), (paths.parse_csv_text, "fc", defaults.FC),
-    (tolerances.epsilon, "fc", defaults.FC), (stream.Streamer, "fc", defaults.FC),
+    (tolerances.epsilon, "fc", defaults.FC),
+    (stream.Streamer, "fc", None),  # (the robot's rate, `Robot.fc`, as solve takes it)
     (stream.Streamer, "select", defaults.SELECT), (stream.Streamer, "history", defaults.HISTORY),
     (solver.SolveOptions, "strategy", defaults.STRATEGY),
     (solver.SolveOptions, "select", defaults.SELECT),
@@ -50,7 +51,7 @@ CLI = {
     "export_urscript": {"lookahead": defaults.LOOKAHEAD, "gain": defaults.GAIN,
                         "decimate": defaults.DECIMATE, "layout": defaults.LAYOUT,
                         "approach_speed": defaults.APPROACH_SPEED},
-    "stream": {"fc": defaults.FC, "select": defaults.SELECT, "history": defaults.HISTORY},
+    "stream": {"fc": None, "select": defaults.SELECT, "history": defaults.HISTORY},
 }
 
 

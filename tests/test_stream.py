@@ -390,3 +390,19 @@ def test_the_directives_above_the_header_count_as_in_a_csv_file():
         _stream_q(text)
     with pytest.raises(PathFileError, match="unknown directive"):
         _stream_q("# urik speed: 3\n" + text)
+
+
+def test_without_fc_the_stream_runs_at_the_robots_rate_as_solve():
+    """No f_c given: `urik stream` takes the robot's controller rate as `urik solve` does
+    (125 Hz on the CB3 arms, 500 later): rows without t are 1/f_c apart and the tolerances
+    are those of that rate (before, the stream ran a CB3 arm at 500 Hz)."""
+    for name, fc in (("ur5", 125.0), ("ur5e", 500.0)):
+        robot = _free_accel(get_robot(name))
+        text, q = _directive_text("", robot=robot)
+        out = io.StringIO()
+        st_kw = {"start_indices": None, "start_q": None, "tool": None, "units": "m",
+                 "angles": "rad", "select": "predicted"}
+        run_stream(io.StringIO(text), out, robot=robot, fc=None, **st_kw)
+        rows = np.array([r.split(",")[:8] for r in out.getvalue().splitlines()[1:]], dtype=float)
+        np.testing.assert_array_equal(rows[:, 1], np.arange(len(q)) / fc)
+        np.testing.assert_allclose(rows[:, 2:8], q, rtol=0, atol=1e-12)

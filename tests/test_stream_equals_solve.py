@@ -322,21 +322,24 @@ def _csv_mm_deg(T: np.ndarray, fc: float) -> str:
         for n, r in enumerate(rows))
 
 
-@pytest.mark.parametrize("s, custom, mm_deg", [(1, True, False), (26, False, False),
-                                               (39, True, False), (58, False, True),
-                                               (7, True, True)])
+@pytest.mark.parametrize("s, custom, mm_deg, fc", [
+    (1, True, False, True), (26, False, False, True), (39, True, False, True),
+    (58, False, True, True), (7, True, True, True),
+    (2, False, False, False), (14, False, False, False)])  # (ur10, ur5 at their 125 Hz)
 def test_urik_stream_writes_urik_solve_rows(tmp_path: Path, s: int, custom: bool,
-                                            mm_deg: bool):
+                                            mm_deg: bool, fc: bool):
     """`urik stream` (stdin to stdout) and `urik solve` (joints.csv) on the same pose file, a
     battery path on a robot YAML or a built-in, in m and rad or (with a time column) in mm and
     degrees: the stream's rows are solve's, byte for byte in the integer and event cells,
     joints and factors to 1e-12; where the stream stops (exit 1), every row before was
-    written, and solve's file holds the rest."""
+    written, and solve's file holds the rest. Without --fc both run at the robot's rate."""
     c = _battery_case(s)
     robot = c["robot"]
     q = rest_path(robot, c["combo"], c["d"], c["fc"], c["rng"], c["n"], c["at"], c["hold"])
     T = fk(robot, q)
-    opts = ["--fc", repr(c["fc"]), "--select", c["select"], "--history", str(c["history"])]
+    opts = ["--select", c["select"], "--history", str(c["history"])]
+    if fc:  # (else both take the robot's rate)
+        opts += ["--fc", repr(c["fc"])]
     if mm_deg:
         opts += ["--units", "mm", "--angles", "deg"]
     if c["start"] == "indices":

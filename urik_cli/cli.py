@@ -717,7 +717,7 @@ def compare(
 def stream(
     robot: RobotOpt = None,
     robot_file: RobotFileOpt = None,
-    fc: Annotated[float, typer.Option("--fc", metavar="<Hz>", help="Control rate f_c: the rate the poses come at (rows without t are 1/f_c apart).")] = defaults.FC,
+    fc: Annotated[float | None, typer.Option("--fc", metavar="<Hz>", help="Control rate f_c: the rate the poses come at (rows without t are 1/f_c apart; default: 125 on CB3 arms, 500 later).")] = None,
     start_indices: Annotated[str | None, typer.Option("--start-indices", metavar="<i,j,k>", help="Starting IK branch, each of -1/1 (default: chosen from the first pose).")] = None,
     start_q: Annotated[str | None, typer.Option("--start-q", metavar="<q1,...,q6>", help="The robot's measured joints [rad, or --angles deg]: the branch nearest them, joints unwrapped within pi of them.")] = None,
     tool: ToolOpt = None,

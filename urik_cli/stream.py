@@ -262,9 +262,10 @@ class Streamer:
     (the ``joints.csv`` header for the input header, a row per pose, None for comments/blank).
     ``# urik robot|tool|start:`` lines above the header count as in a CSV file `urik solve`
     reads (`_directives`); the robot only with ``robot_from_input`` (no robot option given).
+    ``fc`` None: the robot's controller rate (`Robot.fc`: 125 Hz on CB3), as `urik solve`.
     """
 
-    def __init__(self, *, robot: Robot, fc: float = defaults.FC,
+    def __init__(self, *, robot: Robot, fc: float | None = None,
                  start_indices: tuple[int, int, int] | None = None,
                  start_q: Iterable[float] | None = None, tool: Any = None,
                  units: str = defaults.UNITS, angles: str = defaults.ANGLES,
@@ -272,9 +273,9 @@ class Streamer:
                  qdot_max: Any = None, eps: Any = None, eps_wrist: float | None = None,
                  source: str = STDIN_NAME, calibration: Any = None,
                  robot_from_input: bool = False) -> None:
-        _check_options(units, angles, fc)
+        _check_options(units, angles, robot.fc if fc is None else fc)
         self.source = source
-        self.fc = float(fc)
+        self._fc = None if fc is None else float(fc)  # (None: the robot's, as `urik solve`)
         self.units, self.angles = units, angles
         self._limits, self._select, self._history = (qdot_max, eps, eps_wrist), select, history
         self._calibration = calibration
@@ -296,6 +297,7 @@ class Streamer:
                    ) -> None:
         """The state that depends on the robot, the tool offset (4, 4) and the start."""
         self.robot = robot
+        self.fc = float(robot.fc) if self._fc is None else self._fc
         tol = epsilon(robot, self.fc, *self._limits)
         self.tol = tol
         self.opts = SolveOptions(tol=tol, strategy="switch", select=self._select,
@@ -468,7 +470,7 @@ class _Events(EventRow):
         return True
 
 
-def run_stream(stdin: TextIO, stdout: TextIO, *, robot: Robot, fc: float,
+def run_stream(stdin: TextIO, stdout: TextIO, *, robot: Robot, fc: float | None,
                start_indices: tuple[int, int, int] | None, start_q: Iterable[float] | None,
                tool: Any, units: str, angles: str, select: str, history: int = defaults.HISTORY,
                qdot_max: Any = None, eps: Any = None, eps_wrist: float | None = None,
