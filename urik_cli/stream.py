@@ -261,7 +261,7 @@ class Streamer:
     """Line-in, line-out `urik stream` state: `feed` one input line, get the text to write
     (the ``joints.csv`` header for the input header, a row per pose, None for comments/blank).
     ``# urik robot|tool|start:`` lines above the header count as in a CSV file `urik solve`
-    reads (`_directives`); the robot only with ``robot_from_input`` (no robot option given).
+    reads (`_read_directives`); the robot only with ``robot_from_input`` (no robot option given).
     ``fc`` None: the robot's controller rate (`Robot.fc`: 125 Hz on CB3), as `urik solve`.
     """
 
@@ -317,7 +317,7 @@ class Streamer:
         self._eps = np.asarray(tol.eps, dtype=float)
         self._events = _Events(tol.eps, self._bound, robot.lower, robot.upper)
 
-    def _directives(self) -> None:
+    def _read_directives(self) -> None:
         """The ``# urik robot|tool|start:`` lines above the header, read as `urik solve` reads
         a CSV file's (`paths.directives`): the input's robot where none was given
         (``robot_from_input``), its tool offset where no option gives one (an option that
@@ -331,11 +331,11 @@ class Streamer:
         robot_from_input, tool, start_free = self._given
         robot = self.robot
         if robot_from_input and meta.get("robot") is not None:
-            if self._calibration is not None:
-                raise OptionError("the input names its robot ('# urik robot:') and a "
-                                  "calibration is given", where=self.source,
-                                  fix=f"give the robot too ({opt('robot')})")
             robot = get_robot(meta["robot"])
+            if robot is not self.robot and self._calibration is not None:
+                raise OptionError(f"the input names robot {robot.name} ('# urik robot:'), "
+                                  f"the calibration was read for {self.robot.name}",
+                                  where=self.source, fix=f"give the robot ({opt('robot')})")
         tool = merge_tool(tool, meta.get("tool"), self.source)
         si, sq, key = self.opts.start_indices, self.opts.start_q, ""
         if start_free:
@@ -366,7 +366,7 @@ class Streamer:
             self.delim, self.header, self._idx, self._form = h.delim, list(h.names), h.idx, h.form
             self._ncol, self._it = len(self.header), h.idx.get("t")
             self._pose_rows = PoseRows(h.idx, h.form, self.units, self.angles)
-            self._directives()
+            self._read_directives()
             return JOINTS_HEADER
         return self._branch_row(s)
 
