@@ -406,3 +406,20 @@ def test_without_fc_the_stream_runs_at_the_robots_rate_as_solve():
         rows = np.array([r.split(",")[:8] for r in out.getvalue().splitlines()[1:]], dtype=float)
         np.testing.assert_array_equal(rows[:, 1], np.arange(len(q)) / fc)
         np.testing.assert_allclose(rows[:, 2:8], q, rtol=0, atol=1e-12)
+
+
+def test_a_robot_built_from_numpy_numbers_streams():
+    """A library caller's `Robot` with numpy scalars (DH lengths scaled by a numpy array)
+    streams like the same robot in plain floats (before: a TypeError from the row writer)."""
+    from urik_cli.robots import Robot
+
+    b = get_robot("ur5e")
+    scale = np.full(6, 1.05)
+    dh = np.array([b.d1, b.a2, b.a3, b.d4, b.d5, b.d6]) * scale
+    rn = Robot("scaled", *dh, q_min=np.array(b.q_min), q_max=b.q_max,
+               qdot_max=np.array(b.qdot_max))
+    rf = Robot("scaled", *dh.tolist(), q_min=b.q_min, q_max=b.q_max, qdot_max=b.qdot_max)
+    assert type(rn.a2) is float and type(rn.q_min[0]) is float
+    text, _ = _directive_text("", robot=rf)
+    np.testing.assert_array_equal(_stream_q(text, robot=_free_accel(rn)),
+                                  _stream_q(text, robot=_free_accel(rf)))

@@ -94,6 +94,12 @@ class Robot:
     fc: float = defaults.FC
 
     def __post_init__(self) -> None:
+        # plain floats (numpy scalars given by a library caller would reach the writers, which
+        # serialise floats only: `urik stream`'s rows failed with a TypeError on them)
+        for key in ("d1", "a2", "a3", "d4", "d5", "d6", "fc"):
+            object.__setattr__(self, key, float(getattr(self, key)))
+        for key in ("q_min", "q_max", "qdot_max", "qddot_max"):
+            object.__setattr__(self, key, tuple(float(x) for x in getattr(self, key)))
         for key in ("d1", "a2", "a3", "d4", "d5", "d6"):
             v = getattr(self, key)
             if not math.isfinite(v):
