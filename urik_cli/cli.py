@@ -762,7 +762,7 @@ def compare(
 def stream(
     robot: RobotOpt = None,
     robot_file: RobotFileOpt = None,
-    fc: Annotated[float, typer.Option("--fc", metavar="<Hz>", help="Control rate f_c: the rate the poses come at (rows without t are 1/f_c apart).")] = defaults.FC,
+    fc: Annotated[float | None, typer.Option("--fc", metavar="<Hz>", help="Control rate f_c: the rate the poses come at (rows without t are 1/f_c apart; default: 125 on CB3 arms, 500 later).")] = None,
     start_indices: Annotated[str | None, typer.Option("--start-indices", metavar="<i,j,k>", help="Starting IK branch, each of -1/1 (default: chosen from the first pose).")] = None,
     start_q: Annotated[str | None, typer.Option("--start-q", metavar="<q1,...,q6>", help="The robot's measured joints [rad, or --angles deg]: the branch nearest them, joints unwrapped within pi of them.")] = None,
     tool: ToolOpt = None,
@@ -794,7 +794,8 @@ def stream(
     check_start(r, si, sq)
     try:
         _stream_rows(r, si, sq, fc, tool, units, angles, select, history, qdot_max, eps,
-                     eps_wrist, _calibration(calibration, r), output, as_json)
+                     eps_wrist, _calibration(calibration, r), output, as_json,
+                     robot is None and robot_file is None)
     except BrokenPipeError:  # the reader went away (`urik stream | head`): stop quietly
         import os
 
@@ -804,11 +805,12 @@ def stream(
 
 
 def _stream_rows(r, si, sq, fc, tool, units, angles, select, history, qdot_max, eps,
-                 eps_wrist, cal=None, output: Path | None = None, as_json: bool = False
-                 ) -> None:
+                 eps_wrist, cal=None, output: Path | None = None, as_json: bool = False,
+                 robot_from_input: bool = False) -> None:
     from .stream import Streamer, feed_lines, run_stream
 
     kw = dict(robot=r, fc=fc, calibration=cal, start_indices=si, start_q=sq,
+              robot_from_input=robot_from_input,
               tool=_tool(tool, units, angles), units=units, angles=angles, select=select,
               history=history,
               qdot_max=_floats(qdot_max, "--qdot-max", (1, 6), "3.1416", bound=math.inf),
