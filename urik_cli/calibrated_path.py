@@ -311,6 +311,52 @@ def _continue_block(cal: Calibration, T06: FloatArray, q: FloatArray, m0: int, K
     return raw, full[2:], rm, rr, it, p
 
 
+def _interp_correction(at: NDArray[np.intp], kr: NDArray[np.intp], delta: FloatArray,
+                       run: NDArray[np.intp]) -> FloatArray:
+    """The correction ``q - q_nom`` (M, 6) at rows ``at`` from its values ``delta`` (K, 6) at
+    the key rows ``kr`` (sorted; ``run``: their regular run's number; both ends of every run
+    are key rows, so each row of ``at`` lies between two keys of its own run): the cubic
+    Hermite between the two keys, slopes by the three-point differences of the keys of the same
+    run (central inside a run, one-sided at its ends, the secant in a run of two keys). Exact
+    for a quadratic: along a smooth run the seed is 1e-12 rad close where the linear one is
+    1e-7 (the correction's curvature), so most rows converge in one Newton step or none."""
+    K = kr.size
+    x = kr.astype(float)
+    m = np.zeros_like(delta)
+    if K >= 2:
+        h = np.diff(x)
+        sec = (delta[1:] - delta[:-1]) / h[:, None]  # secants between keys i, i + 1
+        same = run[1:] == run[:-1]  # keys i, i + 1 in the same run
+        nxt = np.zeros(K, dtype=bool)
+        nxt[:-1] = same
+        prv = np.zeros(K, dtype=bool)
+        prv[1:] = same
+        mid = np.flatnonzero(nxt & prv)  # central: f' = (h0 s1 + h1 s0) / (h0 + h1)
+        h0, h1 = h[mid - 1, None], h[mid, None]
+        m[mid] = (h0 * sec[mid] + h1 * sec[mid - 1]) / (h0 + h1)
+        two = np.zeros(K, dtype=bool)  # a run's first key with two more keys after it
+        two[:-2] = nxt[:-2] & nxt[1:-1]
+        first = np.flatnonzero(nxt & ~prv & two)  # f' = s0 + h0 (s0 - s1) / (h0 + h1)
+        h0, h1 = h[first, None], h[first + 1, None]
+        m[first] = sec[first] + h0 * (sec[first] - sec[first + 1]) / (h0 + h1)
+        owt = np.zeros(K, dtype=bool)  # a run's last key with two more keys before it
+        owt[2:] = prv[2:] & prv[1:-1]
+        last = np.flatnonzero(prv & ~nxt & owt)  # f' = s1 + h1 (s1 - s0) / (h0 + h1)
+        h0, h1 = h[last - 2, None], h[last - 1, None]
+        m[last] = sec[last - 1] + h1 * (sec[last - 1] - sec[last - 2]) / (h0 + h1)
+        lone = np.flatnonzero(nxt & ~prv & ~two)  # a run of two keys: the secant
+        m[lone] = sec[lone]
+        lone = np.flatnonzero(prv & ~nxt & ~owt)
+        m[lone] = sec[lone - 1]
+    i = np.searchsorted(kr, at) - 1
+    L = (x[i + 1] - x[i])[:, None]
+    t = (at - x[i])[:, None] / L
+    t2 = t * t
+    t3 = t2 * t
+    return ((2 * t3 - 3 * t2 + 1) * delta[i] + (t3 - 2 * t2 + t) * L * m[i]
+            + (3 * t2 - 2 * t3) * delta[i + 1] + (t3 - t2) * L * m[i + 1])
+
+
 def _rowwise(cal: Calibration, T06: FloatArray, traj: Trajectory, eps: FloatArray
              ) -> tuple[FloatArray, FloatArray, FloatArray, NDArray[np.int8]]:
     """Every row of ``traj`` refined on its branch at once (see `refine_trajectory`):
@@ -329,6 +375,8 @@ def _rowwise(cal: Calibration, T06: FloatArray, traj: Trajectory, eps: FloatArra
     key[edges[regular[edges]]] = True
     key[edges[regular[edges + 1]] + 1] = True
     key[[0, -1]] = regular[[0, -1]]
+    starts = regular.copy()  # the first row of each regular run (its run number: the cumsum)
+    starts[1:] &= ~regular[:-1]
     if key.any():
         ind = traj.indices[key]
         s, _ = C.corrected_seed(cal, T06[key], q_nom[key], ind[:, 0], ind[:, 1], ind[:, 2])
@@ -336,7 +384,8 @@ def _rowwise(cal: Calibration, T06: FloatArray, traj: Trajectory, eps: FloatArra
         q[key] = q_nom[key] + wrap_to_pi(qk - q_nom[key])
     # 2. the other rows (out of the nominal reach too: the calibrated arm may reach them from
     # the clamped seed): the correction q - q_nom interpolated between key rows (it varies
-    # smoothly along a regular run), the nominal row itself in singular windows
+    # smoothly along a regular run: `_interp_correction`), the nominal row itself in singular
+    # windows
     rows = np.flatnonzero(~key)
     if rows.size:
         qn = q_nom[rows]
@@ -346,10 +395,7 @@ def _rowwise(cal: Calibration, T06: FloatArray, traj: Trajectory, eps: FloatArra
             inside = regular[rows]
             every = bool(inside.all())  # the usual case: no masks
             at = rows if every else rows[inside]
-            delta = q[kr] - q_nom[kr]
-            corr = np.empty((at.size, 6))
-            for h in range(6):
-                corr[:, h] = np.interp(at, kr, delta[:, h])
+            corr = _interp_correction(at, kr, q[kr] - q_nom[kr], np.cumsum(starts)[kr])
             if every:
                 seed += corr
             else:
