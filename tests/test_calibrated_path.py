@@ -364,3 +364,31 @@ def test_wrist_window_after_a_restart_on_pick_and_place():
     a, b = rng["start"], rng["end"]
     dp, _ = C.pose_residual(cal, run.traj.q[a:b + 1], plain.T[a:b + 1], plain.tool)
     assert abs(dp.max() - rng["max_distance"]) < 1e-12 and rng["max_distance"] <= 2e-3
+
+
+def test_interpolated_correction_is_exact_for_quadratics_and_stays_in_its_run():
+    """The seeds between key rows (`_interp_correction`): a quadratic correction along a run
+    is reproduced (three-point slopes: central, one-sided at the run's ends), a run of two keys
+    gets the straight line between them, and a run's rows never take values from a
+    neighbouring run's keys."""
+    from urik_cli.calibrated_path import _interp_correction
+
+    kr = np.array([0, 3, 8, 16, 20, 26, 31, 40, 48, 50])
+    run = np.array([1, 1, 1, 1, 1, 2, 2, 3, 3, 3])
+    coef = np.array([[0.3, -2e-4, 5e-6], [-1e-3, 4e-5, -7e-7], [2e-3, 0.0, 1e-6],
+                     [0.0, 1e-4, 0.0], [5e-3, -3e-5, 2e-7], [-2e-3, 2e-5, -1e-6]])
+
+    def quad(x):
+        x = np.asarray(x, dtype=float)[:, None]
+        return coef[:, 0] + coef[:, 1] * x + coef[:, 2] * x * x
+
+    at = np.array([1, 2, 4, 7, 9, 15, 17, 19, 41, 45, 49])
+    np.testing.assert_allclose(_interp_correction(at, kr, quad(kr), run), quad(at),
+                               rtol=0, atol=1e-15)
+    vals = quad(kr)
+    vals[run == 2] += 1.0  # run 2 far off: runs 1 and 3 do not see it
+    np.testing.assert_allclose(_interp_correction(at, kr, vals, run), quad(at),
+                               rtol=0, atol=1e-15)
+    got = _interp_correction(np.array([27, 28, 30]), kr, vals, run)
+    line = vals[5] + (np.array([1, 2, 4])[:, None] / 5.0) * (vals[6] - vals[5])
+    np.testing.assert_allclose(got, line, rtol=0, atol=1e-15)
