@@ -322,6 +322,7 @@ def refine(cal: Calibration, T06: ArrayLike, q0: ArrayLike, tol_m: float = IK_TO
     err_prev = np.full(M, np.inf)
     q_prev = q.copy()
     I6 = np.eye(6)
+    prev = None  # the previous pass's rows, frames and errors (at q_prev)
     for it in range(max_it + 1):
         full = act.size == M  # every row still running (the first pass): no copies
         qa = q if full else q[act]
@@ -330,13 +331,15 @@ def refine(cal: Calibration, T06: ArrayLike, q0: ArrayLike, tol_m: float = IK_TO
         e = _errors(E, Tg)
         err = np.einsum("ij,ij->i", e, e)
         worse = err >= err_prev[act]
-        if worse.any():  # take the step back (its frames again: few rows) and damp more
+        if worse.any():  # take the step back (its frames from the previous pass) and damp more
             w_rows = act[worse]
             q[w_rows] = q_prev[w_rows]
             mult[w_rows] *= 10.0
-            Zw, Ow, Ew = fk_frames(cal, q[w_rows])
-            Zs[..., worse], Os[..., worse], E[..., worse] = Zw, Ow, Ew
-            e[worse] = _errors(Ew, Tg[..., worse])
+            p_act, p_Zs, p_Os, p_E, p_e = prev
+            at = np.searchsorted(p_act, w_rows)  # act only shrinks, in order
+            Zs[..., worse], Os[..., worse], E[..., worse] = \
+                p_Zs[..., at], p_Os[..., at], p_E[..., at]
+            e[worse] = p_e[at]
             err[worse] = err_prev[w_rows]
         em = np.sqrt(e[:, 0] ** 2 + e[:, 1] ** 2 + e[:, 2] ** 2)
         ew = np.sqrt(e[:, 3] ** 2 + e[:, 4] ** 2 + e[:, 5] ** 2)
@@ -348,6 +351,7 @@ def refine(cal: Calibration, T06: ArrayLike, q0: ArrayLike, tol_m: float = IK_TO
             keep = ~stop
             act = act[keep]
             Zs, Os, E, e, err = Zs[..., keep], Os[..., keep], E[..., keep], e[keep], err[keep]
+        prev = (act, Zs, Os, E, e)
         damp = mult[act] > 1.0
         if damp.any():  # rows whose Newton step was refused: Levenberg-Marquardt
             dq = np.empty((act.size, 6))
