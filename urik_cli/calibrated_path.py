@@ -22,8 +22,10 @@ from .tolerances import STEP_MARGIN, Tolerances
 __all__ = ["CalibratedPath", "RowRefiner", "WristDeviation", "refine_trajectory"]
 
 #: Every _STRIDE-th row of a regular run gets the corrected seed and a full refinement; the
-#: rows between take the interpolated correction as seed (one or two Newton steps).
-_STRIDE = 8
+#: rows between take the interpolated correction as seed (at most one Newton step on a smooth
+#: run; 16 rather than 8 since the interpolation is cubic: `_rowwise` 0.93 -> 0.86 us/row on
+#: the bench's 20k-row UR3 path, 1.83 -> 1.67 on pick_and_place; 32 is slower again).
+_STRIDE = 16
 #: Iterations at most per row (a row still off after them is reported as not refined).
 _MAX_IT = 8
 #: |Pn| below which (or 4 eps_n) a row's calibrated factors are computed for the report.
