@@ -147,7 +147,14 @@ def _drop_reproduced(cal: Calibration, T06: FloatArray, q: FloatArray, ok: NDArr
     if new.size:
         at = np.concatenate([new, new + 1])
         seed = 2.0 * q[at - 1] - q[at - 2]
-        qr, rm, rr, _ = C.refine(cal, T06[at], seed, max_it=_MAX_IT)
+        if at.size <= _FEW:  # a few rows: plain floats (a vector pass costs ~150 us)
+            k = C.chain_constants(cal)
+            one = [C.refine_one(cal, T06[r], seed[h], max_it=_MAX_IT, consts=k)
+                   for h, r in enumerate(at.tolist())]
+            qr = np.array([o[0] for o in one])
+            rm, rr = np.array([o[1] for o in one]), np.array([o[2] for o in one])
+        else:
+            qr, rm, rr, _ = C.refine(cal, T06[at], seed, max_it=_MAX_IT)
         same = (rm <= C.IK_TOL_M) & (rr <= C.IK_TOL_RAD) \
             & (np.abs(qr - q[at]).max(axis=1) < 1e-9)
         drop[todo] = same[:new.size] & same[new.size:]
@@ -193,9 +200,12 @@ def _repair_once(cal: Calibration, T06: FloatArray, q: FloatArray, res_m: FloatA
     if N >= 3 and q_nom is not None:
         qdd = np.asarray(tol.qddot_max if tol.qddot_max else cal.robot.qddot_max, dtype=float)
         acc = qdd / (tol.fc * tol.fc) * (1.0 + STEP_MARGIN)
-        d2 = q[2:] - 2.0 * q[1:-1] + q[:-2]
-        d2n = q_nom[2:] - 2.0 * q_nom[1:-1] + q_nom[:-2]
-        over = np.flatnonzero(np.any((np.abs(d2) > acc) & (np.abs(d2 - d2n) > acc), axis=1)) + 2
+        b0 = max(a - 2, 0)  # the second differences ending at rows >= a
+        qa, qna = q[b0:], q_nom[b0:]
+        d2 = qa[2:] - 2.0 * qa[1:-1] + qa[:-2]
+        d2n = qna[2:] - 2.0 * qna[1:-1] + qna[:-2]
+        over = np.flatnonzero(np.any((np.abs(d2) > acc) & (np.abs(d2 - d2n) > acc), axis=1)) \
+            + b0 + 2
         bad[over[over >= a] - a] = True
     bad |= ~ok[a:]
     if held is not None:  # their steps were checked when the window was built
