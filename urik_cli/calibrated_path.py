@@ -230,23 +230,26 @@ def _repair_once(cal: Calibration, T06: FloatArray, q: FloatArray, res_m: FloatA
             rows = rows[1:]  # no two good rows to start from: leave it as it is
     if last is None:
         return None
-    good_run = 0
     clear = np.maximum(2.0 * eps, _CLEAR)  # clear of the calibrated and nominal windows
-    m = n
-    p = _BLOCK  # rows per pass of `_continue_block`, carried from block to block
-    while m < N:
-        raw, unw, rm, rr, it, p = _continue_block(cal, T06, q, m, _BLOCK, p)
-        K = raw.shape[0]
+    st = {"m": n, "last": last, "good_run": 0, "end": None}
+
+    def consume(raw, unw, rm, rr, it) -> bool:
+        """The rows a pass of `_continue_block` settled, in order: into q; True once the
+        continuation ends in them (met again, or settled), its rows after that not needed."""
+        m, last, good_run = st["m"], st["last"], st["good_run"]
         conv = (rm <= C.IK_TOL_M) & (rr <= C.IK_TOL_RAD)
-        calm = np.all(np.abs(nominal_factors(cal.robot, unw)) >= clear, axis=1) \
-            & np.all(np.abs(C.factors(cal, unw)) >= clear, axis=1)
-        for b in range(K):
+        calm = None  # needed only past the last row off tolerance
+        for b in range(raw.shape[0]):
             rejoin = m > last and ok[m] and np.abs(raw[b] - q[m]).max() < 1e-9
             q[m] = unw[b]
             res_m[m], res_r[m], its[m] = rm[b], rr[b], it[b]
             ok[m] = conv[b]
             if rejoin:
-                return m, True
+                st["end"] = (m, True)
+                return True
+            if ok[m] and m > last and calm is None:
+                calm = np.all(np.abs(nominal_factors(cal.robot, unw)) >= clear, axis=1) \
+                    & np.all(np.abs(C.factors(cal, unw)) >= clear, axis=1)
             if ok[m] and m > last and calm[b]:
                 good_run += 1
             else:
@@ -254,15 +257,23 @@ def _repair_once(cal: Calibration, T06: FloatArray, q: FloatArray, res_m: FloatA
                 if not ok[m]:
                     last = m
             if good_run >= _SETTLE:
-                return m, False
+                st["end"] = (m, False)
+                return True
             m += 1
+        st["m"], st["last"], st["good_run"] = m, last, good_run
+        return False
+
+    p = _BLOCK  # rows per pass of `_continue_block`, carried from block to block
+    while st["m"] < N:
+        p = _continue_block(cal, T06, q, st["m"], _BLOCK, p, consume)
+        if st["end"] is not None:
+            return st["end"]
     return N - 1, False
 
 
 def _continue_block(cal: Calibration, T06: FloatArray, q: FloatArray, m0: int, K: int,
-                    p: int | None = None
-                    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, NDArray[np.int8],
-                               int]:
+                    p: int | None = None, consume=None
+                    ) -> int:
     """Rows m0 .. m0 + K - 1 of the row-by-row continuation of `_repair_once` (row m refined
     from ``2 q[m-1] - q[m-2]``, then unwrapped to ``q[m-1] + wrap(q_m - q[m-1])``), computed
     a block at a time: the rows not yet settled are refined at once from seeds built of the
@@ -273,9 +284,11 @@ def _continue_block(cal: Calibration, T06: FloatArray, q: FloatArray, m0: int, K
     default); a pass whose first (exact) row stays off tolerance makes the next pass one row
     (its neighbours' estimates will not agree either: a speculative pass over them would cost
     its full iterations for nothing), one with rows off tolerance past the agreeing ones as
-    many rows as agreed, then the passes double again. Returns the refined
-    joints as refined and unwrapped, the residuals, the iterations, (K', ...) with K' =
-    min(K, N - m0), and the pass size to go on with."""
+    many rows as agreed, then the passes double again. The rows settled by each pass go,
+    in order, to ``consume(raw, unwrapped, res_m, res_r, iterations)`` (the joints as refined
+    and unwrapped, the residuals, the iterations of rows m0 + acc ..); once it returns True
+    the block ends there (the rows after it are not needed). Returns the pass size to go on
+    with."""
     N = q.shape[0]
     K = min(K, N - m0)
     full = np.empty((K + 2, 6))  # q[m0-2], q[m0-1], then the rows' current estimates
@@ -319,8 +332,10 @@ def _continue_block(cal: Calibration, T06: FloatArray, q: FloatArray, m0: int, K
         elif e <= fresh:
             p = max(2, 2 * n_new)
         fresh = max(fresh, e)
+        if consume(raw[sl], full[2 + acc:2 + acc + n_new], rm[sl], rr[sl], it[sl]):
+            return p
         acc += n_new
-    return raw, full[2:], rm, rr, it, p
+    return p
 
 
 def _interp_correction(at: NDArray[np.intp], kr: NDArray[np.intp], delta: FloatArray,
