@@ -375,13 +375,21 @@ def _interp_correction(at: NDArray[np.intp], kr: NDArray[np.intp], delta: FloatA
         m[lone] = sec[lone]
         lone = np.flatnonzero(prv & ~nxt & ~owt)
         m[lone] = sec[lone - 1]
+    # the Hermite cubic of each interval in Horner form, a0 + t (a1 + t (a2 + t a3)) with t
+    # in [0, 1] (its coefficients once per interval, not per row)
+    L = np.diff(x)[:, None]
+    d0, d1, s0, s1 = delta[:-1], delta[1:], L * m[:-1], L * m[1:]
+    a = np.stack([d0, s0, 3.0 * (d1 - d0) - 2.0 * s0 - s1, 2.0 * (d0 - d1) + s0 + s1])
     i = np.searchsorted(kr, at) - 1
-    L = (x[i + 1] - x[i])[:, None]
-    t = (at - x[i])[:, None] / L
-    t2 = t * t
-    t3 = t2 * t
-    return ((2 * t3 - 3 * t2 + 1) * delta[i] + (t3 - 2 * t2 + t) * L * m[i]
-            + (3 * t2 - 2 * t3) * delta[i + 1] + (t3 - t2) * L * m[i + 1])
+    t = ((at - x[i]) / L[i, 0])[:, None]
+    out = a[3, i]
+    out *= t
+    out += a[2, i]
+    out *= t
+    out += a[1, i]
+    out *= t
+    out += a[0, i]
+    return out
 
 
 def _rowwise(cal: Calibration, T06: FloatArray, traj: Trajectory, eps: FloatArray
