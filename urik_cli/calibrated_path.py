@@ -512,8 +512,9 @@ def _project5(cal: Calibration, seed: FloatArray, T06: FloatArray, n_it: int = 4
     the joints jump there); the pose error left is what the arm cannot do without the swing.
     NaN where the complement loses rank (a double point)."""
     q = seed.copy()
-    _, S, Vt = np.linalg.svd(C.jacobian(cal, q))
-    n = Vt[int(np.argmin(S[:, 5])), 5]
+    J = C.jacobian(cal, q)
+    w = int(np.argmin(np.linalg.svd(J, compute_uv=False)[:, 5]))  # the weakest row
+    n = np.linalg.svd(J[w])[2][5]
     Bm = np.linalg.qr(np.column_stack([n, np.eye(6)]))[0][:, 1:6]  # (6, 5) orthonormal, _|_ n
     Tg = np.ascontiguousarray(np.moveaxis(T06[:, :3, :], 0, -1))
     for _ in range(n_it):
