@@ -247,9 +247,10 @@ def _repair_once(cal: Calibration, T06: FloatArray, q: FloatArray, res_m: FloatA
             if rejoin:
                 st["end"] = (m, True)
                 return True
-            if ok[m] and m > last and calm is None:
-                calm = np.all(np.abs(nominal_factors(cal.robot, unw)) >= clear, axis=1) \
-                    & np.all(np.abs(C.factors(cal, unw)) >= clear, axis=1)
+            if ok[m] and m > last and calm is None:  # the calibrated factors where needed
+                calm = np.all(np.abs(nominal_factors(cal.robot, unw)) >= clear, axis=1)
+                if calm.any():
+                    calm[calm] = np.all(np.abs(C.factors(cal, unw[calm])) >= clear, axis=1)
             if ok[m] and m > last and calm[b]:
                 good_run += 1
             else:
