@@ -392,3 +392,29 @@ def test_interpolated_correction_is_exact_for_quadratics_and_stays_in_its_run():
     got = _interp_correction(np.array([27, 28, 30]), kr, vals, run)
     line = vals[5] + (np.array([1, 2, 4])[:, None] / 5.0) * (vals[6] - vals[5])
     np.testing.assert_allclose(got, line, rtol=0, atol=1e-15)
+
+
+def test_interpolated_correction_falls_back_to_the_line_next_to_a_key_on_another_root():
+    """A key row whose correction jumps (it converged on another root: trouble for the
+    continuation) makes the cubic overshoot; the rows whose cubic is over 1e-3 rad off the
+    line between their keys take the line (the linear seed), the others keep the cubic."""
+    from urik_cli.calibrated_path import _interp_correction
+
+    kr = np.arange(0, 97, 16)
+    run = np.ones(kr.size, dtype=int)
+    vals = np.tile(1e-3 * np.sin(kr / 40.0)[:, None], (1, 6))
+    vals[3] += 0.5  # key row 48 on another root
+    at = np.setdiff1d(np.arange(97), kr)
+    got = _interp_correction(at, kr, vals, run)
+    i = np.searchsorted(kr, at) - 1
+    t = ((at - kr[i]) / 16.0)[:, None]
+    line = vals[i] + t * (vals[i + 1] - vals[i])
+    off = np.abs(got - line).max(axis=1)
+    assert np.all(off <= 1e-3)  # never further from the line than the bound
+    sees = (at > 16) & (at < 80)  # the intervals whose slopes see key 48
+    assert np.any(sees & (off == 0.0))  # mid-interval next to the jump: the line itself
+    # the intervals clear of it keep the cubic, the same as without the jump
+    assert np.all(off[~sees] > 0.0)
+    clean = vals.copy()
+    clean[3] -= 0.5
+    np.testing.assert_array_equal(got[~sees], _interp_correction(at, kr, clean, run)[~sees])

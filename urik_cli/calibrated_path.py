@@ -26,6 +26,9 @@ __all__ = ["CalibratedPath", "RowRefiner", "WristDeviation", "refine_trajectory"
 #: run; 16 rather than 8 since the interpolation is cubic: `_rowwise` 0.93 -> 0.86 us/row on
 #: the bench's 20k-row UR3 path, 1.83 -> 1.67 on pick_and_place; 32 is slower again).
 _STRIDE = 16
+#: |cubic - linear| interpolated correction [rad] over which a row takes the linear one
+#: (`_interp_correction`; smooth runs differ by <= 1e-4 at the stride of 16).
+_CUBIC_OFF = 1e-3
 #: Iterations at most per row (a row still off after them is reported as not refined).
 _MAX_IT = 8
 #: |Pn| below which (or 4 eps_n) a row's calibrated factors are computed for the report.
@@ -390,6 +393,11 @@ def _interp_correction(at: NDArray[np.intp], kr: NDArray[np.intp], delta: FloatA
     out += a[1, i]
     out *= t
     out += a[0, i]
+    # where the keys' corrections disagree (a key on another root: trouble the continuation
+    # repairs) the cubic overshoots further than the line: the line there, as before
+    lin = d0[i] + t * (d1[i] - d0[i])
+    far = np.abs(out - lin).max(axis=1) > _CUBIC_OFF
+    out[far] = lin[far]
     return out
 
 
