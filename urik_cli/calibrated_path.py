@@ -383,21 +383,31 @@ def _interp_correction(at: NDArray[np.intp], kr: NDArray[np.intp], delta: FloatA
     # in [0, 1] (its coefficients once per interval, not per row)
     L = np.diff(x)[:, None]
     d0, d1, s0, s1 = delta[:-1], delta[1:], L * m[:-1], L * m[1:]
-    a = np.stack([d0, s0, 3.0 * (d1 - d0) - 2.0 * s0 - s1, 2.0 * (d0 - d1) + s0 + s1])
+    dd = d1 - d0
+    a = np.stack([d0, s0, 3.0 * dd - 2.0 * s0 - s1, -2.0 * dd + s0 + s1])
     i = np.searchsorted(kr, at) - 1
     t = ((at - x[i]) / L[i, 0])[:, None]
+    a0 = a[0, i]
     out = a[3, i]
     out *= t
     out += a[2, i]
     out *= t
     out += a[1, i]
     out *= t
-    out += a[0, i]
+    out += a0
     # where the keys' corrections disagree (a key on another root: trouble the continuation
-    # repairs) the cubic overshoots further than the line: the line there, as before
-    lin = d0[i] + t * (d1[i] - d0[i])
-    far = np.abs(out - lin).max(axis=1) > _CUBIC_OFF
-    out[far] = lin[far]
+    # repairs) the cubic overshoots further than the line: the line there, as before. Cubic
+    # minus line is t (1 - t) ((1 - t) (s0 - dd) - t (s1 - dd)), at most a quarter of
+    # max |s - dd|: only the rows of the intervals where that can pass half the bound are
+    # tested
+    wide = np.maximum(np.abs(s0 - dd), np.abs(s1 - dd)).max(axis=1) > 2.0 * _CUBIC_OFF
+    chk = np.flatnonzero(wide[i])
+    if chk.size:
+        lin = dd[i[chk]]
+        lin *= t[chk]
+        lin += a0[chk]
+        far = np.abs(out[chk] - lin).max(axis=1) > _CUBIC_OFF
+        out[chk[far]] = lin[far]
     return out
 
 
