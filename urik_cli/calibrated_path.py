@@ -23,8 +23,13 @@ from .tolerances import STEP_MARGIN, Tolerances
 __all__ = ["CalibratedPath", "RowRefiner", "WristDeviation", "refine_trajectory"]
 
 #: Every _STRIDE-th row of a regular run gets the corrected seed and a full refinement; the
-#: rows between take the interpolated correction as seed (one or two Newton steps).
-_STRIDE = 8
+#: rows between take the interpolated correction as seed (at most one Newton step on a smooth
+#: run; 16 rather than 8 since the interpolation is cubic: `_rowwise` 0.93 -> 0.86 us/row on
+#: the bench's 20k-row UR3 path, 1.83 -> 1.67 on pick_and_place; 32 is slower again).
+_STRIDE = 16
+#: |cubic - linear| interpolated correction [rad] over which a row takes the linear one
+#: (`_interp_correction`; smooth runs differ by <= 1e-4 at the stride of 16).
+_CUBIC_OFF = 1e-3
 #: Iterations at most per row (a row still off after them is reported as not refined).
 _MAX_IT = 8
 #: |Pn| below which (or 4 eps_n) a row's calibrated factors are computed for the report.
@@ -146,7 +151,14 @@ def _drop_reproduced(cal: Calibration, T06: FloatArray, q: FloatArray, ok: NDArr
     if new.size:
         at = np.concatenate([new, new + 1])
         seed = 2.0 * q[at - 1] - q[at - 2]
-        qr, rm, rr, _ = C.refine(cal, T06[at], seed, max_it=_MAX_IT)
+        if at.size <= _FEW:  # a few rows: plain floats (a vector pass costs ~150 us)
+            k = C.chain_constants(cal)
+            one = [C.refine_one(cal, T06[r], seed[h], max_it=_MAX_IT, consts=k)
+                   for h, r in enumerate(at.tolist())]
+            qr = np.array([o[0] for o in one])
+            rm, rr = np.array([o[1] for o in one]), np.array([o[2] for o in one])
+        else:
+            qr, rm, rr, _ = C.refine(cal, T06[at], seed, max_it=_MAX_IT)
         same = (rm <= C.IK_TOL_M) & (rr <= C.IK_TOL_RAD) \
             & (np.abs(qr - q[at]).max(axis=1) < 1e-9)
         drop[todo] = same[:new.size] & same[new.size:]
@@ -192,9 +204,12 @@ def _repair_once(cal: Calibration, T06: FloatArray, q: FloatArray, res_m: FloatA
     if N >= 3 and q_nom is not None:
         qdd = np.asarray(tol.qddot_max if tol.qddot_max else cal.robot.qddot_max, dtype=float)
         acc = qdd / (tol.fc * tol.fc) * (1.0 + STEP_MARGIN)
-        d2 = q[2:] - 2.0 * q[1:-1] + q[:-2]
-        d2n = q_nom[2:] - 2.0 * q_nom[1:-1] + q_nom[:-2]
-        over = np.flatnonzero(np.any((np.abs(d2) > acc) & (np.abs(d2 - d2n) > acc), axis=1)) + 2
+        b0 = max(a - 2, 0)  # the second differences ending at rows >= a
+        qa, qna = q[b0:], q_nom[b0:]
+        d2 = qa[2:] - 2.0 * qa[1:-1] + qa[:-2]
+        d2n = qna[2:] - 2.0 * qna[1:-1] + qna[:-2]
+        over = np.flatnonzero(np.any((np.abs(d2) > acc) & (np.abs(d2 - d2n) > acc), axis=1)) \
+            + b0 + 2
         bad[over[over >= a] - a] = True
     bad |= ~ok[a:]
     if held is not None:  # their steps were checked when the window was built
@@ -219,23 +234,27 @@ def _repair_once(cal: Calibration, T06: FloatArray, q: FloatArray, res_m: FloatA
             rows = rows[1:]  # no two good rows to start from: leave it as it is
     if last is None:
         return None
-    good_run = 0
     clear = np.maximum(2.0 * eps, _CLEAR)  # clear of the calibrated and nominal windows
-    m = n
-    p = _BLOCK  # rows per pass of `_continue_block`, carried from block to block
-    while m < N:
-        raw, unw, rm, rr, it, p = _continue_block(cal, T06, q, m, _BLOCK, p)
-        K = raw.shape[0]
+    st = {"m": n, "last": last, "good_run": 0, "end": None}
+
+    def consume(raw, unw, rm, rr, it) -> bool:
+        """The rows a pass of `_continue_block` settled, in order: into q; True once the
+        continuation ends in them (met again, or settled), its rows after that not needed."""
+        m, last, good_run = st["m"], st["last"], st["good_run"]
         conv = (rm <= C.IK_TOL_M) & (rr <= C.IK_TOL_RAD)
-        calm = np.all(np.abs(nominal_factors(cal.robot, unw)) >= clear, axis=1) \
-            & np.all(np.abs(C.factors(cal, unw)) >= clear, axis=1)
-        for b in range(K):
+        calm = None  # needed only past the last row off tolerance
+        for b in range(raw.shape[0]):
             rejoin = m > last and ok[m] and np.abs(raw[b] - q[m]).max() < 1e-9
             q[m] = unw[b]
             res_m[m], res_r[m], its[m] = rm[b], rr[b], it[b]
             ok[m] = conv[b]
             if rejoin:
-                return m, True
+                st["end"] = (m, True)
+                return True
+            if ok[m] and m > last and calm is None:  # the calibrated factors where needed
+                calm = np.all(np.abs(nominal_factors(cal.robot, unw)) >= clear, axis=1)
+                if calm.any():
+                    calm[calm] = np.all(np.abs(C.factors(cal, unw[calm])) >= clear, axis=1)
             if ok[m] and m > last and calm[b]:
                 good_run += 1
             else:
@@ -243,15 +262,23 @@ def _repair_once(cal: Calibration, T06: FloatArray, q: FloatArray, res_m: FloatA
                 if not ok[m]:
                     last = m
             if good_run >= _SETTLE:
-                return m, False
+                st["end"] = (m, False)
+                return True
             m += 1
+        st["m"], st["last"], st["good_run"] = m, last, good_run
+        return False
+
+    p = _BLOCK  # rows per pass of `_continue_block`, carried from block to block
+    while st["m"] < N:
+        p = _continue_block(cal, T06, q, st["m"], _BLOCK, p, consume)
+        if st["end"] is not None:
+            return st["end"]
     return N - 1, False
 
 
 def _continue_block(cal: Calibration, T06: FloatArray, q: FloatArray, m0: int, K: int,
-                    p: int | None = None
-                    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, NDArray[np.int8],
-                               int]:
+                    p: int | None = None, consume=None
+                    ) -> int:
     """Rows m0 .. m0 + K - 1 of the row-by-row continuation of `_repair_once` (row m refined
     from ``2 q[m-1] - q[m-2]``, then unwrapped to ``q[m-1] + wrap(q_m - q[m-1])``), computed
     a block at a time: the rows not yet settled are refined at once from seeds built of the
@@ -262,9 +289,11 @@ def _continue_block(cal: Calibration, T06: FloatArray, q: FloatArray, m0: int, K
     default); a pass whose first (exact) row stays off tolerance makes the next pass one row
     (its neighbours' estimates will not agree either: a speculative pass over them would cost
     its full iterations for nothing), one with rows off tolerance past the agreeing ones as
-    many rows as agreed, then the passes double again. Returns the refined
-    joints as refined and unwrapped, the residuals, the iterations, (K', ...) with K' =
-    min(K, N - m0), and the pass size to go on with."""
+    many rows as agreed, then the passes double again. The rows settled by each pass go,
+    in order, to ``consume(raw, unwrapped, res_m, res_r, iterations)`` (the joints as refined
+    and unwrapped, the residuals, the iterations of rows m0 + acc ..); once it returns True
+    the block ends there (the rows after it are not needed). Returns the pass size to go on
+    with."""
     N = q.shape[0]
     K = min(K, N - m0)
     full = np.empty((K + 2, 6))  # q[m0-2], q[m0-1], then the rows' current estimates
@@ -308,8 +337,79 @@ def _continue_block(cal: Calibration, T06: FloatArray, q: FloatArray, m0: int, K
         elif e <= fresh:
             p = max(2, 2 * n_new)
         fresh = max(fresh, e)
+        if consume(raw[sl], full[2 + acc:2 + acc + n_new], rm[sl], rr[sl], it[sl]):
+            return p
         acc += n_new
-    return raw, full[2:], rm, rr, it, p
+    return p
+
+
+def _interp_correction(at: NDArray[np.intp], kr: NDArray[np.intp], delta: FloatArray,
+                       run: NDArray[np.intp]) -> FloatArray:
+    """The correction ``q - q_nom`` (M, 6) at rows ``at`` from its values ``delta`` (K, 6) at
+    the key rows ``kr`` (sorted; ``run``: their regular run's number; both ends of every run
+    are key rows, so each row of ``at`` lies between two keys of its own run): the cubic
+    Hermite between the two keys, slopes by the three-point differences of the keys of the same
+    run (central inside a run, one-sided at its ends, the secant in a run of two keys). Exact
+    for a quadratic: along a smooth run the seed is 1e-12 rad close where the linear one is
+    1e-7 (the correction's curvature), so most rows converge in one Newton step or none."""
+    K = kr.size
+    x = kr.astype(float)
+    m = np.zeros_like(delta)
+    if K >= 2:
+        h = np.diff(x)
+        sec = (delta[1:] - delta[:-1]) / h[:, None]  # secants between keys i, i + 1
+        same = run[1:] == run[:-1]  # keys i, i + 1 in the same run
+        nxt = np.zeros(K, dtype=bool)
+        nxt[:-1] = same
+        prv = np.zeros(K, dtype=bool)
+        prv[1:] = same
+        mid = np.flatnonzero(nxt & prv)  # central: f' = (h0 s1 + h1 s0) / (h0 + h1)
+        h0, h1 = h[mid - 1, None], h[mid, None]
+        m[mid] = (h0 * sec[mid] + h1 * sec[mid - 1]) / (h0 + h1)
+        two = np.zeros(K, dtype=bool)  # a run's first key with two more keys after it
+        two[:-2] = nxt[:-2] & nxt[1:-1]
+        first = np.flatnonzero(nxt & ~prv & two)  # f' = s0 + h0 (s0 - s1) / (h0 + h1)
+        h0, h1 = h[first, None], h[first + 1, None]
+        m[first] = sec[first] + h0 * (sec[first] - sec[first + 1]) / (h0 + h1)
+        owt = np.zeros(K, dtype=bool)  # a run's last key with two more keys before it
+        owt[2:] = prv[2:] & prv[1:-1]
+        last = np.flatnonzero(prv & ~nxt & owt)  # f' = s1 + h1 (s1 - s0) / (h0 + h1)
+        h0, h1 = h[last - 2, None], h[last - 1, None]
+        m[last] = sec[last - 1] + h1 * (sec[last - 1] - sec[last - 2]) / (h0 + h1)
+        lone = np.flatnonzero(nxt & ~prv & ~two)  # a run of two keys: the secant
+        m[lone] = sec[lone]
+        lone = np.flatnonzero(prv & ~nxt & ~owt)
+        m[lone] = sec[lone - 1]
+    # the Hermite cubic of each interval in Horner form, a0 + t (a1 + t (a2 + t a3)) with t
+    # in [0, 1] (its coefficients once per interval, not per row)
+    L = np.diff(x)[:, None]
+    d0, d1, s0, s1 = delta[:-1], delta[1:], L * m[:-1], L * m[1:]
+    dd = d1 - d0
+    a = np.stack([d0, s0, 3.0 * dd - 2.0 * s0 - s1, -2.0 * dd + s0 + s1])
+    i = np.searchsorted(kr, at) - 1
+    t = ((at - x[i]) / L[i, 0])[:, None]
+    a0 = a[0, i]
+    out = a[3, i]
+    out *= t
+    out += a[2, i]
+    out *= t
+    out += a[1, i]
+    out *= t
+    out += a0
+    # where the keys' corrections disagree (a key on another root: trouble the continuation
+    # repairs) the cubic overshoots further than the line: the line there, as before. Cubic
+    # minus line is t (1 - t) ((1 - t) (s0 - dd) - t (s1 - dd)), at most a quarter of
+    # max |s - dd|: only the rows of the intervals where that can pass half the bound are
+    # tested
+    wide = np.maximum(np.abs(s0 - dd), np.abs(s1 - dd)).max(axis=1) > 2.0 * _CUBIC_OFF
+    chk = np.flatnonzero(wide[i])
+    if chk.size:
+        lin = dd[i[chk]]
+        lin *= t[chk]
+        lin += a0[chk]
+        far = np.abs(out[chk] - lin).max(axis=1) > _CUBIC_OFF
+        out[chk[far]] = lin[far]
+    return out
 
 
 def _rowwise(cal: Calibration, T06: FloatArray, traj: Trajectory, eps: FloatArray
@@ -330,6 +430,8 @@ def _rowwise(cal: Calibration, T06: FloatArray, traj: Trajectory, eps: FloatArra
     key[edges[regular[edges]]] = True
     key[edges[regular[edges + 1]] + 1] = True
     key[[0, -1]] = regular[[0, -1]]
+    starts = regular.copy()  # the first row of each regular run (its run number: the cumsum)
+    starts[1:] &= ~regular[:-1]
     if key.any():
         ind = traj.indices[key]
         s, _ = C.corrected_seed(cal, T06[key], q_nom[key], ind[:, 0], ind[:, 1], ind[:, 2])
@@ -337,7 +439,8 @@ def _rowwise(cal: Calibration, T06: FloatArray, traj: Trajectory, eps: FloatArra
         q[key] = q_nom[key] + wrap_to_pi(qk - q_nom[key])
     # 2. the other rows (out of the nominal reach too: the calibrated arm may reach them from
     # the clamped seed): the correction q - q_nom interpolated between key rows (it varies
-    # smoothly along a regular run), the nominal row itself in singular windows
+    # smoothly along a regular run: `_interp_correction`), the nominal row itself in singular
+    # windows
     rows = np.flatnonzero(~key)
     if rows.size:
         qn = q_nom[rows]
@@ -347,10 +450,7 @@ def _rowwise(cal: Calibration, T06: FloatArray, traj: Trajectory, eps: FloatArra
             inside = regular[rows]
             every = bool(inside.all())  # the usual case: no masks
             at = rows if every else rows[inside]
-            delta = q[kr] - q_nom[kr]
-            corr = np.empty((at.size, 6))
-            for h in range(6):
-                corr[:, h] = np.interp(at, kr, delta[:, h])
+            corr = _interp_correction(at, kr, q[kr] - q_nom[kr], np.cumsum(starts)[kr])
             if every:
                 seed += corr
             else:
@@ -459,8 +559,8 @@ def _project5(cal: Calibration, seed: FloatArray, T06: FloatArray, n_it: int = 4
         return J, E
 
     J, _ = frames(q)
-    _, S, Vt = np.linalg.svd(J)
-    n = Vt[int(np.argmin(S[:, 5])), 5]
+    w = int(np.argmin(np.linalg.svd(J, compute_uv=False)[:, 5]))  # the weakest row
+    n = np.linalg.svd(J[w])[2][5]
     Bm = np.linalg.qr(np.column_stack([n, np.eye(6)]))[0][:, 1:6]  # (6, 5) orthonormal, _|_ n
     for _ in range(n_it):
         J, E = frames(q)
