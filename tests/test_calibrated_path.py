@@ -447,3 +447,39 @@ def test_interpolated_correction_falls_back_to_the_line_next_to_a_key_on_another
     clean = vals.copy()
     clean[3] -= 0.5
     np.testing.assert_array_equal(got[~sees], _interp_correction(at, kr, clean, run)[~sees])
+
+
+def test_a_restart_before_a_wrist_window_builds_the_window_again(tmp_path, monkeypatch):
+    """A restart of Algorithm 1 solves the rows after it again, so a wrist window an earlier
+    pass applied there must be built again on them (it was kept as applied while its rows
+    held the exact, jumping solution). A restart forced well before the UR3's window gives
+    the same joints, window and verdict as the run without it."""
+    from urik_cli import calibrated_path as CP
+
+    cal = Calibration(get_robot("ur3"), *(tuple(UR3[k]) for k in DELTA_KEYS))
+    t, q_src, T = _nominal_wrist_path(cal.robot)
+    csv = tmp_path / "w.csv"
+    _write_csv(csv, t, T)
+    req = SolveRequest(robot="ur3", calibration=UR3_CONF, fc=FC, start_q=tuple(q_src[0]),
+                       max_deviation=1e-3)
+    plain = solve_path(csv, req)
+    (rng,) = plain.report["calibration"]["wrist_deviation"]["ranges"]
+    assert plain.exit_code == 0 and rng["start"] > 150
+    real = CP._repair_once
+    forced = []
+
+    def once(*a, **k):
+        if not forced:  # the first continuation "ends" at row 99 without meeting the rows
+            forced.append(True)
+            return 99, False
+        return real(*a, **k)
+
+    monkeypatch.setattr(CP, "_repair_once", once)
+    again = solve_path(csv, req)
+    assert forced and again.report["calibration"]["restarts"] == 1
+    assert again.exit_code == 0, again.report["warnings"]
+    (got,) = again.report["calibration"]["wrist_deviation"]["ranges"]
+    assert (got["start"], got["end"]) == (rng["start"], rng["end"])
+    assert got["max_distance"] == pytest.approx(rng["max_distance"], rel=1e-9)
+    assert got["max_orientation"] == pytest.approx(rng["max_orientation"], rel=1e-9)
+    assert np.max(np.abs(again.traj.q - plain.traj.q)) < 1e-9

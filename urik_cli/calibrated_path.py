@@ -509,6 +509,15 @@ class WristDeviation:
                               self.refused + sh(other.refused),
                               self.trouble + sh(other.trouble), self.max_rotation)
 
+    def before(self, row: int) -> WristDeviation:
+        """This record without the windows and runs that start at ``row`` or later (a restart
+        solves those rows again)."""
+        def keep(rs):
+            return tuple(r for r in rs if r[0] < row)
+
+        return WristDeviation(self.max_deviation, keep(self.ranges), keep(self.refused),
+                              keep(self.trouble), self.max_rotation)
+
     def events(self) -> list[dict]:
         """One ``deviated`` event per window applied (the rows are output rows)."""
         return [{"step": a, "kind": "deviated", "end": b, "input_rows": [a, b],
@@ -789,6 +798,8 @@ def refine_trajectory(cal: Calibration, T: FloatArray, traj: Trajectory, tol: To
         m = got[0]
         restarts += 1
         s0 = m + 1
+        held[s0:] = False  # those rows are solved again: their windows are built again
+        wrist = wrist.before(s0)
         part = solve(cal.robot, T[s0:], replace(opts, start_indices=None,
                                                  start_q=tuple(float(v) for v in q[m]),
                                                  start_source="calibrated continuation"),
