@@ -490,6 +490,13 @@ def test_line_through_the_nominal_wrist_set(tmp, model, fc):
     res, jf, rep, T, _, out = solve(tmp, model, fc, "line", f, tag="_small", extra=[
         "--urscript", "--max-deviation", repr(0.5 * k["dev_m"])])
     assert res.exit_code == 1 and not (out / "program.script").exists()
+    # the stream has no deviation: it stops before the row that would jump or accelerate over
+    # the limits, one error line naming that row; the rows before it continuous
+    st, q, _ = _stream(tmp, model, fc, f"{model}_line", f, [0.3, -1.3, 1.5, -1.4, 0.0, 0.5])
+    (err,) = [ln for ln in st.stderr.splitlines() if ln.startswith("error")]
+    assert st.exit_code == 1 and f"row {len(q)}:" in err and "stream stopped" in err
+    bound = np.asarray(get_robot(model).qdot_max) / fc * (1 + 1e-6)
+    assert np.all(np.abs(np.diff(q, axis=0)) <= bound)
 
 
 def _stream(tmp: Path, model: str, fc: float, name: str, cal_file: Path, q0):
@@ -509,24 +516,29 @@ def _stream(tmp: Path, model: str, fc: float, name: str, cal_file: Path, q0):
 def test_stream_equals_solve(tmp, model, fc, kind):
     """`urik stream --calibration` delivers solve's rows: to 1e-11 rad on a regular path
     (both refine to 1e-12 m from other seeds: the joints differ by that residual through the
-    Jacobian's inverse, 2.5e-12 rad measured), 1e-9 on the others; every step within
-    qdot_max/f_c. Where it cannot follow, it stops loudly: exit 1, one error line naming the
-    row, every row written before it one of solve's."""
+    Jacobian's inverse, 2.5e-12 rad measured), 1e-9 on the others (1e-7 next to the wrist
+    set); each row's FK (independent) at 1e-9 of its pose, every step within qdot_max/f_c.
+    Where the nominal arm does not reach the pose (near the elbow stretch, at the shoulder
+    set: the real arm's reach is not the nominal one) or its refined rows jump or accelerate
+    over the limit (at the real arm's singular sets) the stream continues on the real arm as
+    solve does (it stopped there, "pose out of reach", before)."""
     f = files(tmp, model)["conf"]
     res, jf, rep, T, q_src, out = solve(tmp, model, fc, kind, f, tag="_s")
     assert res.exit_code == 0
     st, q, ev = _stream(tmp, model, fc, f"{model}_{kind}_s", f, q_src[0])
     ref = np.asarray(jf.q)
     n = len(q)
-    np.testing.assert_allclose(q, ref[:n], atol=1e-11 if kind == "regular" else 1e-9, rtol=0)
+    gap = np.abs(q - ref[:n])
+    if kind == "regular":
+        assert gap.max() < 1e-11
+    else:  # (next to the wrist set the joints are ill-conditioned: 6e-9 rad measured)
+        far = np.abs(np.sin(ref[:n, 4])) > 1e-2
+        assert gap[far].max() < 1e-9 and gap.max() < 1e-7
+    dp, dr = pose_errors(calibration(model).fk(q), T[:n])
+    assert dp.max() <= 1e-9 and dr.max() <= 1e-9
     bound = np.asarray(get_robot(model).qdot_max) / fc * (1 + 1e-6)
     assert np.all(np.abs(np.diff(q, axis=0)) <= bound)
-    if kind == "regular" or st.exit_code == 0:
-        assert st.exit_code == 0 and n == len(ref), st.output
-    else:
-        assert st.exit_code == 1
-        (err,) = [ln for ln in st.stderr.splitlines() if ln.startswith("error")]
-        assert f"row {n}:" in err and "Traceback" not in st.stderr
+    assert st.exit_code == 0 and n == len(ref), st.output
 
 
 def test_export_refuses_a_joints_file_of_another_calibration(tmp):

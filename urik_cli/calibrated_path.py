@@ -3,6 +3,7 @@ branch on the calibrated FK (vectorised), and what the calibration changed (for 
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, replace
 
@@ -55,6 +56,7 @@ _WIDEN = 6
 _WIDEST = 512
 
 FloatArray = NDArray[np.float64]
+_TWO_PI = 2.0 * math.pi
 
 
 @dataclass(frozen=True)
@@ -671,12 +673,78 @@ class RowRefiner:
     `refine_trajectory`: the calibrated factors near the singular windows, the branch read
     from their signs (the nominal index where a factor is within eps)."""
 
-    def __init__(self, cal: Calibration, eps) -> None:
+    def __init__(self, cal: Calibration, eps, step_bound=None, accel_bound=None) -> None:
         self.cal = cal
         self.eps = np.asarray(eps, dtype=float)
         self._corr: FloatArray | None = None
         self._sgn_a2 = -1.0 if cal.robot.a2 < 0 else 1.0
         self._k = C.chain_constants(cal)
+        #: `follow`: qdot_max/f_c and qddot_max/f_c^2 per joint, the last two rows given out,
+        #: continuing or not
+        self._bound = None if step_bound is None else [float(b) for b in step_bound]
+        self._accel = [math.inf] * 6 if accel_bound is None else [float(a) for a in accel_bound]
+        self._last: list[list[float]] = []
+        self._continuing = False
+
+    def follow(self, T06: FloatArray, q_nom, ind, P, reached: bool
+               ) -> tuple[FloatArray | None, tuple[int, int, int], FloatArray, bool, bool]:
+        """`step`, continued on the real arm where the nominal row does not serve (as
+        `refine_trajectory`'s `_repair_once` does): where the nominal arm does not reach the
+        pose (``reached`` False; the real arm's reach is not the nominal one), its refined row
+        is off or steps over qdot_max/f_c from the last row (the real arm's singular sets are
+        not the nominal ones) or accelerates over qddot_max (it landed on another root of the
+        real arm's IK, within the step bound), the row refined from ``2 q[n-1] - q[n-2]`` if it
+        is within the pose's tolerance, the step and the acceleration bounds; back on the
+        nominal rows where they meet it again (1e-6 rad). -> (joints or None: neither serves,
+        indices, factors, refined, restart: True where the continuation is clear of the
+        singular windows and the nominal rows do not meet it: Algorithm 1 should restart from
+        it)."""
+        got = self.step(T06, q_nom, ind, P) if reached else None
+        if got is not None and not got[3]:
+            got = None
+        last = self._last
+        restart = False
+        if len(last) == 2 and self._bound is not None:
+            prev, v = last[1], [a - b for a, b in zip(last[1], last[0])]
+            lim = tuple(zip(self._bound, self._accel))
+
+            def within(q) -> bool:  # (plain floats: this runs on every row)
+                for x, p, dp, (b, acc) in zip(q, prev, v, lim):
+                    d = (x - p + math.pi) % _TWO_PI - math.pi
+                    if not (abs(d) <= b and abs(d - dp) <= acc):
+                        return False
+                return True
+
+            if self._continuing or got is None or not within(got[0].tolist()):
+                qr, rm, rr, _ = C.refine_one(self.cal, np.asarray(T06, dtype=float),
+                                             2.0 * np.array(prev) - last[0], max_it=_MAX_IT,
+                                             consts=self._k)
+                qr = prev + wrap_to_pi(qr - prev)
+                ok = rm <= C.IK_TOL_M and rr <= C.IK_TOL_RAD and within(qr.tolist())
+                met = got is not None and bool(np.abs(wrap_to_pi(got[0] - qr)).max() < 1e-6)
+                if ok and not met:
+                    Pc = C.factors(self.cal, qr)
+                    got = (qr, self._indices(Pc, ind), Pc, True)
+                    self._continuing = True
+                    restart = reached and bool(np.all(np.abs(Pc) >= np.maximum(2.0 * self.eps,
+                                                                             _CLEAR)))
+                else:
+                    self._continuing = False
+        if got is None:
+            self._last = []
+            return None, tuple(int(v) for v in ind), np.asarray(P, dtype=float), False, False
+        q = got[0].tolist()
+        if last:  # (the turn of the last row)
+            q = [p + (x - p + math.pi) % _TWO_PI - math.pi for x, p in zip(q, last[-1])]
+        last.append(q)
+        if len(last) > 2:
+            del last[0]
+        return got[0], got[1], got[2], True, restart
+
+    def _indices(self, Pc: FloatArray, ind) -> tuple[int, int, int]:
+        got = [np.sign(Pc[2]) * self._sgn_a2, np.sign(Pc[1]), np.sign(Pc[0])]
+        near = np.abs(Pc[[2, 1, 0]]) < self.eps[[2, 1, 0]]
+        return tuple(int(ind[h]) if near[h] or got[h] == 0 else int(got[h]) for h in range(3))
 
     def step(self, T06: FloatArray, q_nom, ind, P) -> tuple[FloatArray, tuple[int, int, int],
                                                            FloatArray, bool]:

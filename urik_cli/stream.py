@@ -33,6 +33,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Iterable
+from dataclasses import replace
 from typing import Any, TextIO
 
 import numpy as np
@@ -282,7 +283,9 @@ class Streamer:
         if calibration is not None:
             from .calibrated_path import RowRefiner
 
-            self._cal = RowRefiner(calibration, tol.eps)
+            self._cal = RowRefiner(
+                calibration, tol.eps, np.asarray(tol.qdot_max) / self.fc * (1.0 + STEP_MARGIN),
+                np.asarray(robot.accels) * (1.0 + STEP_MARGIN) / (self.fc * self.fc))
         self._tool = tool_matrix(None if tool is None else np.asarray(tool, dtype=float))
         self._tool_inv = tool_inverse(self._tool)  # `solver.flange_poses`' T06 = T inv(T_tool)
         self._T1 = np.zeros((1, 4, 4))  # (a TCP pose's array for that product, and T06's)
@@ -380,13 +383,19 @@ class Streamer:
                     self._T06[0].copy()
             out = self.solver.step(T06)
         qw, P, reason, ind, fb = out
-        if self._cal is not None and reason == REASON_OK:
+        if self._cal is not None:
             from .calibrated import REASON_NOT_REFINED
 
-            qc, ind, Pc, ok = self._cal.step(np.asarray(T06), qw, ind, P)
-            qw, P = [float(v) for v in qc], [float(v) for v in Pc]
-            if not ok:  # reported as unreachable: the real arm does not reach it on this branch
-                reason = REASON_NOT_REFINED
+            qc, ind, Pc, ok, restart = self._cal.follow(np.asarray(T06), qw, ind, P,
+                                                        reason == REASON_OK)
+            if ok:  # (the real arm's row: the nominal one refined, or continued)
+                qw, P, reason = [float(v) for v in qc], [float(v) for v in Pc], REASON_OK
+                if restart:  # Algorithm 1 again from the next pose, on the branch nearest qw
+                    self.solver = OnlineSolver(self.robot, replace(
+                        self.opts, start_q=tuple(qw), start_indices=None,
+                        start_source="calibrated continuation"))
+            elif reason == REASON_OK:  # reported as unreachable: the real arm does not reach
+                reason = REASON_NOT_REFINED  # it on this branch
         q = self._unwrap.push(qw)
         if not all(map(math.isfinite, q + P)):
             raise SafetyError("non-finite value in a trajectory row: refusing to write it",
