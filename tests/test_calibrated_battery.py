@@ -555,3 +555,16 @@ def test_export_refuses_a_joints_file_of_another_calibration(tmp):
     bad = invoke(["export-urscript", str(out / "joints.csv"), "--calibration", str(other),
                   "-r", "ur5e", "-o", str(out / "other.script")])
     assert bad.exit_code != 0 and not (out / "other.script").exists()
+
+
+def test_stream_names_the_calibrated_reason_in_words():
+    """A row the real arm does not reach on its branch stops the stream with the reason in
+    words (it said "pose out of reach (4)")."""
+    from urik_cli.calibrated import REASON_NOT_REFINED, REASON_TEXT
+    from urik_cli.stream import StreamGate, StreamStopped
+
+    r = get_robot("ur5e")
+    gate = StreamGate(r, 500.0, np.asarray(r.qdot_max))
+    with pytest.raises(StreamStopped) as e:
+        gate.check(7, [0.1] * 6, "unreachable", REASON_NOT_REFINED, "<stdin>:9")
+    assert REASON_TEXT[REASON_NOT_REFINED] in str(e.value) and "(4)" not in str(e.value)

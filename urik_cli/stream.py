@@ -120,7 +120,7 @@ class StreamGate:
                                 where=where, fix=fix)
 
         if "unreachable" in events:
-            from .kinematics import REASON_TEXT
+            from .calibrated import REASON_TEXT  # (the nominal reasons and the calibrated one)
 
             stop(f"pose out of reach ({REASON_TEXT.get(reason, reason)})",
                  "keep the path inside the arm's workspace")
