@@ -230,6 +230,19 @@ def joint_path(model: str, kind: str, fc: float) -> np.ndarray:
     return q
 
 
+def wrist_start_path(model: str, kind: str, fc: float) -> np.ndarray:
+    """Joints of a rest-to-rest path of the real arm that starts at its q5 = 0 ("start"),
+    holds q5 = 0 ("hold") or grazes it by 1e-4 rad ("graze"): the whole path in the nominal
+    wrist window, whose nominal q4/q6 are off by the calibration over |sin q5|."""
+    n = int(SECONDS * fc) + 1
+    s = _quintic(n)
+    q = np.array([0.3, -1.4, 1.6, -1.6, 1.3, 0.2]) + np.array([0.4, 0.3, -0.4, 0.5, 0.4,
+                                                                0.6]) * s[:, None]
+    q[:, 4] = {"start": 0.5 * s, "hold": 0.0 * s,
+               "graze": 1e-4 * np.sin(np.pi * np.linspace(0.0, 1.0, n))}[kind]
+    return q
+
+
 def line_poses(model: str, fc: float) -> np.ndarray:
     """TCP poses of a Cartesian line (fixed orientation, quintic law) whose nominal IK passes
     q5 = 0 exactly half-way (the nominal wrist set; the calibrated one is elsewhere)."""
@@ -497,6 +510,31 @@ def test_line_through_the_nominal_wrist_set(tmp, model, fc):
     assert st.exit_code == 1 and f"row {len(q)}:" in err and "stream stopped" in err
     bound = np.asarray(get_robot(model).qdot_max) / fc * (1 + 1e-6)
     assert np.all(np.abs(np.diff(q, axis=0)) <= bound)
+
+
+@pytest.mark.parametrize("model, fc", MODELS, ids=[m for m, _ in MODELS])
+@pytest.mark.parametrize("kind", ["start", "hold", "graze"])
+def test_paths_starting_on_the_real_wrist_set(tmp, model, fc, kind):
+    """A path of the real arm that starts at (or stays at) its q5 = 0, --start-q its first
+    joints: the run starts there and follows it (exit 0, FK 1e-9, steps and accelerations
+    within the limits, the source path to 1e-6 rad). It started on another configuration of
+    the real arm (q4/q6 3 rad away from --start-q, exit 0: ur10e hold), or jumped and left
+    rows off (exit 1, 60x the step bound: ur3, ur5e, ur20, ur10), seeded by the nominal rows."""
+    c = calibration(model)
+    q_src = wrist_start_path(model, kind, fc)
+    T = c.fk(q_src)
+    name = f"{model}_q5{kind}"
+    csv = tmp / f"{name}.csv"
+    csv.write_text(csv_text(T, fc))
+    out = tmp / f"out_{name}"
+    res = invoke(["solve", str(csv), "-r", model, "--fc", repr(fc), "--calibration",
+                  str(files(tmp, model)["conf"]), *_args(q_src[0]), "-o", str(out), "-q"])
+    jf = read_joint_file(out / "joints.csv")
+    rep = json.loads((out / "report.json").read_text())
+    k = contract(model, fc, jf, rep, T, q_src)
+    assert res.exit_code == 0, (res.output, k)
+    assert k["fk_out_m"] <= 1e-9 and k["fk_out_rad"] <= 1e-9, k
+    assert k["step"] <= 1 + 1e-6 and k["acc"] <= 1 + 1e-6 and k["off_src"] < 1e-6, k
 
 
 def _stream(tmp: Path, model: str, fc: float, name: str, cal_file: Path, q0):

@@ -313,6 +313,26 @@ def _continue_block(cal: Calibration, T06: FloatArray, q: FloatArray, m0: int, K
     return raw, full[2:], rm, rr, it, p
 
 
+def _anchor_start(cal: Calibration, T06: FloatArray, q: FloatArray, res_m: FloatArray,
+                  res_r: FloatArray, its: NDArray[np.int8], start_q: FloatArray) -> None:
+    """Rows 0 and 1 from the robot's measured joints ``start_q`` where they reach the first
+    pose on the real arm (the arm at rest there): row 0 refined from them, row 1 from row 0.
+    The nominal rows seed another root of the real arm's IK where the path starts in the
+    nominal wrist window (the nominal q4/q6 there are off by the calibration over |sin q5|):
+    row 0 then was a configuration far from the arm's (3 rad measured), or off. In place;
+    `_repair_once` continues from these two rows where the next ones jump."""
+    k = C.chain_constants(cal)
+    q0, rm, rr, it = C.refine_one(cal, T06[0], start_q, max_it=_MAX_IT, consts=k)
+    if not (rm <= C.IK_TOL_M and rr <= C.IK_TOL_RAD):
+        return  # the start joints are not at the first pose: the branch nearest them stays
+    q0 = start_q + wrap_to_pi(q0 - start_q)
+    if np.abs(q0 - start_q).max() > 1e-6 or np.abs(wrap_to_pi(q[0] - q0)).max() <= 1e-9:
+        return  # (not the start joints' own configuration, or row 0 is it already)
+    q1, rm1, rr1, it1 = C.refine_one(cal, T06[1], q0, max_it=_MAX_IT, consts=k)
+    q[0], res_m[0], res_r[0], its[0] = q0, rm, rr, it
+    q[1], res_m[1], res_r[1], its[1] = q0 + wrap_to_pi(q1 - q0), rm1, rr1, it1
+
+
 def _rowwise(cal: Calibration, T06: FloatArray, traj: Trajectory, eps: FloatArray
              ) -> tuple[FloatArray, FloatArray, FloatArray, NDArray[np.int8]]:
     """Every row of ``traj`` refined on its branch at once (see `refine_trajectory`):
@@ -576,6 +596,8 @@ def refine_trajectory(cal: Calibration, T: FloatArray, traj: Trajectory, tol: To
     while True:
         sl = slice(s0, N)
         q[sl], res_m[sl], res_r[sl], its[sl] = _rowwise(cal, T06[sl], part, eps)
+        if s0 == 0 and opts is not None and opts.start_q is not None and N >= 2:
+            _anchor_start(cal, T06, q, res_m, res_r, its, np.asarray(opts.start_q, dtype=float))
         ind0[sl], P0[sl], reason0[sl], fb0[sl] = part.indices, part.P, part.reason, part.fourbar
         qn0[sl] = part.q
         # the wrist windows of this pass's rows (views: in place; after a restart, the rows
