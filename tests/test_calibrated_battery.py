@@ -446,6 +446,7 @@ def test_solve_contract_on_paths_of_the_calibrated_arm(tmp, model, fc, kind):
     assert k["fk_out_m"] <= 1e-9 and k["fk_out_rad"] <= 1e-9, k
     assert k["step"] <= 1.0 + 1e-6 and k["acc"] <= 1.0 + 1e-6, k
     assert k["off_src"] < 1e-6, k  # no other branch
+    assert not [w for w in rep["warnings"] if "jump" in w], rep["warnings"]
     cal = rep["calibration"]
     assert cal["source"] == str(f) and cal["file_sha256"] == hashlib.sha256(
         f.read_bytes()).hexdigest()
@@ -535,6 +536,10 @@ def test_paths_starting_on_the_real_wrist_set(tmp, model, fc, kind):
     assert res.exit_code == 0, (res.output, k)
     assert k["fk_out_m"] <= 1e-9 and k["fk_out_rad"] <= 1e-9, k
     assert k["step"] <= 1 + 1e-6 and k["acc"] <= 1 + 1e-6 and k["off_src"] < 1e-6, k
+    # no warning of jumps the output does not have (the row-wise refinement's, which the
+    # continuation removed: "rows 1..2 jump at its wrist set ... --max-deviation D may" with
+    # exit 0 and every step within the limits)
+    assert not [w for w in rep["warnings"] if "jump" in w], rep["warnings"]
 
 
 def _stream(tmp: Path, model: str, fc: float, name: str, cal_file: Path, q0):

@@ -20,7 +20,7 @@ from .rotations import chordal_angle
 from .solver import SolveOptions, Trajectory, flange_poses, solve
 from .tolerances import STEP_MARGIN, Tolerances
 
-__all__ = ["CalibratedPath", "RowRefiner", "WristDeviation", "refine_trajectory"]
+__all__ = ["CalibratedPath", "RowRefiner", "WristDeviation", "refine_trajectory", "unresolved"]
 
 #: Every _STRIDE-th row of a regular run gets the corrected seed and a full refinement; the
 #: rows between take the interpolated correction as seed (one or two Newton steps).
@@ -311,6 +311,31 @@ def _continue_block(cal: Calibration, T06: FloatArray, q: FloatArray, m0: int, K
         fresh = max(fresh, e)
         acc += n_new
     return raw, full[2:], rm, rr, it, p
+
+
+def unresolved(cal: Calibration, q: FloatArray, reached: NDArray[np.bool_], tol: Tolerances,
+               trouble: tuple[tuple[int, int], ...]) -> list[tuple[int, int]]:
+    """The wrist runs of ``trouble`` (`WristDeviation.trouble`: found on the row-wise
+    refinement) that the output joints ``q`` still have: a row not ``reached``, a step over
+    qdot_max/f_c or a second difference over qddot_max/f_c^2 in rows a - 1 .. b + 1 (the
+    continuation or a restart of Algorithm 1 may have removed the others: no warning for
+    those)."""
+    bound = np.asarray(tol.qdot_max) / tol.fc * (1.0 + STEP_MARGIN)
+    qdd = np.asarray(tol.qddot_max if tol.qddot_max else cal.robot.qddot_max, dtype=float)
+    acc = qdd / (tol.fc * tol.fc) * (1.0 + STEP_MARGIN)
+    N = q.shape[0]
+    left = []
+    for a, b in trouble:
+        lo, hi = max(a - 2, 0), min(b + 3, N)
+        seg = q[lo:hi]
+        bad = not reached[lo:hi].all()
+        if seg.shape[0] >= 2:
+            bad |= bool(np.any(np.abs(np.diff(seg, axis=0)) > bound))
+        if seg.shape[0] >= 3:
+            bad |= bool(np.any(np.abs(np.diff(seg, 2, axis=0)) > acc))
+        if bad:
+            left.append((a, b))
+    return left
 
 
 def _anchor_start(cal: Calibration, T06: FloatArray, q: FloatArray, res_m: FloatArray,

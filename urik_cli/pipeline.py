@@ -298,7 +298,12 @@ def _solve_adapted(path: Path, req: SolveRequest, robot: Robot, tol: Tolerances,
                 "calibrated arm: the wrist windows turn the TCP up to "
                 f"{w.summary()['max_orientation']:.3g} rad off the requested orientation, not "
                 "bounded (--max-rotation-deviation R bounds it)")
-        for a, b in w.trouble if w is not None else ():
+        from .calibrated_path import unresolved
+        from .kinematics import REASON_OK
+
+        left = [] if w is None else unresolved(cal, traj.q, traj.reason == REASON_OK, tol,
+                                               w.trouble)
+        for a, b in left:  # (the runs the continuation or a restart did not remove)
             report["warnings"].append(
                 f"calibrated arm: rows {a}..{b} jump at its wrist set (not the nominal one): "
                 "--max-deviation D may let it follow the nearest poses it reaches "
