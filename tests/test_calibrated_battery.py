@@ -540,6 +540,13 @@ def test_paths_starting_on_the_real_wrist_set(tmp, model, fc, kind):
     # continuation removed: "rows 1..2 jump at its wrist set ... --max-deviation D may" with
     # exit 0 and every step within the limits)
     assert not [w for w in rep["warnings"] if "jump" in w], rep["warnings"]
+    # the stream too (it stopped at row 0: "pose out of reach (calibrated: no solution on
+    # this branch ...)", or at the first rows, q6 over qddot_max)
+    st, q, _ = _stream(tmp, model, fc, name, files(tmp, model)["conf"], q_src[0])
+    assert st.exit_code == 0 and len(q) == len(T), st.output
+    dp, dr = pose_errors(c.fk(q), T)
+    assert dp.max() <= 1e-9 and dr.max() <= 1e-9
+    assert np.abs(q - q_src).max() < 1e-6
 
 
 def _stream(tmp: Path, model: str, fc: float, name: str, cal_file: Path, q0):

@@ -720,7 +720,8 @@ class RowRefiner:
     `refine_trajectory`: the calibrated factors near the singular windows, the branch read
     from their signs (the nominal index where a factor is within eps)."""
 
-    def __init__(self, cal: Calibration, eps, step_bound=None, accel_bound=None) -> None:
+    def __init__(self, cal: Calibration, eps, step_bound=None, accel_bound=None,
+                 start_q=None) -> None:
         self.cal = cal
         self.eps = np.asarray(eps, dtype=float)
         self._corr: FloatArray | None = None
@@ -732,6 +733,8 @@ class RowRefiner:
         self._accel = [math.inf] * 6 if accel_bound is None else [float(a) for a in accel_bound]
         self._last: list[list[float]] = []
         self._continuing = False
+        #: the robot's measured joints: the first row where they reach its pose (at rest)
+        self._start = None if start_q is None else np.asarray(start_q, dtype=float)
 
     def follow(self, T06: FloatArray, q_nom, ind, P, reached: bool
                ) -> tuple[FloatArray | None, tuple[int, int, int], FloatArray, bool, bool]:
@@ -746,6 +749,15 @@ class RowRefiner:
         indices, factors, refined, restart: True where the continuation is clear of the
         singular windows and the nominal rows do not meet it: Algorithm 1 should restart from
         it)."""
+        if self._start is not None:  # the first row: from the start joints (`_anchor_start`)
+            q0, self._start = self._start, None
+            qr, rm, rr, _ = C.refine_one(self.cal, np.asarray(T06, dtype=float), q0,
+                                         max_it=_MAX_IT, consts=self._k)
+            qr = q0 + wrap_to_pi(qr - q0)
+            if rm <= C.IK_TOL_M and rr <= C.IK_TOL_RAD and np.abs(qr - q0).max() <= 1e-6:
+                Pc = C.factors(self.cal, qr)
+                self._last = [qr.tolist(), qr.tolist()]  # (at rest)
+                return qr, self._indices(Pc, ind), Pc, True, False
         got = self.step(T06, q_nom, ind, P) if reached else None
         if got is not None and not got[3]:
             got = None

@@ -285,7 +285,7 @@ class Streamer:
 
             self._cal = RowRefiner(
                 calibration, tol.eps, np.asarray(tol.qdot_max) / self.fc * (1.0 + STEP_MARGIN),
-                np.asarray(robot.accels) * (1.0 + STEP_MARGIN) / (self.fc * self.fc))
+                np.asarray(robot.accels) * (1.0 + STEP_MARGIN) / (self.fc * self.fc), sq)
         self._tool = tool_matrix(None if tool is None else np.asarray(tool, dtype=float))
         self._tool_inv = tool_inverse(self._tool)  # `solver.flange_poses`' T06 = T inv(T_tool)
         self._T1 = np.zeros((1, 4, 4))  # (a TCP pose's array for that product, and T06's)
