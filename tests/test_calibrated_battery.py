@@ -549,6 +549,37 @@ def test_paths_starting_on_the_real_wrist_set(tmp, model, fc, kind):
     assert np.abs(q - q_src).max() < 1e-6
 
 
+@pytest.mark.parametrize("model, fc", MODELS, ids=[m for m, _ in MODELS])
+@pytest.mark.parametrize("kind", ["start", "hold"])
+def test_paths_starting_on_the_real_wrist_set_without_start_joints(tmp, model, fc, kind):
+    """The same paths without --start-q: the first row, not refined from its nominal seed,
+    is refined from it with q4/q6 turned (`_first_row`) and the run continues from there at
+    rest: ur3, ur20 and the ur10 follow the path (exit 0; they left 32..998 rows off, exit 1);
+    the others still jump further on from the configuration found and say so (exit 1, a
+    warning, no program)."""
+    c = calibration(model)
+    q_src = wrist_start_path(model, kind, fc)
+    T = c.fk(q_src)
+    name = f"{model}_q5{kind}_free"
+    csv = tmp / f"{name}.csv"
+    csv.write_text(csv_text(T, fc))
+    out = tmp / f"out_{name}"
+    res = invoke(["solve", str(csv), "-r", model, "--fc", repr(fc), "--calibration",
+                  str(files(tmp, model)["conf"]), "--tool", ",".join(repr(v) for v in TOOL),
+                  "--urscript", "-o", str(out), "-q"])
+    jf = read_joint_file(out / "joints.csv")
+    rep = json.loads((out / "report.json").read_text())
+    k = contract(model, fc, jf, rep, T, q_src)
+    if model in ("ur3", "ur20", "ur10"):
+        assert res.exit_code == 0, (res.output, k)
+    if res.exit_code == 0:
+        assert k["fk_out_m"] <= 1e-9 and k["fk_out_rad"] <= 1e-9, k
+        assert k["step"] <= 1 + 1e-6 and k["acc"] <= 1 + 1e-6, k
+        assert (out / "program.script").exists()
+    else:
+        assert res.exit_code == 1 and rep["warnings"] and not (out / "program.script").exists()
+
+
 def _stream(tmp: Path, model: str, fc: float, name: str, cal_file: Path, q0):
     """`urik stream` of a battery path's CSV: (result, joints (rows, 6), events)."""
     st = invoke(["stream", "-r", model, "--fc", repr(fc), "--calibration", str(cal_file),

@@ -351,11 +351,34 @@ def _anchor_start(cal: Calibration, T06: FloatArray, q: FloatArray, res_m: Float
     if not (rm <= C.IK_TOL_M and rr <= C.IK_TOL_RAD):
         return  # the start joints are not at the first pose: the branch nearest them stays
     q0 = start_q + wrap_to_pi(q0 - start_q)
-    if np.abs(q0 - start_q).max() > 1e-6 or np.abs(wrap_to_pi(q[0] - q0)).max() <= 1e-9:
+    if np.abs(q0 - start_q).max() > 1e-6 or (np.abs(wrap_to_pi(q[0] - q0)).max() <= 1e-9
+                                             and res_m[0] <= C.IK_TOL_M
+                                             and res_r[0] <= C.IK_TOL_RAD):
         return  # (not the start joints' own configuration, or row 0 is it already)
     q1, rm1, rr1, it1 = C.refine_one(cal, T06[1], q0, max_it=_MAX_IT, consts=k)
     q[0], res_m[0], res_r[0], its[0] = q0, rm, rr, it
     q[1], res_m[1], res_r[1], its[1] = q0 + wrap_to_pi(q1 - q0), rm1, rr1, it1
+
+
+def _first_row(cal: Calibration, T06: FloatArray, seed: FloatArray) -> FloatArray | None:
+    """The real arm's joints at flange pose ``T06`` nearest the nominal row ``seed`` that did
+    not refine (a path starting in the nominal wrist window, no start joints given: its
+    q4/q6 split is off by the calibration over |sin q5|): refined from the seed with q4 and
+    q6 turned against each other (and with each other) over the circle, or None."""
+    k = C.chain_constants(cal)
+    best, gap = None, np.inf
+    for d in np.linspace(-np.pi, np.pi, 24, endpoint=False):
+        for sign in (-1.0, 1.0):
+            s = seed.copy()
+            s[3] += d
+            s[5] += sign * d
+            qr, rm, rr, _ = C.refine_one(cal, T06, s, max_it=_MAX_IT, consts=k)
+            if rm <= C.IK_TOL_M and rr <= C.IK_TOL_RAD:
+                qr = seed + wrap_to_pi(qr - seed)
+                g = float(np.abs(qr - seed).max())
+                if g < gap:
+                    best, gap = qr, g
+    return best
 
 
 def _rowwise(cal: Calibration, T06: FloatArray, traj: Trajectory, eps: FloatArray
@@ -621,8 +644,15 @@ def refine_trajectory(cal: Calibration, T: FloatArray, traj: Trajectory, tol: To
     while True:
         sl = slice(s0, N)
         q[sl], res_m[sl], res_r[sl], its[sl] = _rowwise(cal, T06[sl], part, eps)
-        if s0 == 0 and opts is not None and opts.start_q is not None and N >= 2:
-            _anchor_start(cal, T06, q, res_m, res_r, its, np.asarray(opts.start_q, dtype=float))
+        if s0 == 0 and N >= 2:
+            ok_first = res_m[0] <= C.IK_TOL_M and res_r[0] <= C.IK_TOL_RAD
+            if opts is not None and opts.start_q is not None:
+                _anchor_start(cal, T06, q, res_m, res_r, its,
+                              np.asarray(opts.start_q, dtype=float))
+            elif not ok_first and part.reason[0] == REASON_OK:
+                got = _first_row(cal, T06[0], q[0])
+                if got is not None:
+                    _anchor_start(cal, T06, q, res_m, res_r, its, got)
         ind0[sl], P0[sl], reason0[sl], fb0[sl] = part.indices, part.P, part.reason, part.fourbar
         qn0[sl] = part.q
         # the wrist windows of this pass's rows (views: in place; after a restart, the rows
