@@ -490,6 +490,9 @@ def test_line_through_the_nominal_wrist_set(tmp, model, fc):
         return
     assert res.exit_code == 1 and not (out / "program.script").exists()
     assert any("max-deviation" in w for w in rep["warnings"]), rep["warnings"]
+    ex = invoke(["export-urscript", str(out / "joints.csv"), "--calibration", str(f), "-o",
+                 str(out / "forced.script")])  # (its joints.csv jumps: refused)
+    assert ex.exit_code == 1 and not (out / "forced.script").exists(), ex.output
     D, R = 0.02, 0.05
     res, jf, rep, T, _, out = solve(tmp, model, fc, "line", f, tag="_D", extra=[
         "--urscript", "--max-deviation", repr(D), "--max-rotation-deviation", repr(R)])
