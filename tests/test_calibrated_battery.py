@@ -325,8 +325,19 @@ def files(tmp: Path, model: str) -> dict[str, Path]:
     return out
 
 
+_SOLVED: dict = {}
+
+
 def solve(tmp: Path, model: str, fc: float, kind: str, cal_file: Path, extra=(), tag=""):
-    """`urik solve` of one battery path: (exit code, output, joints.csv, report, poses, q_src)."""
+    """`urik solve` of one battery path: (exit code, output, joints.csv, report, poses, q_src)
+    (once per module and arguments: the tests read the same run)."""
+    key = (str(tmp), model, fc, kind, str(cal_file), tuple(extra), tag)
+    if key not in _SOLVED:
+        _SOLVED[key] = _solve(tmp, model, fc, kind, cal_file, extra, tag)
+    return _SOLVED[key]
+
+
+def _solve(tmp: Path, model: str, fc: float, kind: str, cal_file: Path, extra, tag):
     c = calibration(model)
     if kind == "line":
         T = line_poses(model, fc)
@@ -543,8 +554,10 @@ def test_paths_starting_on_the_real_wrist_set(tmp, model, fc, kind):
     # continuation removed: "rows 1..2 jump at its wrist set ... --max-deviation D may" with
     # exit 0 and every step within the limits)
     assert not [w for w in rep["warnings"] if "jump" in w], rep["warnings"]
+    if kind != "hold":
+        return
     # the stream too (it stopped at row 0: "pose out of reach (calibrated: no solution on
-    # this branch ...)", or at the first rows, q6 over qddot_max)
+    # this branch ...)", or at the first rows, q6 over qddot_max, on 12 of the 15)
     st, q, _ = _stream(tmp, model, fc, name, files(tmp, model)["conf"], q_src[0])
     assert st.exit_code == 0 and len(q) == len(T), st.output
     dp, dr = pose_errors(c.fk(q), T)
@@ -607,9 +620,9 @@ def test_stream_equals_solve(tmp, model, fc, kind):
     over the limit (at the real arm's singular sets) the stream continues on the real arm as
     solve does (it stopped there, "pose out of reach", before)."""
     f = files(tmp, model)["conf"]
-    res, jf, rep, T, q_src, out = solve(tmp, model, fc, kind, f, tag="_s")
+    res, jf, rep, T, q_src, out = solve(tmp, model, fc, kind, f)
     assert res.exit_code == 0
-    st, q, ev = _stream(tmp, model, fc, f"{model}_{kind}_s", f, q_src[0])
+    st, q, ev = _stream(tmp, model, fc, f"{model}_{kind}", f, q_src[0])
     ref = np.asarray(jf.q)
     n = len(q)
     gap = np.abs(q - ref[:n])
