@@ -665,3 +665,21 @@ def test_stream_names_the_calibrated_reason_in_words():
     with pytest.raises(StreamStopped) as e:
         gate.check(7, [0.1] * 6, "unreachable", REASON_NOT_REFINED, "<stdin>:9")
     assert REASON_TEXT[REASON_NOT_REFINED] in str(e.value) and "(4)" not in str(e.value)
+
+
+def test_pick_and_place_shoulder_crossing_on_a_real_arm_is_refused_with_the_reason(tmp):
+    """samples/pick_and_place_corrected.yaml (a UR5e path through the nominal shoulder set,
+    exit 0 on the nominal arm) on the battery's UR5e: the real arm's shoulder set is elsewhere
+    and the path passes where the arm has no solution on its branch (0.9 mm off at best, rows
+    stuck on the fold); --max-deviation covers the wrist set only. The run says so: exit 1,
+    no program, a warning naming the rows, the shoulder set and what to do (it said only
+    "87 row(s) not refined to 1e-12 ... first at step 5209")."""
+    from urik_cli.pipeline import SolveRequest, solve_path
+
+    yaml = Path(__file__).resolve().parents[1] / "samples" / "pick_and_place_corrected.yaml"
+    run = solve_path(yaml, SolveRequest(calibration=files(tmp, "ur5e")["conf"],
+                                        max_deviation=0.005))
+    assert run.exit_code == 1
+    (w,) = [w for w in run.report["warnings"] if "shoulder set" in w]
+    nr = run.report["calibration"]["not_refined"]["rows"]
+    assert f"rows {nr[0]}.." in w and "--max-deviation covers its wrist set only" in w

@@ -20,7 +20,8 @@ from .rotations import chordal_angle
 from .solver import SolveOptions, Trajectory, flange_poses, solve
 from .tolerances import STEP_MARGIN, Tolerances
 
-__all__ = ["CalibratedPath", "RowRefiner", "WristDeviation", "refine_trajectory", "unresolved"]
+__all__ = ["CalibratedPath", "RowRefiner", "WristDeviation", "not_refined_runs",
+           "refine_trajectory", "unresolved"]
 
 #: Every _STRIDE-th row of a regular run gets the corrected seed and a full refinement; the
 #: rows between take the interpolated correction as seed (one or two Newton steps).
@@ -311,6 +312,21 @@ def _continue_block(cal: Calibration, T06: FloatArray, q: FloatArray, m0: int, K
         fresh = max(fresh, e)
         acc += n_new
     return raw, full[2:], rm, rr, it, p
+
+
+def not_refined_runs(cpath: CalibratedPath, tol: Tolerances) -> list[tuple[int, int, str]]:
+    """The runs of ``cpath.not_refined`` with the singular set each is at (the factor of the
+    output rows nearest zero relative to its eps: "elbow" P1, "wrist" P2, "shoulder" P3)."""
+    N = cpath.traj.q.shape[0]
+    mask = np.zeros(N, dtype=bool)
+    mask[cpath.not_refined] = True
+    P = cpath.traj.P  # (the calibrated factors near the singular windows)
+    eps = np.maximum(np.asarray(tol.eps), 1e-12)
+    out = []
+    for a, b in runs(mask):
+        h = int(np.argmin(np.abs(P[a:b + 1]).min(axis=0) / eps))
+        out.append((int(a), int(b), ("elbow", "wrist", "shoulder")[h]))
+    return out
 
 
 def unresolved(cal: Calibration, q: FloatArray, reached: NDArray[np.bool_], tol: Tolerances,

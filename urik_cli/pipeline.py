@@ -280,10 +280,19 @@ def _solve_adapted(path: Path, req: SolveRequest, robot: Robot, tol: Tolerances,
     if cpath is not None:
         report["calibration"] = cpath.report(cal)
         if cpath.not_refined.size:
+            from .calibrated_path import not_refined_runs
+
             report["warnings"].append(
                 f"calibrated arm: {cpath.not_refined.size} row(s) not refined to 1e-12 "
                 f"(max residual {cpath.residual['position']:.2g} m); first at step "
                 f"{int(cpath.not_refined[0])}")
+            for a, b, kind in not_refined_runs(cpath, tol)[:3]:
+                if kind != "wrist":  # (the wrist's: the wrist windows' warnings below)
+                    report["warnings"].append(
+                        f"calibrated arm: rows {a}..{b} are at the real arm's {kind} set (not "
+                        "the nominal one), where it has no solution on the path's branch: "
+                        "--max-deviation covers its wrist set only; move that crossing (or "
+                        "give the poses the real arm reaches there)")
         w = cpath.wrist
         for a, b, dp, dr in w.refused if w is not None else ():
             over = [f"--max-deviation {w.max_deviation:g}"] if dp > w.max_deviation else []
