@@ -667,19 +667,44 @@ def test_stream_names_the_calibrated_reason_in_words():
     assert REASON_TEXT[REASON_NOT_REFINED] in str(e.value) and "(4)" not in str(e.value)
 
 
-def test_pick_and_place_shoulder_crossing_on_a_real_arm_is_refused_with_the_reason(tmp):
+def test_pick_and_place_shoulder_crossing_on_a_real_arm(tmp):
     """samples/pick_and_place_corrected.yaml (a UR5e path through the nominal shoulder set,
     exit 0 on the nominal arm) on the battery's UR5e: the real arm's shoulder set is elsewhere
-    and the path passes where the arm has no solution on its branch (0.9 mm off at best, rows
-    stuck on the fold); --max-deviation covers the wrist set only. The run says so: exit 1,
-    no program, a warning naming the rows, the shoulder set and what to do (it said only
-    "87 row(s) not refined to 1e-12 ... first at step 5209")."""
+    and the path passes where the arm has no solution on its branch (rows stuck on the fold,
+    0.9 mm off at best; it left 87 rows off with exit 1 whatever --max-deviation said). Now
+    the shoulder runs get windows as the wrist runs do: without D, exit 1 and a warning
+    naming the rows, the shoulder set and --max-deviation; with D over what it needs, exit 0,
+    a "calibrated shoulder" deviation within D (the independent FK's), every step and
+    acceleration within the limits, the other rows at 1e-9; under it, refused (exit 1)."""
     from urik_cli.pipeline import SolveRequest, solve_path
 
     yaml = Path(__file__).resolve().parents[1] / "samples" / "pick_and_place_corrected.yaml"
-    run = solve_path(yaml, SolveRequest(calibration=files(tmp, "ur5e")["conf"],
-                                        max_deviation=0.005))
-    assert run.exit_code == 1
-    (w,) = [w for w in run.report["warnings"] if "shoulder set" in w]
-    nr = run.report["calibration"]["not_refined"]["rows"]
-    assert f"rows {nr[0]}.." in w and "--max-deviation covers its wrist set only" in w
+    f = files(tmp, "ur5e")["conf"]
+
+    def run_with(D):
+        return solve_path(yaml, SolveRequest(calibration=f, max_deviation=D,
+                                             max_rotation_deviation=0.05 if D else None))
+
+    plain = run_with(None)
+    assert plain.exit_code == 1
+    assert [w for w in plain.report["warnings"]
+            if "shoulder set" in w and "--max-deviation D may" in w]
+    run = run_with(5e-3)
+    assert run.exit_code == 0, run.analysis.violations
+    wd = run.report["calibration"]["wrist_deviation"]
+    (rng,) = [r for r in wd["ranges"] if r["reason"] == "calibrated shoulder"]
+    q = np.asarray(run.traj.q)
+    c = calibration("ur5e")
+    T_req = plain.T  # (the requested poses: the run's own T are the ones reached)
+    dp, dr = pose_errors(dh_product(c.theta, c.a, c.d, c.alpha, q), T_req)
+    inside = np.zeros(len(q), dtype=bool)
+    for r in wd["ranges"]:
+        inside[r["start"]:r["end"] + 1] = True
+    assert dp[~inside].max() <= 1e-9 and dr[~inside].max() <= 1e-9
+    a, b = rng["start"], rng["end"]
+    assert abs(dp[a:b + 1].max() - rng["max_distance"]) < 1e-9 and rng["max_distance"] <= 5e-3
+    r = get_robot("ur5e")
+    assert np.all(np.abs(np.diff(q, axis=0)) <= np.asarray(r.qdot_max) / 500 * (1 + 1e-6))
+    refused = run_with(0.5 * rng["max_distance"])
+    assert refused.exit_code == 1
+    assert [w for w in refused.report["warnings"] if "shoulder set" in w and "over" in w]

@@ -330,7 +330,7 @@ def not_refined_runs(cpath: CalibratedPath, tol: Tolerances) -> list[tuple[int, 
 
 
 def unresolved(cal: Calibration, q: FloatArray, reached: NDArray[np.bool_], tol: Tolerances,
-               trouble: tuple[tuple[int, int], ...]) -> list[tuple[int, int]]:
+               trouble: tuple[tuple[int, int, str], ...]) -> list[tuple[int, int, str]]:
     """The wrist runs of ``trouble`` (`WristDeviation.trouble`: found on the row-wise
     refinement) that the output joints ``q`` still have: a row not ``reached``, a step over
     qdot_max/f_c or a second difference over qddot_max/f_c^2 in rows a - 1 .. b + 1 (the
@@ -341,7 +341,7 @@ def unresolved(cal: Calibration, q: FloatArray, reached: NDArray[np.bool_], tol:
     acc = qdd / (tol.fc * tol.fc) * (1.0 + STEP_MARGIN)
     N = q.shape[0]
     left = []
-    for a, b in trouble:
+    for a, b, kind in trouble:
         lo, hi = max(a - 2, 0), min(b + 3, N)
         seg = q[lo:hi]
         bad = not reached[lo:hi].all()
@@ -350,7 +350,7 @@ def unresolved(cal: Calibration, q: FloatArray, reached: NDArray[np.bool_], tol:
         if seg.shape[0] >= 3:
             bad |= bool(np.any(np.abs(np.diff(seg, 2, axis=0)) > acc))
         if bad:
-            left.append((a, b))
+            left.append((a, b, kind))
     return left
 
 
@@ -454,31 +454,34 @@ class WristDeviation:
     requested poses exactly there takes a q4/q6 swing far over qdot_max. In each such window
     the arm follows instead the nearest poses it reaches continuously (`_wrist_windows`).
 
+    The shoulder set moves the same way (the real arm's wrist centre path passes where it
+    has no solution on the branch, stuck on a fold): its windows are built alike.
+
     ``ranges``: (first row, last row, max TCP position deviation [m], max orientation
-    deviation [rad]) of each window applied (position within D, orientation within
-    ``max_rotation`` when one is given); ``refused``: the same for windows that needed more:
-    their rows keep the exact, jumping solution and the
-    analysis reports the steps; ``trouble``: (first row, last row) of each wrist run found
+    deviation [rad], kind: "wrist" or "shoulder") of each window applied (position within D,
+    orientation within ``max_rotation`` when one is given); ``refused``: the same for windows
+    that needed more: their rows keep the exact, jumping solution and the analysis reports
+    the steps; ``trouble``: (first row, last row, kind) of each run found
     without a D (no window is built then: the rows jump, the run says how to avoid it)."""
 
     max_deviation: float | None
-    ranges: tuple[tuple[int, int, float, float], ...] = ()
-    refused: tuple[tuple[int, int, float, float], ...] = ()
-    trouble: tuple[tuple[int, int], ...] = ()
+    ranges: tuple[tuple[int, int, float, float, str], ...] = ()
+    refused: tuple[tuple[int, int, float, float, str], ...] = ()
+    trouble: tuple[tuple[int, int, str], ...] = ()
     max_rotation: float | None = None
 
     def summary(self) -> dict:
         def one(r):
-            return {"start": r[0], "end": r[1], "reason": "calibrated wrist",
+            return {"start": r[0], "end": r[1], "reason": f"calibrated {r[4]}",
                     "max_distance": r[2], "max_orientation": r[3]}
 
         return {"max_deviation": self.max_deviation, "max_rotation": self.max_rotation,
-                "rows": int(sum(b - a + 1 for a, b, _, _ in self.ranges)),
+                "rows": int(sum(r[1] - r[0] + 1 for r in self.ranges)),
                 "max_distance": max((r[2] for r in self.ranges), default=0.0),
                 "max_orientation": max((r[3] for r in self.ranges), default=0.0),
                 "ranges": [one(r) for r in self.ranges],
                 "refused": [one(r) for r in self.refused],
-                "trouble": [{"start": a, "end": b} for a, b in self.trouble]}
+                "trouble": [{"start": a, "end": b, "kind": k} for a, b, k in self.trouble]}
 
     def merged(self, other: WristDeviation, offset: int) -> WristDeviation:
         """This record and ``other``'s (whose rows start at row ``offset``)."""
@@ -492,8 +495,8 @@ class WristDeviation:
     def events(self) -> list[dict]:
         """One ``deviated`` event per window applied (the rows are output rows)."""
         return [{"step": a, "kind": "deviated", "end": b, "input_rows": [a, b],
-                 "count": b - a + 1, "reason": "calibrated wrist", "max_distance": dp,
-                 "max_orientation": dr} for a, b, dp, dr in self.ranges]
+                 "count": b - a + 1, "reason": f"calibrated {k}", "max_distance": dp,
+                 "max_orientation": dr} for a, b, dp, dr, k in self.ranges]
 
 
 def _hermite(c0: FloatArray, d0: FloatArray, c1: FloatArray, d1: FloatArray, n: int
@@ -543,7 +546,8 @@ def _wrist_windows(cal: Calibration, T: FloatArray, T06: FloatArray, tool, q: Fl
     the nominal rows' branches; ``ok``: rows within tolerance), in place.
 
     Trouble (a step over qdot_max/f_c, a row off tolerance) where the nominal |sin q5| <
-    `_WRIST_NEAR` is a wrist run. Its window [a, b] extends by a margin L each side; in it
+    `_WRIST_NEAR` is a wrist run; where the nominal |P3| < `_WRIST_NEAR` (and not the wrist's),
+    a shoulder run, handled alike. Its window [a, b] extends by a margin L each side; in it
     the correction ``q - q_nom`` is the cubic Hermite between its values and slopes at rows
     a - 1 and b + 1 (exact rows), and the joints `_project5` of ``q_nom`` plus that: smooth,
     and as near the requested poses as the arm gets without the swing. L starts at the run's
@@ -564,13 +568,15 @@ def _wrist_windows(cal: Calibration, T: FloatArray, T06: FloatArray, tool, q: Fl
     bad = ~ok
     bad[1:] |= over
     bad[:-1] |= over
-    near = np.abs(P_nom[:, 1]) < _WRIST_NEAR
-    todo = [(r0, r1) for r0, r1 in runs(bad & near) if r0 >= first]
+    near_w = np.abs(P_nom[:, 1]) < _WRIST_NEAR
+    near = near_w | (np.abs(P_nom[:, 2]) < _WRIST_NEAR)  # (the shoulder set's: alike)
+    todo = [(r0, r1, "wrist" if near_w[r0:r1 + 1].any() else "shoulder")
+            for r0, r1 in runs(bad & near) if r0 >= first]
     if D is None:
         return held, WristDeviation(None, trouble=tuple(todo), max_rotation=R)
     applied, refused = [], []
     done = -1
-    for r0, r1 in todo:
+    for r0, r1, kind in todo:
         if r0 <= done:
             continue
         L = min(max(r1 - r0 + 1, 8), _WIDEST)
@@ -607,9 +613,9 @@ def _wrist_windows(cal: Calibration, T: FloatArray, T06: FloatArray, tool, q: Fl
         if dp <= D and (R is None or dr <= R):
             q[a:b + 1] = qd
             held[a:b + 1] = True
-            applied.append((a, b, dp, dr))
+            applied.append((a, b, dp, dr, kind))
         else:
-            refused.append((a, b, dp, dr))
+            refused.append((a, b, dp, dr, kind))
         done = b
     return held, WristDeviation(D, tuple(applied), tuple(refused), max_rotation=R)
 
@@ -742,8 +748,9 @@ def refine_trajectory(cal: Calibration, T: FloatArray, traj: Trajectory, tol: To
                           "crossing",)
     if n_held:
         s = wrist.summary()
-        notes += (f"calibrated wrist: {n_held} row(s) in {len(wrist.ranges)} window(s) follow "
-                  "the nearest poses the real arm reaches continuously (its wrist set is not "
+        kinds = "/".join(sorted({r[4] for r in wrist.ranges}, key=("wrist", "shoulder").index))
+        notes += (f"calibrated {kinds}: {n_held} row(s) in {len(wrist.ranges)} window(s) follow "
+                  f"the nearest poses the real arm reaches continuously (its {kinds} set is not "
                   f"the nominal one): TCP off by {s['max_distance']:.3g} m, "
                   f"{s['max_orientation']:.3g} rad at most (--max-deviation {max_deviation:g}"
                   + ("" if max_rotation is None

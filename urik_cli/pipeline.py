@@ -287,20 +287,20 @@ def _solve_adapted(path: Path, req: SolveRequest, robot: Robot, tol: Tolerances,
                 f"(max residual {cpath.residual['position']:.2g} m); first at step "
                 f"{int(cpath.not_refined[0])}")
             for a, b, kind in not_refined_runs(cpath, tol)[:3]:
-                if kind != "wrist":  # (the wrist's: the wrist windows' warnings below)
+                if kind == "elbow":  # (the wrist's and shoulder's: their windows' warnings)
                     report["warnings"].append(
-                        f"calibrated arm: rows {a}..{b} are at the real arm's {kind} set (not "
+                        f"calibrated arm: rows {a}..{b} are at the real arm's elbow set (not "
                         "the nominal one), where it has no solution on the path's branch: "
-                        "--max-deviation covers its wrist set only; move that crossing (or "
-                        "give the poses the real arm reaches there)")
+                        "--max-deviation covers its wrist and shoulder sets only; move that "
+                        "stretch (or give the poses the real arm reaches there)")
         w = cpath.wrist
-        for a, b, dp, dr in w.refused if w is not None else ():
+        for a, b, dp, dr, kind in w.refused if w is not None else ():
             over = [f"--max-deviation {w.max_deviation:g}"] if dp > w.max_deviation else []
             if w.max_rotation is not None and dr > w.max_rotation:
                 over.append(f"--max-rotation-deviation {w.max_rotation:g}")
             report["warnings"].append(
-                f"calibrated arm: rows {a}..{b} jump at its wrist set (not the nominal one); it "
-                f"follows them continuously only {dp:.3g} m / {dr:.3g} rad off the requested "
+                f"calibrated arm: rows {a}..{b} jump at its {kind} set (not the nominal one); "
+                f"it follows them continuously only {dp:.3g} m / {dr:.3g} rad off the requested "
                 f"poses, over {' and '.join(over)}")
         if w is not None and w.ranges and w.max_rotation is None:
             report["warnings"].append(
@@ -312,9 +312,9 @@ def _solve_adapted(path: Path, req: SolveRequest, robot: Robot, tol: Tolerances,
 
         left = [] if w is None else unresolved(cal, traj.q, traj.reason == REASON_OK, tol,
                                                w.trouble)
-        for a, b in left:  # (the runs the continuation or a restart did not remove)
+        for a, b, kind in left:  # (the runs the continuation or a restart did not remove)
             report["warnings"].append(
-                f"calibrated arm: rows {a}..{b} jump at its wrist set (not the nominal one): "
+                f"calibrated arm: rows {a}..{b} jump at its {kind} set (not the nominal one): "
                 "--max-deviation D may let it follow the nearest poses it reaches "
                 "continuously there (its TCP within D of them)")
     if dev is not None:
