@@ -708,3 +708,24 @@ def test_pick_and_place_shoulder_crossing_on_a_real_arm(tmp):
     refused = run_with(0.5 * rng["max_distance"])
     assert refused.exit_code == 1
     assert [w for w in refused.report["warnings"] if "shoulder set" in w and "over" in w]
+
+
+def test_stream_restarts_algorithm_1_once_per_continuation(tmp, monkeypatch):
+    """Through the real arm's shoulder set the stream continues on the real arm; Algorithm 1
+    restarts once from the continuation (it restarted at each of 451 rows, the restarted
+    rows not meeting the continuation either: same joints, one OnlineSolver per row)."""
+    import urik_cli.stream as S
+
+    made = []
+    init = S.OnlineSolver.__init__
+
+    def counted(self, *a, **k):
+        made.append(1)
+        init(self, *a, **k)
+
+    monkeypatch.setattr(S.OnlineSolver, "__init__", counted)
+    f = files(tmp, "ur20")["conf"]
+    res, jf, rep, T, q_src, out = solve(tmp, "ur20", 500.0, "shoulder", f)
+    st, q, _ = _stream(tmp, "ur20", 500.0, "ur20_shoulder", f, q_src[0])
+    assert st.exit_code == 0 and np.abs(q - np.asarray(jf.q)).max() < 1e-7
+    assert len(made) <= 3

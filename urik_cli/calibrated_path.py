@@ -786,6 +786,7 @@ class RowRefiner:
         self._accel = [math.inf] * 6 if accel_bound is None else [float(a) for a in accel_bound]
         self._last: list[list[float]] = []
         self._continuing = False
+        self._restarted = False  # Algorithm 1 restarted in this continuation already
         #: the robot's measured joints: the first row where they reach its pose (at rest)
         self._start = None if start_q is None else np.asarray(start_q, dtype=float)
 
@@ -838,10 +839,13 @@ class RowRefiner:
                     Pc = C.factors(self.cal, qr)
                     got = (qr, self._indices(Pc, ind), Pc, True)
                     self._continuing = True
-                    restart = reached and bool(np.all(np.abs(Pc) >= np.maximum(2.0 * self.eps,
-                                                                             _CLEAR)))
+                    # (once per continuation: a restart whose rows do not meet it either
+                    # would be redone at every row)
+                    restart = reached and not self._restarted and bool(
+                        np.all(np.abs(Pc) >= np.maximum(2.0 * self.eps, _CLEAR)))
+                    self._restarted |= restart
                 else:
-                    self._continuing = False
+                    self._continuing = self._restarted = False
         if got is None:
             self._last = []
             return None, tuple(int(v) for v in ind), np.asarray(P, dtype=float), False, False
