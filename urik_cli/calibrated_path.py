@@ -3,6 +3,7 @@ branch on the calibrated FK (vectorised), and what the calibration changed (for 
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, replace
 from functools import partial
@@ -20,7 +21,8 @@ from .rotations import chordal_angle
 from .solver import SolveOptions, Trajectory, flange_poses, solve
 from .tolerances import STEP_MARGIN, Tolerances
 
-__all__ = ["CalibratedPath", "RowRefiner", "WristDeviation", "refine_trajectory"]
+__all__ = ["CalibratedPath", "RowRefiner", "WristDeviation", "not_refined_runs",
+           "refine_trajectory", "unresolved"]
 
 #: Every _STRIDE-th row of a regular run gets the corrected seed and a full refinement; the
 #: rows between take the interpolated correction as seed (at most one Newton step on a smooth
@@ -61,6 +63,7 @@ _WIDEN = 6
 _WIDEST = 512
 
 FloatArray = NDArray[np.float64]
+_TWO_PI = 2.0 * math.pi
 
 
 @dataclass(frozen=True)
@@ -412,6 +415,90 @@ def _interp_correction(at: NDArray[np.intp], kr: NDArray[np.intp], delta: FloatA
     return out
 
 
+def not_refined_runs(cpath: CalibratedPath, tol: Tolerances) -> list[tuple[int, int, str]]:
+    """The runs of ``cpath.not_refined`` with the singular set each is at (the factor of the
+    output rows nearest zero relative to its eps: "elbow" P1, "wrist" P2, "shoulder" P3)."""
+    N = cpath.traj.q.shape[0]
+    mask = np.zeros(N, dtype=bool)
+    mask[cpath.not_refined] = True
+    P = cpath.traj.P  # (the calibrated factors near the singular windows)
+    eps = np.maximum(np.asarray(tol.eps), 1e-12)
+    out = []
+    for a, b in runs(mask):
+        h = int(np.argmin(np.abs(P[a:b + 1]).min(axis=0) / eps))
+        out.append((int(a), int(b), ("elbow", "wrist", "shoulder")[h]))
+    return out
+
+
+def unresolved(cal: Calibration, q: FloatArray, reached: NDArray[np.bool_], tol: Tolerances,
+               trouble: tuple[tuple, ...]) -> list[tuple]:
+    """The runs of ``trouble`` (`WristDeviation.trouble`: found on the row-wise
+    refinement) that the output joints ``q`` still have: a row not ``reached``, a step over
+    qdot_max/f_c or a second difference over qddot_max/f_c^2 in rows a - 1 .. b + 1 (the
+    continuation or a restart of Algorithm 1 may have removed the others: no warning for
+    those)."""
+    bound = np.asarray(tol.qdot_max) / tol.fc * (1.0 + STEP_MARGIN)
+    qdd = np.asarray(tol.qddot_max if tol.qddot_max else cal.robot.qddot_max, dtype=float)
+    acc = qdd / (tol.fc * tol.fc) * (1.0 + STEP_MARGIN)
+    N = q.shape[0]
+    left = []
+    for entry in trouble:
+        a, b = entry[0], entry[1]
+        lo, hi = max(a - 2, 0), min(b + 3, N)
+        seg = q[lo:hi]
+        bad = not reached[lo:hi].all()
+        if seg.shape[0] >= 2:
+            bad |= bool(np.any(np.abs(np.diff(seg, axis=0)) > bound))
+        if seg.shape[0] >= 3:
+            bad |= bool(np.any(np.abs(np.diff(seg, 2, axis=0)) > acc))
+        if bad:
+            left.append(entry)
+    return left
+
+
+def _anchor_start(cal: Calibration, T06: FloatArray, q: FloatArray, res_m: FloatArray,
+                  res_r: FloatArray, its: NDArray[np.int8], start_q: FloatArray) -> None:
+    """Rows 0 and 1 from the robot's measured joints ``start_q`` where they reach the first
+    pose on the real arm (the arm at rest there): row 0 refined from them, row 1 from row 0.
+    The nominal rows seed another root of the real arm's IK where the path starts in the
+    nominal wrist window (the nominal q4/q6 there are off by the calibration over |sin q5|):
+    row 0 then was a configuration far from the arm's (3 rad measured), or off. In place;
+    `_repair_once` continues from these two rows where the next ones jump."""
+    k = C.chain_constants(cal)
+    q0, rm, rr, it = C.refine_one(cal, T06[0], start_q, max_it=_MAX_IT, consts=k)
+    if not (rm <= C.IK_TOL_M and rr <= C.IK_TOL_RAD):
+        return  # the start joints are not at the first pose: the branch nearest them stays
+    q0 = start_q + wrap_to_pi(q0 - start_q)
+    if np.abs(q0 - start_q).max() > 1e-6 or (np.abs(wrap_to_pi(q[0] - q0)).max() <= 1e-9
+                                             and res_m[0] <= C.IK_TOL_M
+                                             and res_r[0] <= C.IK_TOL_RAD):
+        return  # (not the start joints' own configuration, or row 0 is it already)
+    q1, rm1, rr1, it1 = C.refine_one(cal, T06[1], q0, max_it=_MAX_IT, consts=k)
+    q[0], res_m[0], res_r[0], its[0] = q0, rm, rr, it
+    q[1], res_m[1], res_r[1], its[1] = q0 + wrap_to_pi(q1 - q0), rm1, rr1, it1
+
+
+def _first_row(cal: Calibration, T06: FloatArray, seed: FloatArray) -> FloatArray | None:
+    """The real arm's joints at flange pose ``T06`` nearest the nominal row ``seed`` that did
+    not refine (a path starting in the nominal wrist window, no start joints given: its
+    q4/q6 split is off by the calibration over |sin q5|): refined from the seed with q4 and
+    q6 turned against each other (and with each other) over the circle, or None."""
+    k = C.chain_constants(cal)
+    best, gap = None, np.inf
+    for d in np.linspace(-np.pi, np.pi, 24, endpoint=False):
+        for sign in (-1.0, 1.0):
+            s = seed.copy()
+            s[3] += d
+            s[5] += sign * d
+            qr, rm, rr, _ = C.refine_one(cal, T06, s, max_it=_MAX_IT, consts=k)
+            if rm <= C.IK_TOL_M and rr <= C.IK_TOL_RAD:
+                qr = seed + wrap_to_pi(qr - seed)
+                g = float(np.abs(qr - seed).max())
+                if g < gap:
+                    best, gap = qr, g
+    return best
+
+
 def _rowwise(cal: Calibration, T06: FloatArray, traj: Trajectory, eps: FloatArray
              ) -> tuple[FloatArray, FloatArray, FloatArray, NDArray[np.int8]]:
     """Every row of ``traj`` refined on its branch at once (see `refine_trajectory`):
@@ -469,36 +556,39 @@ class WristDeviation:
     requested poses exactly there takes a q4/q6 swing far over qdot_max. In each such window
     the arm follows instead the nearest poses it reaches continuously (`_wrist_windows`).
 
+    The shoulder set moves the same way (the real arm's wrist centre path passes where it
+    has no solution on the branch, stuck on a fold): its windows are built alike.
+
     ``ranges``: (first row, last row, max TCP position deviation [m], max orientation
-    deviation [rad]) of each window applied (position within D, orientation within
-    ``max_rotation`` when one is given); ``refused``: the same for windows that needed more:
-    their rows keep the exact, jumping solution and the
-    analysis reports the steps; ``trouble``: (first row, last row, *needs) of each wrist run
-    found without a D (no window is applied then: the rows jump, the run says how to avoid
-    it), needs the (distance, turn) of the window at lever 1 and at the shortest lever (the
-    least distance), empty where no smooth window was found."""
+    deviation [rad], kind: "wrist" or "shoulder") of each window applied (position within D,
+    orientation within ``max_rotation`` when one is given); ``refused``: the same for windows
+    that needed more: their rows keep the exact, jumping solution and the analysis reports
+    the steps; ``trouble``: (first row, last row, kind, *needs) of each run found without a D
+    (no window is applied then: the rows jump, the run says how to avoid it), needs the
+    (distance, turn) of the window at lever 1 and at the shortest lever (the least distance),
+    empty where no smooth window was found."""
 
     max_deviation: float | None
-    ranges: tuple[tuple[int, int, float, float], ...] = ()
-    refused: tuple[tuple[int, int, float, float], ...] = ()
-    trouble: tuple[tuple[int, int], ...] = ()
+    ranges: tuple[tuple[int, int, float, float, str], ...] = ()
+    refused: tuple[tuple[int, int, float, float, str], ...] = ()
+    trouble: tuple[tuple, ...] = ()
     max_rotation: float | None = None
 
     def summary(self) -> dict:
         def one(r):
-            return {"start": r[0], "end": r[1], "reason": "calibrated wrist",
+            return {"start": r[0], "end": r[1], "reason": f"calibrated {r[4]}",
                     "max_distance": r[2], "max_orientation": r[3]}
 
         return {"max_deviation": self.max_deviation, "max_rotation": self.max_rotation,
-                "rows": int(sum(b - a + 1 for a, b, _, _ in self.ranges)),
+                "rows": int(sum(r[1] - r[0] + 1 for r in self.ranges)),
                 "max_distance": max((r[2] for r in self.ranges), default=0.0),
                 "max_orientation": max((r[3] for r in self.ranges), default=0.0),
                 "ranges": [one(r) for r in self.ranges],
                 "refused": [one(r) for r in self.refused],
-                "trouble": [{"start": a, "end": b,
+                "trouble": [{"start": a, "end": b, "kind": k,
                              "needs": [{"max_distance": dp, "max_orientation": dr}
                                        for dp, dr in needs]}
-                            for a, b, *needs in self.trouble]}
+                            for a, b, k, *needs in self.trouble]}
 
     def merged(self, other: WristDeviation, offset: int) -> WristDeviation:
         """This record and ``other``'s (whose rows start at row ``offset``)."""
@@ -521,8 +611,8 @@ class WristDeviation:
     def events(self) -> list[dict]:
         """One ``deviated`` event per window applied (the rows are output rows)."""
         return [{"step": a, "kind": "deviated", "end": b, "input_rows": [a, b],
-                 "count": b - a + 1, "reason": "calibrated wrist", "max_distance": dp,
-                 "max_orientation": dr} for a, b, dp, dr in self.ranges]
+                 "count": b - a + 1, "reason": f"calibrated {k}", "max_distance": dp,
+                 "max_orientation": dr} for a, b, dp, dr, k in self.ranges]
 
 
 def _hermite(c0: FloatArray, d0: FloatArray, c1: FloatArray, d1: FloatArray, n: int
@@ -633,7 +723,8 @@ def _wrist_windows(cal: Calibration, T: FloatArray, T06: FloatArray, tool, q: Fl
     the nominal rows' branches; ``ok``: rows within tolerance), in place.
 
     Trouble (a step over qdot_max/f_c, a row off tolerance) where the nominal |sin q5| <
-    `_WRIST_NEAR` is a wrist run. Its window [a, b] extends by a margin L each side; in it
+    `_WRIST_NEAR` is a wrist run; where the nominal |P3| < `_WRIST_NEAR` (and not the wrist's),
+    a shoulder run, handled alike. Its window [a, b] extends by a margin L each side; in it
     the correction ``q - q_nom`` is the cubic Hermite between its values and slopes at rows
     a - 1 and b + 1 (exact rows), and the joints `_project5` of ``q_nom`` plus that: smooth,
     and as near the requested poses as the arm gets without the swing. L starts at the run's
@@ -654,8 +745,10 @@ def _wrist_windows(cal: Calibration, T: FloatArray, T06: FloatArray, tool, q: Fl
     bad = ~ok
     bad[1:] |= over
     bad[:-1] |= over
-    near = np.abs(P_nom[:, 1]) < _WRIST_NEAR
-    todo = [(r0, r1) for r0, r1 in runs(bad & near) if r0 >= first]
+    near_w = np.abs(P_nom[:, 1]) < _WRIST_NEAR
+    near = near_w | (np.abs(P_nom[:, 2]) < _WRIST_NEAR)  # (the shoulder set's: alike)
+    todo = [(r0, r1, "wrist" if near_w[r0:r1 + 1].any() else "shoulder")
+            for r0, r1 in runs(bad & near) if r0 >= first]
     if not todo:
         return held, WristDeviation(D, max_rotation=R)
     applied, refused, trouble = [], [], []
@@ -679,7 +772,7 @@ def _wrist_windows(cal: Calibration, T: FloatArray, T06: FloatArray, tool, q: Fl
         return qd, float(dp.max()), float(dr.max())
 
     done = -1
-    for r0, r1 in todo:
+    for r0, r1, kind in todo:
         if r0 <= done:
             continue
         L = min(max(r1 - r0 + 1, 8), _WIDEST)
@@ -706,7 +799,7 @@ def _wrist_windows(cal: Calibration, T: FloatArray, T06: FloatArray, tool, q: Fl
             needs = () if best is None else (
                 best[4:], (attempt(best[0], best[1], best[2], 10.0 ** _LEVER_EXP[0]) or
                            (None, *best[4:]))[1:])
-            trouble.append((r0, r1, *needs))
+            trouble.append((r0, r1, kind, *needs))
             continue
         if best is None:  # no smooth window: the continuation and the analysis handle it
             done = last[1] if last is not None else r1
@@ -716,9 +809,9 @@ def _wrist_windows(cal: Calibration, T: FloatArray, T06: FloatArray, tool, q: Fl
         if dp <= D and (R is None or dr <= R):
             q[a:b + 1] = qd
             held[a:b + 1] = True
-            applied.append((a, b, dp, dr))
+            applied.append((a, b, dp, dr, kind))
         else:
-            refused.append((a, b, dp, dr))
+            refused.append((a, b, dp, dr, kind))
         done = b
     return held, WristDeviation(D, tuple(applied), tuple(refused), tuple(trouble),
                                 max_rotation=R)
@@ -770,6 +863,15 @@ def refine_trajectory(cal: Calibration, T: FloatArray, traj: Trajectory, tol: To
     while True:
         sl = slice(s0, N)
         q[sl], res_m[sl], res_r[sl], its[sl] = _rowwise(cal, T06[sl], part, eps)
+        if s0 == 0 and N >= 2:
+            ok_first = res_m[0] <= C.IK_TOL_M and res_r[0] <= C.IK_TOL_RAD
+            if opts is not None and opts.start_q is not None:
+                _anchor_start(cal, T06, q, res_m, res_r, its,
+                              np.asarray(opts.start_q, dtype=float))
+            elif not ok_first and part.reason[0] == REASON_OK:
+                got = _first_row(cal, T06[0], q[0])
+                if got is not None:
+                    _anchor_start(cal, T06, q, res_m, res_r, its, got)
         ind0[sl], P0[sl], reason0[sl], fb0[sl] = part.indices, part.P, part.reason, part.fourbar
         qn0[sl] = part.q
         # the wrist windows of this pass's rows (views: in place; after a restart, the rows
@@ -845,8 +947,9 @@ def refine_trajectory(cal: Calibration, T: FloatArray, traj: Trajectory, tol: To
                           "crossing",)
     if n_held:
         s = wrist.summary()
-        notes += (f"calibrated wrist: {n_held} row(s) in {len(wrist.ranges)} window(s) follow "
-                  "the nearest poses the real arm reaches continuously (its wrist set is not "
+        kinds = "/".join(sorted({r[4] for r in wrist.ranges}, key=("wrist", "shoulder").index))
+        notes += (f"calibrated {kinds}: {n_held} row(s) in {len(wrist.ranges)} window(s) follow "
+                  f"the nearest poses the real arm reaches continuously (its {kinds} set is not "
                   f"the nominal one): TCP off by {s['max_distance']:.3g} m, "
                   f"{s['max_orientation']:.3g} rad at most (--max-deviation {max_deviation:g}"
                   + ("" if max_rotation is None
@@ -869,12 +972,94 @@ class RowRefiner:
     `refine_trajectory`: the calibrated factors near the singular windows, the branch read
     from their signs (the nominal index where a factor is within eps)."""
 
-    def __init__(self, cal: Calibration, eps) -> None:
+    def __init__(self, cal: Calibration, eps, step_bound=None, accel_bound=None,
+                 start_q=None) -> None:
         self.cal = cal
         self.eps = np.asarray(eps, dtype=float)
         self._corr: FloatArray | None = None
         self._sgn_a2 = -1.0 if cal.robot.a2 < 0 else 1.0
         self._k = C.chain_constants(cal)
+        #: `follow`: qdot_max/f_c and qddot_max/f_c^2 per joint, the last two rows given out,
+        #: continuing or not
+        self._bound = None if step_bound is None else [float(b) for b in step_bound]
+        self._accel = [math.inf] * 6 if accel_bound is None else [float(a) for a in accel_bound]
+        self._last: list[list[float]] = []
+        self._continuing = False
+        self._restarted = False  # Algorithm 1 restarted in this continuation already
+        #: the robot's measured joints: the first row where they reach its pose (at rest)
+        self._start = None if start_q is None else np.asarray(start_q, dtype=float)
+
+    def follow(self, T06: FloatArray, q_nom, ind, P, reached: bool
+               ) -> tuple[FloatArray | None, tuple[int, int, int], FloatArray, bool, bool]:
+        """`step`, continued on the real arm where the nominal row does not serve (as
+        `refine_trajectory`'s `_repair_once` does): where the nominal arm does not reach the
+        pose (``reached`` False; the real arm's reach is not the nominal one), its refined row
+        is off or steps over qdot_max/f_c from the last row (the real arm's singular sets are
+        not the nominal ones) or accelerates over qddot_max (it landed on another root of the
+        real arm's IK, within the step bound), the row refined from ``2 q[n-1] - q[n-2]`` if it
+        is within the pose's tolerance, the step and the acceleration bounds; back on the
+        nominal rows where they meet it again (1e-6 rad). -> (joints or None: neither serves,
+        indices, factors, refined, restart: True where the continuation is clear of the
+        singular windows and the nominal rows do not meet it: Algorithm 1 should restart from
+        it)."""
+        if self._start is not None:  # the first row: from the start joints (`_anchor_start`)
+            q0, self._start = self._start, None
+            qr, rm, rr, _ = C.refine_one(self.cal, np.asarray(T06, dtype=float), q0,
+                                         max_it=_MAX_IT, consts=self._k)
+            qr = q0 + wrap_to_pi(qr - q0)
+            if rm <= C.IK_TOL_M and rr <= C.IK_TOL_RAD and np.abs(qr - q0).max() <= 1e-6:
+                Pc = C.factors(self.cal, qr)
+                self._last = [qr.tolist(), qr.tolist()]  # (at rest)
+                return qr, self._indices(Pc, ind), Pc, True, False
+        got = self.step(T06, q_nom, ind, P) if reached else None
+        if got is not None and not got[3]:
+            got = None
+        last = self._last
+        restart = False
+        if len(last) == 2 and self._bound is not None:
+            prev, v = last[1], [a - b for a, b in zip(last[1], last[0])]
+            lim = tuple(zip(self._bound, self._accel))
+
+            def within(q) -> bool:  # (plain floats: this runs on every row)
+                for x, p, dp, (b, acc) in zip(q, prev, v, lim):
+                    d = (x - p + math.pi) % _TWO_PI - math.pi
+                    if not (abs(d) <= b and abs(d - dp) <= acc):
+                        return False
+                return True
+
+            if self._continuing or got is None or not within(got[0].tolist()):
+                qr, rm, rr, _ = C.refine_one(self.cal, np.asarray(T06, dtype=float),
+                                             2.0 * np.array(prev) - last[0], max_it=_MAX_IT,
+                                             consts=self._k)
+                qr = prev + wrap_to_pi(qr - prev)
+                ok = rm <= C.IK_TOL_M and rr <= C.IK_TOL_RAD and within(qr.tolist())
+                met = got is not None and bool(np.abs(wrap_to_pi(got[0] - qr)).max() < 1e-6)
+                if ok and not met:
+                    Pc = C.factors(self.cal, qr)
+                    got = (qr, self._indices(Pc, ind), Pc, True)
+                    self._continuing = True
+                    # (once per continuation: a restart whose rows do not meet it either
+                    # would be redone at every row)
+                    restart = reached and not self._restarted and bool(
+                        np.all(np.abs(Pc) >= np.maximum(2.0 * self.eps, _CLEAR)))
+                    self._restarted |= restart
+                else:
+                    self._continuing = self._restarted = False
+        if got is None:
+            self._last = []
+            return None, tuple(int(v) for v in ind), np.asarray(P, dtype=float), False, False
+        q = got[0].tolist()
+        if last:  # (the turn of the last row)
+            q = [p + (x - p + math.pi) % _TWO_PI - math.pi for x, p in zip(q, last[-1])]
+        last.append(q)
+        if len(last) > 2:
+            del last[0]
+        return got[0], got[1], got[2], True, restart
+
+    def _indices(self, Pc: FloatArray, ind) -> tuple[int, int, int]:
+        got = [np.sign(Pc[2]) * self._sgn_a2, np.sign(Pc[1]), np.sign(Pc[0])]
+        near = np.abs(Pc[[2, 1, 0]]) < self.eps[[2, 1, 0]]
+        return tuple(int(ind[h]) if near[h] or got[h] == 0 else int(got[h]) for h in range(3))
 
     def step(self, T06: FloatArray, q_nom, ind, P) -> tuple[FloatArray, tuple[int, int, int],
                                                            FloatArray, bool]:

@@ -287,17 +287,26 @@ def _solve_adapted(path: Path, req: SolveRequest, robot: Robot, tol: Tolerances,
     if cpath is not None:
         report["calibration"] = cpath.report(cal)
         if cpath.not_refined.size:
+            from .calibrated_path import not_refined_runs
+
             report["warnings"].append(
                 f"calibrated arm: {cpath.not_refined.size} row(s) not refined to 1e-12 "
                 f"(max residual {cpath.residual['position']:.2g} m); first at step "
                 f"{int(cpath.not_refined[0])}")
+            for a, b, kind in not_refined_runs(cpath, tol)[:3]:
+                if kind == "elbow":  # (the wrist's and shoulder's: their windows' warnings)
+                    report["warnings"].append(
+                        f"calibrated arm: rows {a}..{b} are at the real arm's elbow set (not "
+                        "the nominal one), where it has no solution on the path's branch: "
+                        "--max-deviation covers its wrist and shoulder sets only; move that "
+                        "stretch (or give the poses the real arm reaches there)")
         w = cpath.wrist
-        for a, b, dp, dr in w.refused if w is not None else ():
+        for a, b, dp, dr, kind in w.refused if w is not None else ():
             over = [f"--max-deviation {w.max_deviation:g}"] if dp > w.max_deviation else []
             if w.max_rotation is not None and dr > w.max_rotation:
                 over.append(f"--max-rotation-deviation {w.max_rotation:g}")
             report["warnings"].append(
-                f"calibrated arm: rows {a}..{b} jump at its wrist set (not the nominal one); "
+                f"calibrated arm: rows {a}..{b} jump at its {kind} set (not the nominal one); "
                 f"following them continuously costs the TCP {dp:.3g} m and {dr:.3g} rad there "
                 f"(less distance costs more turn), over {' and '.join(over)}")
         if w is not None and w.ranges and w.max_rotation is None:
@@ -305,10 +314,15 @@ def _solve_adapted(path: Path, req: SolveRequest, robot: Robot, tol: Tolerances,
                 "calibrated arm: the wrist windows turn the TCP up to "
                 f"{w.summary()['max_orientation']:.3g} rad off the requested orientation, not "
                 "bounded (--max-rotation-deviation R bounds it)")
-        for a, b, *needs in w.trouble if w is not None else ():
+        from .calibrated_path import unresolved
+        from .kinematics import REASON_OK
+
+        left = [] if w is None else unresolved(cal, traj.q, traj.reason == REASON_OK, tol,
+                                               w.trouble)
+        for a, b, kind, *needs in left:  # (the runs the continuation or a restart left)
             cost = "; ".join(f"D = {dp:.2g} m turns it {dr:.2g} rad" for dp, dr in needs)
             report["warnings"].append(
-                f"calibrated arm: rows {a}..{b} jump at its wrist set (not the nominal one): "
+                f"calibrated arm: rows {a}..{b} jump at its {kind} set (not the nominal one): "
                 "--max-deviation D may let it follow the nearest poses it reaches "
                 "continuously there (its TCP within D of them)"
                 + (f": {cost} (a smaller D costs more turn)" if cost else ""))

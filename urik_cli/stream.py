@@ -33,6 +33,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Iterable
+from dataclasses import replace
 from typing import Any, TextIO
 
 import numpy as np
@@ -121,7 +122,7 @@ class StreamGate:
                                 where=where, fix=fix)
 
         if "unreachable" in events:
-            from .kinematics import REASON_TEXT
+            from .calibrated import REASON_TEXT  # (the nominal reasons and the calibrated one)
 
             stop(f"pose out of reach ({REASON_TEXT.get(reason, reason)})",
                  "keep the path inside the arm's workspace")
@@ -308,7 +309,10 @@ class Streamer:
         if self._calibration is not None:
             from .calibrated_path import RowRefiner
 
-            self._cal = RowRefiner(self._calibration, tol.eps)
+            self._cal = RowRefiner(
+                self._calibration, tol.eps,
+                np.asarray(tol.qdot_max) / self.fc * (1.0 + STEP_MARGIN),
+                np.asarray(robot.accels) * (1.0 + STEP_MARGIN) / (self.fc * self.fc), start_q)
         self._tool = tool
         self._tool_inv = tool_inverse(tool)  # `solver.flange_poses`' T06 = T inv(T_tool)
         self._unwrap = Unwrapper(start_q)
@@ -427,13 +431,19 @@ class Streamer:
                     self._T06[0].copy()
             out = self.solver.step(T06)
         qw, P, reason, ind, fb = out
-        if self._cal is not None and reason == REASON_OK:
+        if self._cal is not None:
             from .calibrated import REASON_NOT_REFINED
 
-            qc, ind, Pc, ok = self._cal.step(np.asarray(T06), qw, ind, P)
-            qw, P = [float(v) for v in qc], [float(v) for v in Pc]
-            if not ok:  # reported as unreachable: the real arm does not reach it on this branch
-                reason = REASON_NOT_REFINED
+            qc, ind, Pc, ok, restart = self._cal.follow(np.asarray(T06), qw, ind, P,
+                                                        reason == REASON_OK)
+            if ok:  # (the real arm's row: the nominal one refined, or continued)
+                qw, P, reason = [float(v) for v in qc], [float(v) for v in Pc], REASON_OK
+                if restart:  # Algorithm 1 again from the next pose, on the branch nearest qw
+                    self.solver = OnlineSolver(self.robot, replace(
+                        self.opts, start_q=tuple(qw), start_indices=None,
+                        start_source="calibrated continuation"))
+            elif reason == REASON_OK:  # reported as unreachable: the real arm does not reach
+                reason = REASON_NOT_REFINED  # it on this branch
         q = self._unwrap.push(qw)
         if not all(map(math.isfinite, q + P)):
             raise SafetyError("non-finite value in a trajectory row: refusing to write it",
