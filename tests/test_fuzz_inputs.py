@@ -121,7 +121,8 @@ def test_fuzz_options(tmp_path: Path, solved: Path) -> None:
 def test_2gb_of_nul_bytes_is_refused_reading_little(tmp_path: Path, name: str,
                                                     args: list[str]) -> None:
     """A 2 GB file of NUL bytes (sparse: no disk used) is refused with exit 2 and one line, in
-    a process whose peak memory stays under 300 MB (it was 4.3 GB, then MemoryError)."""
+    a process whose peak memory stays under 300 MB (it was 4.3 GB, then MemoryError; measured
+    with the parent holding 600 MB too)."""
     import os
     import subprocess
     import sys
@@ -131,14 +132,25 @@ def test_2gb_of_nul_bytes_is_refused_reading_little(tmp_path: Path, name: str,
     with open(p, "wb") as f:
         f.truncate(2 << 30)
     (tmp_path / "q.csv").write_text(BASE, encoding="utf-8")
+    # the child's own peak: VmHWM of its image (ru_maxrss after vfork + exec also holds the
+    # parent's high-water mark, which a long pytest run pushes past the bound)
     code = ("import resource, sys\nfrom urik_cli.cli import main\n"
+            "def peak():\n"
+            "    try:\n"
+            "        with open('/proc/self/status') as f:\n"
+            "            return int(next(x for x in f if x.startswith('VmHWM:')).split()[1])\n"
+            "    except (OSError, StopIteration):\n"
+            "        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss\n"
             "try:\n    main(sys.argv[1:])\nfinally:\n"
-            "    print('maxrss', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, "
-            "file=sys.stderr)\n")
+            "    print('maxrss', peak(), file=sys.stderr)\n")
     env = {k: v for k, v in os.environ.items() if k not in ("FORCE_COLOR", "PYTHONWARNINGS")}
     env["PYTHONPATH"] = str(Path(__file__).resolve().parents[1])
+    import numpy as np
+
+    ballast = np.ones(600 << 17)  # 600 MB resident here: the child must not count it
     r = subprocess.run([sys.executable, "-c", code, *args], cwd=tmp_path, env=env,
                        capture_output=True, text=True, timeout=60)
+    del ballast
     lines = r.stderr.strip().splitlines()
     rss_kb = int(lines[-1].split()[1])
     assert r.returncode == 2, r.stderr
