@@ -429,3 +429,28 @@ def test_stream_into_a_closed_pipe_stops_quietly(tmp_path: Path) -> None:
     err = p.stderr.read().decode() if p.stderr else ""
     assert p.wait(timeout=60) == 141, err
     assert "Traceback" not in err
+
+
+def test_a_refused_run_never_removes_the_folder_another_run_holds(tmp_path: Path,
+                                                                   monkeypatch) -> None:
+    """Two runs make the same new folder: the one refused by the other's lock (which may not
+    have staged anything yet: the folder is empty) thought it made the folder too, and
+    removed it as its own when it gave up; the winner then failed with 'No such file or
+    directory' (seen under load in test_two_concurrent_solves_leave_one_whole_set). The
+    refused run leaves the folder alone; the winner stages, commits and leaves one set."""
+    folder = tmp_path / "race"
+    winner = outputs.OutputSet(folder, replaces=["x.txt"])
+    winner._created = True
+    outputs.ensure_dir(folder)
+    winner._lock.acquire()  # (the winner between its lock and its staging directory)
+    real_exists = Path.exists
+    monkeypatch.setattr(Path, "exists", lambda p: False if p == folder else real_exists(p))
+    with pytest.raises(OutputError, match="another urik run"):
+        outputs.OutputSet(folder, replaces=["x.txt"]).__enter__()
+    monkeypatch.undo()
+    assert folder.is_dir()
+    winner._lock.release()
+    with outputs.OutputSet(folder, replaces=["x.txt"]) as s:
+        s.write("x.txt", "one set\n")
+        s.commit()
+    assert _names(folder) == ["x.txt"]

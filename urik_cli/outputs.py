@@ -132,13 +132,23 @@ class _Lock:
         except ImportError:  # pragma: no cover - Windows
             self._acquire_file()
             return
-        fd = os.open(self.folder, os.O_RDONLY)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
+        for _ in range(3):
+            fd = os.open(self.folder, os.O_RDONLY)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                os.close(fd)
+                raise self._busy() from None
+            try:  # the run that made the folder may have removed it since it was opened
+                same = os.path.samestat(os.fstat(fd), os.stat(self.folder))
+            except OSError:
+                same = False
+            if same:
+                self.fd = fd
+                return
             os.close(fd)
-            raise self._busy() from None
-        self.fd = fd
+            ensure_dir(self.folder)
+        raise self._busy()
 
     def _busy(self, pid: str = "") -> OutputError:
         who = f" (pid {pid})" if pid else ""
@@ -321,8 +331,8 @@ class OutputSet:
         self._check_inputs()
         self._created = not self.folder.exists()
         ensure_dir(self.folder)
+        self._lock.acquire()  # (refused: the folder is another run's now; it stays)
         try:
-            self._lock.acquire()
             try:
                 recover(self.folder)
                 self._stage = Path(tempfile.mkdtemp(prefix=STAGE_PREFIX, dir=self.folder))
@@ -330,8 +340,8 @@ class OutputSet:
                 raise _out_error(e, self.folder) from None
             _ACTIVE[str(self._stage)] = self.folder
         except BaseException:
+            self._drop_created()  # (while the lock is held: no other run is inside it)
             self._lock.release()
-            self._drop_created()
             raise
         return self
 
@@ -342,9 +352,9 @@ class OutputSet:
                 shutil.rmtree(self._stage, ignore_errors=True)
                 self._stage = None
         finally:
-            self._lock.release()
             if not self.committed:
-                self._drop_created()
+                self._drop_created()  # (the lock still held, as in __enter__)
+            self._lock.release()
 
     def _drop_created(self) -> None:
         if self._created:
