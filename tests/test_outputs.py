@@ -454,3 +454,33 @@ def test_a_refused_run_never_removes_the_folder_another_run_holds(tmp_path: Path
         s.write("x.txt", "one set\n")
         s.commit()
     assert _names(folder) == ["x.txt"]
+
+
+def test_an_interrupt_whose_exception_was_lost_still_keeps_the_old_set(tmp_path: Path,
+                                                                       monkeypatch) -> None:
+    """A SIGINT whose KeyboardInterrupt Python lost (raised inside a finalizer, where it is
+    only printed) let the run go on, commit its set and exit 0 (seen once in
+    test_signal_mid_write_keeps_the_old_set under load). The handler records the interrupt:
+    no set commits after it, and the run exits 130 with the old set in place."""
+    from urik_cli.cli import main
+
+    snap = _good_set(tmp_path)
+    (tmp_path / "q.csv").write_text(BASE.replace("-0.4919,", "-0.4918,"), encoding="utf-8")
+    real = outputs.OutputSet.write
+
+    def write(self, name, data):
+        if name == "joints.csv":
+            outputs.note_interrupt()  # (the handler ran; its exception went nowhere)
+        return real(self, name, data)
+
+    monkeypatch.setattr(outputs.OutputSet, "write", write)
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit) as e:
+        main(["solve", "q.csv", "--out", "out", "--urscript", "--quiet"])
+    assert e.value.code == 130
+    assert _snapshot(tmp_path / "out") == snap
+    assert _names(tmp_path / "out") == sorted(snap), "temporary files left"
+    monkeypatch.undo()
+    with pytest.raises(SystemExit) as e:  # (the next run starts clear)
+        main(["solve", str(tmp_path / "q.csv"), "--out", str(tmp_path / "out"), "--quiet"])
+    assert e.value.code == 0

@@ -927,20 +927,34 @@ class Terminated(KeyboardInterrupt):
 
 
 def _on_sigterm(signum, frame) -> None:
+    from . import outputs
+
     _STATE["sigterm"] = True
+    outputs.note_interrupt()
     raise Terminated()
 
 
-def _install_sigterm():
+def _on_sigint(signum, frame) -> None:
+    from . import outputs
+
+    outputs.note_interrupt()  # (no set commits after it, even if this exception is lost)
+    raise KeyboardInterrupt
+
+
+def _install_signals() -> dict:
+    """Our SIGTERM and SIGINT handlers; returns the previous ones (to restore)."""
     import signal
     import threading
 
     if threading.current_thread() is not threading.main_thread():
-        return None
-    try:
-        return signal.signal(signal.SIGTERM, _on_sigterm)
-    except (ValueError, OSError):  # pragma: no cover - no SIGTERM here
-        return None
+        return {}
+    previous = {}
+    for sig, handler in ((signal.SIGTERM, _on_sigterm), (signal.SIGINT, _on_sigint)):
+        try:
+            previous[sig] = signal.signal(sig, handler)
+        except (ValueError, OSError):  # pragma: no cover - no such signal here
+            pass
+    return previous
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -952,12 +966,17 @@ def main(argv: list[str] | None = None) -> None:
     args = argv if argv is not None else sys.argv[1:]
     debug = "--debug" in args
     argv = _bare_retime(list(args))
-    previous = _install_sigterm()
+    from . import outputs
+
+    outputs.clear_interrupt()
+    previous = _install_signals()
     try:
         rc = _run(argv, debug)
     finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    if rc == 0 and outputs.interrupted():  # (an interrupt the run did not see: its sets are
+        rc = _interrupted(Terminated() if _STATE.pop("sigterm", False) else None)  # whole)
     sys.exit(rc)
 
 

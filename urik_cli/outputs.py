@@ -277,6 +277,26 @@ def reading(folder: str | Path) -> Iterator[None]:
 # --------------------------------------------------------------------------- the set
 
 
+#: Set by the command line's SIGINT/SIGTERM handlers (`note_interrupt`): a set whose commit
+#: has not begun is then discarded even where the KeyboardInterrupt itself was lost (raised
+#: inside a finalizer, where Python only prints it, the run went on).
+_INTERRUPTED = threading.Event()
+
+
+def note_interrupt() -> None:
+    """Record a SIGINT/SIGTERM: no output set commits after it (`OutputSet.commit`)."""
+    _INTERRUPTED.set()
+
+
+def clear_interrupt() -> None:
+    _INTERRUPTED.clear()
+
+
+def interrupted() -> bool:
+    """Whether a SIGINT/SIGTERM was recorded since `clear_interrupt`."""
+    return _INTERRUPTED.is_set()
+
+
 @contextlib.contextmanager
 def _signals_held() -> Iterator[None]:
     """SIGINT/SIGTERM wait until the block ends (then they act as usual)."""
@@ -418,6 +438,8 @@ class OutputSet:
         except OSError as e:
             raise _out_error(e, self.folder) from None
         with _signals_held():
+            if _INTERRUPTED.is_set():  # (its KeyboardInterrupt may have been lost on the way)
+                raise KeyboardInterrupt
             self._apply(stage, jtmp, names, remove)
             self.committed = True
         return [self.folder / n for n in names]
