@@ -717,7 +717,7 @@ def _trade(attempt, first: tuple, D: float, R: float | None) -> tuple:
 def _wrist_windows(cal: Calibration, T: FloatArray, T06: FloatArray, tool, q: FloatArray,
                    ok: NDArray[np.bool_], q_nom: FloatArray, P_nom: FloatArray,
                    reached: NDArray[np.bool_], tol: Tolerances, D: float | None,
-                   first: int = 0, R: float | None = None
+                   first: int = 0, R: float | None = None, costs: list | None = None
                    ) -> tuple[NDArray[np.bool_], WristDeviation]:
     """The wrist-kind deviation (see `WristDeviation`) on the row-wise refinement ``q`` (on
     the nominal rows' branches; ``ok``: rows within tolerance), in place.
@@ -733,7 +733,9 @@ def _wrist_windows(cal: Calibration, T: FloatArray, T06: FloatArray, tool, q: Fl
     the nominal rows'), the margin at most `_WIDEST`. Applied where the TCP position deviation
     is within D; returns the rows replaced and the record. A window never holds a row the
     nominal arm does not reach (``reached`` False: `urik_cli.deviation` is for those); runs
-    that start before row ``first`` are left alone (a restart's view of an earlier one)."""
+    that start before row ``first`` are left alone (a restart's view of an earlier one).
+    Without D the runs are only recorded (``trouble``); ``costs`` (runs (a, b, kind) found so,
+    D None) gives them the (distance, turn) a window would cost instead, for the warning."""
     N = q.shape[0]
     bound = np.asarray(tol.qdot_max) / tol.fc * (1.0 + STEP_MARGIN)
     qdd = np.asarray(tol.qddot_max if tol.qddot_max else cal.robot.qddot_max, dtype=float)
@@ -749,6 +751,10 @@ def _wrist_windows(cal: Calibration, T: FloatArray, T06: FloatArray, tool, q: Fl
     near = near_w | (np.abs(P_nom[:, 2]) < _WRIST_NEAR)  # (the shoulder set's: alike)
     todo = [(r0, r1, "wrist" if near_w[r0:r1 + 1].any() else "shoulder")
             for r0, r1 in runs(bad & near) if r0 >= first]
+    if D is None and costs is None:
+        return held, WristDeviation(None, trouble=tuple(todo), max_rotation=R)
+    if costs is not None:
+        todo = [tuple(c[:3]) for c in costs]
     if not todo:
         return held, WristDeviation(D, max_rotation=R)
     applied, refused, trouble = [], [], []
@@ -860,6 +866,7 @@ def refine_trajectory(cal: Calibration, T: FloatArray, traj: Trajectory, tol: To
     wrist = WristDeviation(max_deviation, max_rotation=max_rotation)
     T_arr = np.asarray(T, dtype=float)
     memo: dict = {}  # `_drop_reproduced`'s verdicts
+    passes: list[tuple] = []  # (first row, q, ok, q_nom, P_nom) of the passes with trouble
     while True:
         sl = slice(s0, N)
         q[sl], res_m[sl], res_r[sl], its[sl] = _rowwise(cal, T06[sl], part, eps)
@@ -883,6 +890,9 @@ def refine_trajectory(cal: Calibration, T: FloatArray, traj: Trajectory, tol: To
                               R=max_rotation)
         held[sl] |= h
         wrist = wrist.merged(w, s0)
+        if w.trouble:  # (the row-wise rows the warning's window costs are computed on)
+            passes = [p for p in passes if p[0] < s0] + [
+                (s0, q[sl].copy(), ok0.copy(), qn0[sl].copy(), P0[sl].copy())]
         s = s0
         while True:
             got = _repair_once(cal, T06, q, res_m, res_r, its, tol, s, qn0, held, memo)
@@ -906,6 +916,15 @@ def refine_trajectory(cal: Calibration, T: FloatArray, traj: Trajectory, tol: To
                                                  start_q=tuple(float(v) for v in q[m]),
                                                  start_source="calibrated continuation"),
                      tool)
+    if passes:  # what a window would cost, where the output still jumps (no D given)
+        cost = {}
+        for a, b, kind in unresolved(cal, q, nominal_ok, tol, wrist.trouble):
+            p0, qp, okp, qnp, Pp = max((p for p in passes if p[0] <= a), key=lambda p: p[0])
+            _, w = _wrist_windows(cal, T_arr[p0:], T06[p0:], tool, qp, okp, qnp, Pp,
+                                  nominal_ok[p0:], tol, None, R=max_rotation,
+                                  costs=[(a - p0, b - p0, kind)])
+            cost[(a, b)] = (a, b, kind, *w.trouble[0][3:])
+        wrist = replace(wrist, trouble=tuple(cost.get(t[:2], t) for t in wrist.trouble))
     # calibrated factors where they matter: near the singular windows (elsewhere they differ
     # from the nominal ones by the calibration, far from zero)
     P = P0
