@@ -228,6 +228,20 @@ def test_ik_and_fk_json_round_trip(capsys):
     assert d.min() < 1e-9
 
 
+def test_ik_of_an_unreachable_pose_exits_1(capsys):
+    """No branch reaches the pose: the table (or the JSON document) still says why per
+    branch, one line on stderr says none does, exit 1 (scripts test it, as solve's 1); a
+    pose given in mm without --units mm also names the likely fix."""
+    code, out, err = run(["ik", "--pose", "2.5,0,0.4,3.1416,0,0", "--json"], capsys)
+    sols = json.loads(out)["solutions"]
+    assert code == 1 and len(sols) == 8 and not any(s["reachable"] for s in sols)
+    assert err.strip().splitlines()[-1] == "no branch reaches the pose (exit 1)"
+    code, out, err = run(["ik", "--pose", "300,-200,400,3.1416,0,0"], capsys)
+    assert code == 1 and "--units mm" in err and "unreach" in out
+    code, _, err = run(["ik", "--pose", "300,-200,400,3.1416,0,0", "--units", "mm"], capsys)
+    assert code == 0 and "no branch" not in err
+
+
 def test_robots_lists_every_model(capsys):
     code, out, _ = run(["robots", "--json"], capsys)
     names = {r["name"] for r in json.loads(out)}

@@ -354,6 +354,7 @@ def ik(
         csol = calibrated.ik(cal, T, tool=Tt, eps=tol.eps)
         render.ik_table(r, T, csol, calibrated.fk(cal, csol.q[0], Tt), tol, as_json,
                         reason_text=calibrated.REASON_TEXT, calibration=cal)
+        _none_reached(csol.valid)
         return
     sol = ik_(r, T, tool=Tt)
     if not sol.valid.any() and math.dist(p[:3], (0.0, 0.0, 0.0)) > 5.0:
@@ -361,6 +362,15 @@ def ik(
                    "UR arm's reach: millimetres? (--units mm)"])
     Tb = fk_(r, sol.q[0], Tt)
     render.ik_table(r, T, sol, Tb, tol, as_json)
+    _none_reached(sol.valid)
+
+
+def _none_reached(valid) -> None:
+    """`ik`'s exit code 1 where no branch reaches the pose (the table says why per branch),
+    as `solve` exits 1 on a path it cannot follow: scripts can test it."""
+    if not valid.any():
+        _stderr_line("no branch reaches the pose (exit 1)")
+        raise typer.Exit(1)
 
 
 # ---------------------------------------------------------------- epsilon
