@@ -12,7 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import calibrated as C
-from .angles import wrap_to_pi
+from .angles import wrap_angle, wrap_to_pi
 from .calibration import Calibration
 from .kinematics import REASON_OK, pose_components, tool_matrix
 from .kinematics import factors as nominal_factors
@@ -63,7 +63,14 @@ _WIDEN = 6
 _WIDEST = 512
 
 FloatArray = NDArray[np.float64]
-_TWO_PI = 2.0 * math.pi
+
+
+def _limits(cal: Calibration, tol: Tolerances) -> tuple[FloatArray, FloatArray]:
+    """The step bound qdot_max/f_c and the second-difference bound qddot_max/f_c^2 per joint
+    (each with `STEP_MARGIN`), as `report.analyse` checks them."""
+    bound = np.asarray(tol.qdot_max) / tol.fc * (1.0 + STEP_MARGIN)
+    qdd = np.asarray(tol.qddot_max if tol.qddot_max else cal.robot.qddot_max, dtype=float)
+    return bound, qdd / (tol.fc * tol.fc) * (1.0 + STEP_MARGIN)
 
 
 @dataclass(frozen=True)
@@ -205,8 +212,7 @@ def _repair_once(cal: Calibration, T06: FloatArray, q: FloatArray, res_m: FloatA
     # calibrated IK within the speed bound (next to a calibrated singular set, where the two
     # roots meet): the later row of the second difference is the first wrong one
     if N >= 3 and q_nom is not None:
-        qdd = np.asarray(tol.qddot_max if tol.qddot_max else cal.robot.qddot_max, dtype=float)
-        acc = qdd / (tol.fc * tol.fc) * (1.0 + STEP_MARGIN)
+        acc = _limits(cal, tol)[1]
         b0 = max(a - 2, 0)  # the second differences ending at rows >= a
         qa, qna = q[b0:], q_nom[b0:]
         d2 = qa[2:] - 2.0 * qa[1:-1] + qa[:-2]
@@ -437,9 +443,7 @@ def unresolved(cal: Calibration, q: FloatArray, reached: NDArray[np.bool_], tol:
     qdot_max/f_c or a second difference over qddot_max/f_c^2 in rows a - 1 .. b + 1 (the
     continuation or a restart of Algorithm 1 may have removed the others: no warning for
     those)."""
-    bound = np.asarray(tol.qdot_max) / tol.fc * (1.0 + STEP_MARGIN)
-    qdd = np.asarray(tol.qddot_max if tol.qddot_max else cal.robot.qddot_max, dtype=float)
-    acc = qdd / (tol.fc * tol.fc) * (1.0 + STEP_MARGIN)
+    bound, acc = _limits(cal, tol)
     N = q.shape[0]
     left = []
     for entry in trouble:
@@ -737,9 +741,7 @@ def _wrist_windows(cal: Calibration, T: FloatArray, T06: FloatArray, tool, q: Fl
     Without D the runs are only recorded (``trouble``); ``costs`` (runs (a, b, kind) found so,
     D None) gives them the (distance, turn) a window would cost instead, for the warning."""
     N = q.shape[0]
-    bound = np.asarray(tol.qdot_max) / tol.fc * (1.0 + STEP_MARGIN)
-    qdd = np.asarray(tol.qddot_max if tol.qddot_max else cal.robot.qddot_max, dtype=float)
-    acc = qdd / (tol.fc * tol.fc) * (1.0 + STEP_MARGIN)
+    bound, acc = _limits(cal, tol)
     held = np.zeros(N, dtype=bool)
     if N < 8:
         return held, WristDeviation(D, max_rotation=R)
@@ -1041,7 +1043,7 @@ class RowRefiner:
 
             def within(q) -> bool:  # (plain floats: this runs on every row)
                 for x, p, dp, (b, acc) in zip(q, prev, v, lim):
-                    d = (x - p + math.pi) % _TWO_PI - math.pi
+                    d = wrap_angle(x - p)
                     if not (abs(d) <= b and abs(d - dp) <= acc):
                         return False
                 return True
@@ -1069,7 +1071,7 @@ class RowRefiner:
             return None, tuple(int(v) for v in ind), np.asarray(P, dtype=float), False, False
         q = got[0].tolist()
         if last:  # (the turn of the last row)
-            q = [p + (x - p + math.pi) % _TWO_PI - math.pi for x, p in zip(q, last[-1])]
+            q = [p + wrap_angle(x - p) for x, p in zip(q, last[-1])]
         last.append(q)
         if len(last) > 2:
             del last[0]

@@ -305,19 +305,17 @@ class Streamer:
                                  history=self._history, start_indices=start_indices,
                                  start_q=start_q, start_source=start_source)
         self.solver = OnlineSolver(robot, self.opts)
+        self.gate = StreamGate(robot, self.fc, np.asarray(tol.qdot_max, dtype=float))
+        self._bound = np.asarray(self.gate.step_bound)  # (qdot_max / f_c, with the margin)
         self._cal = None  # --calibration: every row refined on the real arm
         if self._calibration is not None:
             from .calibrated_path import RowRefiner
 
-            self._cal = RowRefiner(
-                self._calibration, tol.eps,
-                np.asarray(tol.qdot_max) / self.fc * (1.0 + STEP_MARGIN),
-                np.asarray(robot.accels) * (1.0 + STEP_MARGIN) / (self.fc * self.fc), start_q)
+            self._cal = RowRefiner(self._calibration, tol.eps, self.gate.step_bound,
+                                   np.asarray(self.gate.accel) / (self.fc * self.fc), start_q)
         self._tool = tool
         self._tool_inv = tool_inverse(tool)  # `solver.flange_poses`' T06 = T inv(T_tool)
         self._unwrap = Unwrapper(start_q)
-        self.gate = StreamGate(robot, self.fc, np.asarray(tol.qdot_max, dtype=float))
-        self._bound = np.asarray(tol.qdot_max) / self.fc * (1.0 + STEP_MARGIN)
         self._eps = np.asarray(tol.eps, dtype=float)
         self._events = _Events(tol.eps, self._bound, robot.lower, robot.upper)
 
