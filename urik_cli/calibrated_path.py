@@ -22,7 +22,7 @@ from .solver import SolveOptions, Trajectory, flange_poses, solve
 from .tolerances import STEP_MARGIN, Tolerances
 
 __all__ = ["CalibratedPath", "RowRefiner", "WristDeviation", "not_refined_runs",
-           "refine_trajectory", "unresolved"]
+           "refine_trajectory"]
 
 #: Every _STRIDE-th row of a regular run gets the corrected seed and a full refinement; the
 #: rows between take the interpolated correction as seed (at most one Newton step on a smooth
@@ -436,8 +436,8 @@ def not_refined_runs(cpath: CalibratedPath, tol: Tolerances) -> list[tuple[int, 
     return out
 
 
-def unresolved(cal: Calibration, q: FloatArray, reached: NDArray[np.bool_], tol: Tolerances,
-               trouble: tuple[tuple, ...]) -> list[tuple]:
+def _unresolved(cal: Calibration, q: FloatArray, reached: NDArray[np.bool_], tol: Tolerances,
+                trouble: tuple[tuple, ...]) -> list[tuple]:
     """The runs of ``trouble`` (`WristDeviation.trouble`: found on the row-wise
     refinement) that the output joints ``q`` still have: a row not ``reached``, a step over
     qdot_max/f_c or a second difference over qddot_max/f_c^2 in rows a - 1 .. b + 1 (the
@@ -570,13 +570,16 @@ class WristDeviation:
     the steps; ``trouble``: (first row, last row, kind, *needs) of each run found without a D
     (no window is applied then: the rows jump, the run says how to avoid it), needs the
     (distance, turn) of the window at lever 1 and at the shortest lever (the least distance),
-    empty where no smooth window was found."""
+    empty where no smooth window was found; ``left``: those of them the output still has."""
 
     max_deviation: float | None
     ranges: tuple[tuple[int, int, float, float, str], ...] = ()
     refused: tuple[tuple[int, int, float, float, str], ...] = ()
     trouble: tuple[tuple, ...] = ()
     max_rotation: float | None = None
+    #: the runs of ``trouble`` the output still has (`_unresolved`), with their needs: the
+    #: ones the run warns of
+    left: tuple[tuple, ...] = ()
 
     def summary(self) -> dict:
         def one(r):
@@ -918,15 +921,6 @@ def refine_trajectory(cal: Calibration, T: FloatArray, traj: Trajectory, tol: To
                                                  start_q=tuple(float(v) for v in q[m]),
                                                  start_source="calibrated continuation"),
                      tool)
-    if passes:  # what a window would cost, where the output still jumps (no D given)
-        cost = {}
-        for a, b, kind in unresolved(cal, q, nominal_ok, tol, wrist.trouble):
-            p0, qp, okp, qnp, Pp = max((p for p in passes if p[0] <= a), key=lambda p: p[0])
-            _, w = _wrist_windows(cal, T_arr[p0:], T06[p0:], tool, qp, okp, qnp, Pp,
-                                  nominal_ok[p0:], tol, None, R=max_rotation,
-                                  costs=[(a - p0, b - p0, kind)])
-            cost[(a, b)] = (a, b, kind, *w.trouble[0][3:])
-        wrist = replace(wrist, trouble=tuple(cost.get(t[:2], t) for t in wrist.trouble))
     # calibrated factors where they matter: near the singular windows (elsewhere they differ
     # from the nominal ones by the calibration, far from zero)
     P = P0
@@ -948,6 +942,17 @@ def refine_trajectory(cal: Calibration, T: FloatArray, traj: Trajectory, tol: To
     not_refined = np.flatnonzero(nominal_ok & ~ok & ~held)
     # reached by the real arm (the wrist windows' rows: within the deviation reported)
     reason = np.where(ok | held, REASON_OK, reason0).astype(np.int8)
+    if wrist.trouble:  # the runs the output still has (no D given), with what a window
+        # would cost there, on the row-wise rows of the pass that found them
+        cost = {}
+        for a, b, kind in _unresolved(cal, q, reason == REASON_OK, tol, wrist.trouble):
+            p0, qp, okp, qnp, Pp = max((p for p in passes if p[0] <= a), key=lambda p: p[0])
+            _, w = _wrist_windows(cal, T_arr[p0:], T06[p0:], tool, qp, okp, qnp, Pp,
+                                  nominal_ok[p0:], tol, None, R=max_rotation,
+                                  costs=[(a - p0, b - p0, kind)])
+            cost[(a, b)] = (a, b, kind, *w.trouble[0][3:])
+        wrist = replace(wrist, trouble=tuple(cost.get(t[:2], t) for t in wrist.trouble),
+                        left=tuple(cost.values()))
     ok &= ~held
     # the branch each row is on, on the calibrated arm: the signs of its factors (Sec. II-B),
     # the nominal row's index where a factor is within eps (undefined there)

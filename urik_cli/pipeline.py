@@ -314,12 +314,8 @@ def _solve_adapted(path: Path, req: SolveRequest, robot: Robot, tol: Tolerances,
                 "calibrated arm: the wrist windows turn the TCP up to "
                 f"{w.summary()['max_orientation']:.3g} rad off the requested orientation, not "
                 "bounded (--max-rotation-deviation R bounds it)")
-        from .calibrated_path import unresolved
-        from .kinematics import REASON_OK
-
-        left = [] if w is None else unresolved(cal, traj.q, traj.reason == REASON_OK, tol,
-                                               w.trouble)
-        for a, b, kind, *needs in left:  # (the runs the continuation or a restart left)
+        for a, b, kind, *needs in w.left if w is not None else ():  # (the runs the output
+            # still has: the continuation or a restart may have removed the others)
             cost = "; ".join(f"D = {dp:.2g} m turns it {dr:.2g} rad" for dp, dr in needs)
             report["warnings"].append(
                 f"calibrated arm: rows {a}..{b} jump at its {kind} set (not the nominal one): "
