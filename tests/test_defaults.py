@@ -15,7 +15,7 @@ from urik_cli import cli, defaults, paths, pipeline, robots, solver, stream, tol
 LIBRARY = [
     (paths.load_path, "units", defaults.UNITS), (paths.load_path, "angles", defaults.ANGLES),
     (paths.read_csv_path, "fc", defaults.FC), (paths.parse_csv_text, "fc", defaults.FC),
-    (tolerances.epsilon, "fc", defaults.FC),
+    (tolerances.epsilon, "fc", None),  # (the robot's rate, `Robot.fc`, as solve takes it)
     (stream.Streamer, "fc", None),  # (the robot's rate, `Robot.fc`, as solve takes it)
     (stream.Streamer, "select", defaults.SELECT), (stream.Streamer, "history", defaults.HISTORY),
     (solver.SolveOptions, "strategy", defaults.STRATEGY),
@@ -88,3 +88,12 @@ def test_epsilon_and_ik_default_to_the_robots_servo_rate(capsys, robot, fc) -> N
     with pytest.raises(SystemExit):
         cli.main(["epsilon", "-r", robot, "--fc", str(fc), "--json"])
     assert json.loads(capsys.readouterr().out) == docs[0]
+
+
+def test_library_epsilon_defaults_to_the_robots_servo_rate() -> None:
+    """`tolerances.epsilon(robot)` judges at the robot's controller rate, as the commands do
+    (it took 500 Hz for every robot: eps 4x too small for a CB3)."""
+    for name, fc in (("ur5", defaults.FC_CB3), ("ur5e", defaults.FC)):
+        r = robots.get_robot(name)
+        tol = tolerances.epsilon(r)
+        assert tol.fc == fc and tol.eps == tolerances.epsilon(r, fc).eps

@@ -14,7 +14,6 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from . import defaults
 from . import kinematics as nom
 from .angles import wrap_to_pi
 from .calibration import Calibration
@@ -613,9 +612,10 @@ def factor_gradient_bounds(cal: Calibration, n_samples: int = 4000) -> FloatArra
     return G
 
 
-def epsilon(cal: Calibration, fc: float = defaults.FC, qdot_max: ArrayLike | None = None,
+def epsilon(cal: Calibration, fc: float | None = None, qdot_max: ArrayLike | None = None,
             eps: ArrayLike | None = None, eps_wrist: float | None = None):
-    """`tolerances.epsilon` (eq. 17) with the calibrated arm's factor gradient bounds."""
+    """`tolerances.epsilon` (eq. 17) with the calibrated arm's factor gradient bounds (``fc``
+    None: the robot's controller rate)."""
     from dataclasses import replace
 
     from .tolerances import epsilon as nominal_epsilon

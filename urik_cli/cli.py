@@ -344,8 +344,7 @@ def ik(
     T[:3, :3] = rotvec_to_matrix(np.array(p[3:]))
     T[:3, 3] = p[:3]
     Tt = tool_matrix(_tool(tool, units, angles))
-    fc = r.fc if fc is None else fc
-    tol = epsilon(r, fc)
+    tol = epsilon(r, fc)  # (fc None: the robot's servo rate)
     cal = _calibration(calibration, r)
     if cal is not None:
         from . import calibrated
@@ -390,7 +389,7 @@ def epsilon(
     from .tolerances import factor_gradient_bounds
 
     r = _robot(robot, robot_file)
-    tol = eps_(r, r.fc if fc is None else fc, _floats(qdot_max, "--qdot-max", (1, 6), "3.1416", bound=math.inf))
+    tol = eps_(r, fc, _floats(qdot_max, "--qdot-max", (1, 6), "3.1416", bound=math.inf))
     render.epsilon_result(r, tol, factor_gradient_bounds(r), as_json)
 
 

@@ -116,7 +116,7 @@ def resolve_qddot_max(robot: Robot, qddot_max: ArrayLike | None) -> np.ndarray:
 
 def epsilon(
     robot: Robot,
-    fc: float = defaults.FC,
+    fc: float | None = None,
     qdot_max: ArrayLike | None = None,
     eps: ArrayLike | None = None,
     eps_wrist: float | None = None,
@@ -125,8 +125,9 @@ def epsilon(
     """eps_n = sum_h max|dPn/dq_h| * qdot_max_h / f_c (eq. 17), each joint with its own limit.
 
     ``eps`` (3 values) and ``eps_wrist`` override the computed values; ``qddot_max`` the
-    robot's acceleration limits (checked by `urik_cli.report.analyse`, not used by eq. 17)."""
-    fc = _check_fc(fc)
+    robot's acceleration limits (checked by `urik_cli.report.analyse`, not used by eq. 17).
+    ``fc`` None: the robot's controller rate (`Robot.fc`: 125 Hz on CB3, 500 Hz later)."""
+    fc = _check_fc(robot.fc if fc is None else fc)
     qd = resolve_qdot_max(robot, qdot_max)
     qdd = resolve_qddot_max(robot, qddot_max)
     if eps is not None:
