@@ -267,8 +267,9 @@ def csv_text(T: np.ndarray, fc: float) -> str:
 
 # ---------------------------------------------------------------- running
 def _args(q0) -> list[str]:
-    return ["--start-q", ",".join(repr(float(v)) for v in q0),
-            "--tool", ",".join(repr(v) for v in TOOL)]
+    """--start-q ``q0`` (None: none) and the battery's --tool."""
+    start = [] if q0 is None else ["--start-q", ",".join(repr(float(v)) for v in q0)]
+    return [*start, "--tool", ",".join(repr(v) for v in TOOL)]
 
 
 @dataclass
@@ -328,23 +329,27 @@ def files(tmp: Path, model: str) -> dict[str, Path]:
 _SOLVED: dict = {}
 
 
-def solve(tmp: Path, model: str, fc: float, kind: str, cal_file: Path, extra=(), tag=""):
+def solve(tmp: Path, model: str, fc: float, kind: str, cal_file: Path, extra=(), tag="",
+          start: bool = True):
     """`urik solve` of one battery path: (exit code, output, joints.csv, report, poses, q_src)
-    (once per module and arguments: the tests read the same run)."""
-    key = (str(tmp), model, fc, kind, str(cal_file), tuple(extra), tag)
+    (once per module and arguments: the tests read the same run). ``kind``: a `joint_path`
+    kind, "line", or "q5" + a `wrist_start_path` kind; ``start``: with --start-q (the path's
+    first joints), else the tool only."""
+    key = (str(tmp), model, fc, kind, str(cal_file), tuple(extra), tag, start)
     if key not in _SOLVED:
-        _SOLVED[key] = _solve(tmp, model, fc, kind, cal_file, extra, tag)
+        _SOLVED[key] = _solve(tmp, model, fc, kind, cal_file, extra, tag, start)
     return _SOLVED[key]
 
 
-def _solve(tmp: Path, model: str, fc: float, kind: str, cal_file: Path, extra, tag):
+def _solve(tmp: Path, model: str, fc: float, kind: str, cal_file: Path, extra, tag, start):
     c = calibration(model)
     if kind == "line":
         T = line_poses(model, fc)
         q_src = None
         q0 = np.array([0.3, -1.3, 1.5, -1.4, 0.0, 0.5])
     else:
-        q_src = joint_path(model, kind, fc)
+        q_src = wrist_start_path(model, kind[2:], fc) if kind.startswith("q5") else \
+            joint_path(model, kind, fc)
         T = c.fk(q_src)
         q0 = q_src[0]
     name = f"{model}_{kind}{tag}"
@@ -352,7 +357,7 @@ def _solve(tmp: Path, model: str, fc: float, kind: str, cal_file: Path, extra, t
     csv.write_text(csv_text(T, fc))
     out = tmp / f"out_{name}"
     res = invoke(["solve", str(csv), "-r", model, "--fc", repr(fc), "--calibration",
-                  str(cal_file), *_args(q0), "-o", str(out), "-q", *extra])
+                  str(cal_file), *_args(q0 if start else None), "-o", str(out), "-q", *extra])
     jf = read_joint_file(out / "joints.csv") if (out / "joints.csv").exists() else None
     rep = json.loads((out / "report.json").read_text()) if (out / "report.json").exists() \
         else None
@@ -545,16 +550,8 @@ def test_paths_starting_on_the_real_wrist_set(tmp, model, fc, kind):
     the real arm (q4/q6 3 rad away from --start-q, exit 0: ur10e hold), or jumped and left
     rows off (exit 1, 60x the step bound: ur3, ur5e, ur20, ur10), seeded by the nominal rows."""
     c = calibration(model)
-    q_src = wrist_start_path(model, kind, fc)
-    T = c.fk(q_src)
+    res, jf, rep, T, q_src, out = solve(tmp, model, fc, f"q5{kind}", files(tmp, model)["conf"])
     name = f"{model}_q5{kind}"
-    csv = tmp / f"{name}.csv"
-    csv.write_text(csv_text(T, fc))
-    out = tmp / f"out_{name}"
-    res = invoke(["solve", str(csv), "-r", model, "--fc", repr(fc), "--calibration",
-                  str(files(tmp, model)["conf"]), *_args(q_src[0]), "-o", str(out), "-q"])
-    jf = read_joint_file(out / "joints.csv")
-    rep = json.loads((out / "report.json").read_text())
     k = contract(model, fc, jf, rep, T, q_src)
     assert res.exit_code == 0, (res.output, k)
     assert k["fk_out_m"] <= 1e-9 and k["fk_out_rad"] <= 1e-9, k
@@ -582,18 +579,8 @@ def test_paths_starting_on_the_real_wrist_set_without_start_joints(tmp, model, f
     rest: ur3, ur20 and the ur10 follow the path (exit 0; they left 32..998 rows off, exit 1);
     the others still jump further on from the configuration found and say so (exit 1, a
     warning, no program)."""
-    c = calibration(model)
-    q_src = wrist_start_path(model, kind, fc)
-    T = c.fk(q_src)
-    name = f"{model}_q5{kind}_free"
-    csv = tmp / f"{name}.csv"
-    csv.write_text(csv_text(T, fc))
-    out = tmp / f"out_{name}"
-    res = invoke(["solve", str(csv), "-r", model, "--fc", repr(fc), "--calibration",
-                  str(files(tmp, model)["conf"]), "--tool", ",".join(repr(v) for v in TOOL),
-                  "--urscript", "-o", str(out), "-q"])
-    jf = read_joint_file(out / "joints.csv")
-    rep = json.loads((out / "report.json").read_text())
+    res, jf, rep, T, q_src, out = solve(tmp, model, fc, f"q5{kind}", files(tmp, model)["conf"],
+                                        extra=["--urscript"], tag="_free", start=False)
     k = contract(model, fc, jf, rep, T, q_src)
     if model in ("ur3", "ur20", "ur10"):
         assert res.exit_code == 0, (res.output, k)
